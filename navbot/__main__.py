@@ -1,0 +1,5 @@
+import sys
+
+from navbot.cli import main
+
+sys.exit(main())

@@ -1,0 +1,1 @@
+"""Subcommands of the ``navbot`` CLI, one module each."""

@@ -1,0 +1,105 @@
+"""The learner interface every navbot learner implements, and the shared helpers.
+
+A learner sees one transition at a time (``learn``), picks actions for one state (``act``)
+or greedy actions for many (``greedy_actions``, used by the evaluation protocol). It knows
+nothing about worlds, episodes or rendering; the experiment loop and NavBrain drive it.
+
+Actions are in the action space's own format: an ``int`` index for ``Discrete``, a float
+array of shape ``(k,)`` for ``Box``. ``greedy_actions`` returns ``(n,)`` int64 or
+``(n, k)`` float64.
+
+Persistence: ``get_state()`` returns a flat ``dict[str, np.ndarray]`` of plain dtypes
+(rng state included), ``set_state(d)`` restores it exactly, so a restored learner continues
+bit-for-bit. ``config`` is a dataclass whose fields are JSON-serializable.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from abc import ABC, abstractmethod
+from typing import Any
+
+import numpy as np
+
+from navbot.spaces import Box, Discrete
+
+__all__ = ["Learner", "config_from_dict", "rng_state_array", "rng_from_state_array"]
+
+
+class Learner(ABC):
+    """Abstract base: the learn-step interface shared by all learners."""
+
+    #: registry name, e.g. "tabular", "case-based"
+    name: str = "learner"
+
+    def __init__(self, observation_space: Box, action_space: Box | Discrete, config, seed: int):
+        if not isinstance(observation_space, Box):
+            raise ValueError(
+                f"{self.name} needs a Box observation space, got {type(observation_space).__name__}"
+            )
+        if not isinstance(action_space, Box | Discrete):
+            raise ValueError(
+                f"{self.name} needs a Box or Discrete action space, got "
+                f"{type(action_space).__name__}"
+            )
+        self.observation_space = observation_space
+        self.action_space = action_space
+        self.config = config
+        self.seed = int(seed)
+        self.rng = np.random.default_rng(self.seed)
+
+    @abstractmethod
+    def act(self, state: np.ndarray, explore: bool = True) -> Any:
+        """An action for one state: exploratory if ``explore``, else greedy."""
+
+    @abstractmethod
+    def learn(self, state, action, reward: float, next_state, terminal: bool) -> float:
+        """One transition. ``terminal`` means no bootstrap from ``next_state``. Returns the TD
+        error."""
+
+    def end_episode(self) -> None:
+        """Continuity breaks here (terminal or truncated): clear traces, if any."""
+
+    @abstractmethod
+    def greedy_actions(self, states: np.ndarray) -> np.ndarray:
+        """Greedy actions for a batch of states, shape (n, d)."""
+
+    def q_values(self, states: np.ndarray) -> np.ndarray:
+        """Q over the learner's action grid for a batch of states, shape (n, N), if defined."""
+        raise NotImplementedError(f"{self.name} does not expose a Q grid")
+
+    def stats(self) -> dict:
+        """Size and counters: at least ``items`` (stored cases/points/cells) and ``bytes``."""
+        return {}
+
+    def get_state(self) -> dict[str, np.ndarray]:
+        raise NotImplementedError(f"{self.name} does not support saving")
+
+    def set_state(self, state: dict[str, np.ndarray]) -> None:
+        raise NotImplementedError(f"{self.name} does not support loading")
+
+
+def config_from_dict(cls, d: dict | None, where: str = "config"):
+    """Build dataclass ``cls`` from ``d``, naming unknown keys and bad values."""
+    d = dict(d or {})
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(d) - set(fields))
+    if unknown:
+        raise ValueError(f"{where}: unknown key(s) {unknown}; expected some of {sorted(fields)}")
+    try:
+        return cls(**d)
+    except TypeError as exc:
+        raise ValueError(f"{where}: {exc}") from exc
+
+
+def rng_state_array(rng: np.random.Generator) -> np.ndarray:
+    """The generator's full state as a uint8 array of JSON (no pickle)."""
+    return np.frombuffer(json.dumps(rng.bit_generator.state).encode(), dtype=np.uint8).copy()
+
+
+def rng_from_state_array(arr: np.ndarray) -> np.random.Generator:
+    state = json.loads(bytes(np.asarray(arr, dtype=np.uint8)).decode())
+    bitgen = getattr(np.random, state["bit_generator"])()
+    bitgen.state = state
+    return np.random.Generator(bitgen)

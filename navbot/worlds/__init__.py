@@ -1,0 +1,17 @@
+"""Worlds: the analytic Mountain-Car and the pymunk worlds. One world per file."""
+
+from navbot.worlds.mountain_car import MountainCar
+
+__all__ = ["MountainCar", "make_world"]
+
+WORLDS = {
+    "mountain-car": lambda **kw: MountainCar(continuous=False, **kw),
+    "mountain-car-continuous": lambda **kw: MountainCar(continuous=True, **kw),
+}
+
+
+def make_world(name: str, **kwargs):
+    """Build a world by its scenario name; unknown names raise a ValueError listing the known."""
+    if name not in WORLDS:
+        raise ValueError(f"unknown world {name!r}; expected one of {sorted(WORLDS)}")
+    return WORLDS[name](**kwargs)
