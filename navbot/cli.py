@@ -12,6 +12,7 @@ __all__ = ["main", "build_parser"]
 COMMAND_MODULES = [
     "navbot.commands.optimum",
     "navbot.commands.train",
+    "navbot.commands.bench",
 ]
 
 

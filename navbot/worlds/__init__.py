@@ -1,8 +1,8 @@
 """Worlds: the analytic Mountain-Car and the pymunk worlds. One world per file."""
 
-from navbot.worlds.mountain_car import MountainCar
+from navbot.worlds.mountain_car import MountainCar, velocity_heuristic
 
-__all__ = ["MountainCar", "make_world"]
+__all__ = ["MountainCar", "make_world", "velocity_heuristic"]
 
 WORLDS = {
     "mountain-car": lambda **kw: MountainCar(continuous=False, **kw),
