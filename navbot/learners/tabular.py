@@ -25,7 +25,7 @@ class TabularConfig:
     """cells per state dimension"""
     alpha: float = 0.5
     """step size"""
-    gamma: float = 1.0
+    gamma: float = 0.99
     """discount factor"""
     epsilon: float = 0.05
     """probability of a random action while exploring"""
