@@ -1,0 +1,217 @@
+"""navbot worlds as Gymnasium environments (optional extra: ``pip install navbot[gym]``).
+
+Importing this module registers the navbot ids with Gymnasium (when it is installed)::
+
+    import gymnasium
+    import navbot.gym  # noqa: F401  (registers "navbot/...")
+    env = gymnasium.make("navbot/MountainCar-v0")
+    # or, without the import: gymnasium.make("navbot.gym:navbot/MountainCar-v0")
+
+Registered ids (``ENV_IDS``): ``navbot/MountainCar-v0``, ``navbot/MountainCarContinuous-v0``
+and, once those worlds exist in ``navbot.worlds``, ``navbot/HillCar-v0`` and
+``navbot/Arena-v0``. Each wraps one navbot world in :class:`WorldEnv`.
+
+Conventions bent to Gymnasium's:
+- observations are float32 (the worlds compute in float64; float32 rounding is monotone,
+  so a world state inside its box stays inside the float32 box);
+- the env's random generator is Gymnasium's ``np_random`` (seeded by ``reset(seed=)``) and
+  the world draws its starts from that same generator;
+- the time limit belongs to the ``TimeLimit`` wrapper of ``gymnasium.make``
+  (``max_episode_steps``); the unwrapped env never truncates by itself;
+- ``reset(options={"state": ...})`` places the world at a given state, as the worlds do.
+
+Gymnasium itself is imported lazily: this module imports without it, and ``WorldEnv``
+is built on first access (PEP 562 module ``__getattr__``).
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Any
+
+import numpy as np
+
+__all__ = ["ENV_IDS", "WorldEnv", "register_envs", "registered_ids"]  # noqa: F822 (lazy)
+
+#: Gymnasium id -> (navbot world name, world kwargs, max_episode_steps, reward_threshold)
+#: Mountain-Car thresholds: mean return -55 over uniform starts, i.e. better than the paper's
+#: tabular level (56 steps); the optimum over uniform starts is about -49.3.
+ENV_IDS: dict[str, tuple[str, dict, int, float | None]] = {
+    "navbot/MountainCar-v0": ("mountain-car", {}, 200, -55.0),
+    "navbot/MountainCarContinuous-v0": ("mountain-car-continuous", {}, 200, -55.0),
+    "navbot/HillCar-v0": ("hill", {}, 200, None),
+    "navbot/Arena-v0": ("arena", {}, 1000, None),
+}
+
+_NO_LIMIT = sys.maxsize  # the unwrapped world never truncates; TimeLimit does
+
+
+def _gymnasium():
+    try:
+        import gymnasium
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise ImportError(
+            "navbot.gym needs Gymnasium: install the extra with `pip install navbot[gym]`"
+        ) from exc
+    return gymnasium
+
+
+def _available_worlds() -> dict:
+    from navbot.worlds import WORLDS
+
+    return WORLDS
+
+
+def registered_ids() -> list[str]:
+    """The ids of ``ENV_IDS`` whose world exists in this checkout (and so are registered)."""
+    worlds = _available_worlds()
+    return [eid for eid, (name, *_rest) in ENV_IDS.items() if name in worlds]
+
+
+def register_envs() -> list[str]:
+    """Register every available navbot world with Gymnasium (idempotent); return the ids."""
+    gym = _gymnasium()
+    ids = registered_ids()
+    for eid in ids:
+        world, kwargs, max_steps, threshold = ENV_IDS[eid]
+        if eid in gym.registry:
+            continue
+        gym.register(
+            id=eid,
+            entry_point="navbot.gym:WorldEnv",
+            kwargs={"world": world, **kwargs},
+            max_episode_steps=max_steps,
+            reward_threshold=threshold,
+        )
+    return ids
+
+
+# -- rendering without pygame: a small numpy rasterizer for the analytic Mountain-Car ----------
+def _mountain_car_frame(x: float, push: float, width: int = 600, height: int = 400) -> np.ndarray:
+    """An RGB frame of the analytic Mountain-Car: the track ``sin(3x)``, the flag, the car."""
+    x_min, x_max = -1.2, 0.6
+    scale = width / (x_max - x_min)
+
+    def y_px(xs):
+        return (height - 40 - (np.sin(3.0 * xs) * 0.45 + 0.55) * scale * 0.9).astype(np.int64)
+
+    img = np.full((height, width, 3), 255, dtype=np.uint8)
+    cols = np.arange(width)
+    ground = y_px(x_min + cols / scale)
+    rows = np.arange(height)[:, None]
+    img[rows >= ground[None, :]] = (120, 170, 90)
+    img[np.abs(rows - ground[None, :]) <= 1] = (40, 60, 30)
+    # flag at the goal x = 0.5
+    fx = int((0.5 - x_min) * scale)
+    fy = int(y_px(np.array([0.5]))[0])
+    img[fy - 40 : fy, fx : fx + 2] = (0, 0, 0)
+    for k in range(12):
+        img[fy - 40 + k // 2 : fy - 28 - k // 2, fx + 2 + k] = (220, 200, 0)
+    # the car: a disc on the track, and the engine push as a short bar
+    cx = int((float(np.clip(x, x_min, x_max)) - x_min) * scale)
+    cy = int(y_px(np.array([x]))[0]) - 10
+    yy, xx = np.ogrid[:height, :width]
+    img[(yy - cy) ** 2 + (xx - cx) ** 2 <= 100] = (200, 30, 30)
+    if push:
+        lo, hi = sorted((cx, cx + int(25 * push)))
+        img[max(cy - 1, 0) : cy + 2, max(lo, 0) : max(hi, 0)] = (30, 30, 200)
+    return img
+
+
+def _build_classes() -> dict[str, type]:
+    gym = _gymnasium()
+    from gymnasium import spaces as gspaces
+
+    from navbot.spaces import Box, Discrete
+
+    class WorldEnv(gym.Env):
+        """A navbot world behind the Gymnasium ``Env`` API.
+
+        ``world`` is a name of ``navbot.worlds.WORLDS`` (or a world instance);
+        ``world_kwargs`` go to the world's constructor. ``env.unwrapped.world`` is the live
+        world (set ``world.amplitude`` for reversal/drift experiments).
+        """
+
+        metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 30}
+
+        def __init__(self, world="mountain-car", render_mode: str | None = None, **world_kwargs):
+            from navbot.worlds import make_world
+
+            if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+                raise ValueError(
+                    f"render_mode {render_mode!r} is not supported; expected one of "
+                    f"{self.metadata['render_modes']} or None"
+                )
+            self.world = make_world(world, **world_kwargs) if isinstance(world, str) else world
+            self.world_name = world if isinstance(world, str) else getattr(world, "name", "?")
+            if hasattr(self.world, "max_episode_steps"):
+                self.world.max_episode_steps = _NO_LIMIT
+            box = self.world.observation_space
+            if not isinstance(box, Box):
+                raise ValueError(f"world {self.world_name!r} needs a Box observation space")
+            self.observation_space = gspaces.Box(
+                box.low.astype(np.float32), box.high.astype(np.float32), dtype=np.float32
+            )
+            act = self.world.action_space
+            if isinstance(act, Discrete):
+                self.action_space = gspaces.Discrete(act.n)
+            else:
+                self.action_space = gspaces.Box(
+                    act.low.astype(np.float32), act.high.astype(np.float32), dtype=np.float32
+                )
+            self.render_mode = render_mode
+            self._last_push = 0.0
+            self._renderer = None
+
+        def _obs(self, state) -> np.ndarray:
+            obs = np.asarray(state, dtype=np.float32)
+            # float32 rounding of the world's float64 bounds can differ by an ulp
+            return np.clip(obs, self.observation_space.low, self.observation_space.high)
+
+        def reset(self, *, seed: int | None = None, options: dict | None = None):
+            super().reset(seed=seed)
+            self.world.np_random = self.np_random  # one generator: Gymnasium's
+            obs, info = self.world.reset(options=options)
+            self._last_push = 0.0
+            return self._obs(obs), dict(info)
+
+        def step(self, action):
+            if isinstance(self.action_space, gspaces.Discrete):
+                action = int(action)
+                values = getattr(self.world.action_space, "values", ())
+                self._last_push = float(values[action]) if values else 0.0
+            else:
+                action = np.asarray(action, dtype=np.float64).reshape(self.action_space.shape)
+                self._last_push = float(action.reshape(-1)[0])
+            obs, reward, terminated, truncated, info = self.world.step(action)
+            return self._obs(obs), float(reward), bool(terminated), bool(truncated), dict(info)
+
+        def render(self):
+            if self.render_mode is None:
+                return None
+            state = np.asarray(self.world.state, dtype=np.float64)
+            return _mountain_car_frame(float(state[0]), self._last_push)
+
+        def close(self):
+            self._renderer = None
+
+    return {"WorldEnv": WorldEnv}
+
+
+_CLASSES: dict[str, type] = {}
+
+
+def __getattr__(name: str):
+    if name in ("WorldEnv",):
+        if not _CLASSES:
+            _CLASSES.update(_build_classes())
+        return _CLASSES[name]
+    raise AttributeError(f"module 'navbot.gym' has no attribute {name!r}")
+
+
+try:  # register on import when Gymnasium is there; stay importable when it is not
+    import gymnasium as _gym  # noqa: F401
+except ImportError:  # pragma: no cover
+    pass
+else:
+    register_envs()
