@@ -40,7 +40,7 @@ def seeds_for(seed: int) -> tuple[int, int]:
 def train_run(
     world,
     learner,
-    total_steps: int,
+    total_steps: int | None,
     eval_every: int,
     seed: int,
     schedule=None,
@@ -48,16 +48,30 @@ def train_run(
     eval_grid: int = 50,
     eval_cap: int = 500,
     progress: Progress | None = None,
+    *,
+    total_episodes: int | None = None,
+    eval_episodes=None,
 ) -> list[dict]:
     """Train ``learner`` on ``world`` for ``total_steps`` learning steps; return the curve.
 
     Each row of the curve is a dict with the keys of ``CURVE_FIELDS``. ``wall_seconds`` is
     the only field that differs between two runs with the same seed.
+
+    With ``total_episodes`` the run stops after that many learning episodes (``total_steps``
+    may then be None, or a cap). ``eval_episodes`` (a collection of episode counts) adds
+    greedy evaluations at the end of those episodes, e.g. densely after an engine reversal.
     """
-    if not isinstance(total_steps, int) or total_steps < 1:
+    if total_steps is None and total_episodes is None:
+        raise ValueError("give total_steps or total_episodes")
+    if total_steps is not None and (not isinstance(total_steps, int) or total_steps < 1):
         raise ValueError(f"total_steps must be an integer >= 1, got {total_steps!r}")
+    if total_episodes is not None and (not isinstance(total_episodes, int) or total_episodes < 1):
+        raise ValueError(f"total_episodes must be an integer >= 1, got {total_episodes!r}")
     if not isinstance(eval_every, int) or eval_every < 1:
         raise ValueError(f"eval_every must be an integer >= 1, got {eval_every!r}")
+    max_steps = total_steps if total_steps is not None else np.iinfo(np.int64).max
+    max_episodes = total_episodes if total_episodes is not None else np.iinfo(np.int64).max
+    extra = frozenset(int(e) for e in (eval_episodes or ()))
     schedule = schedule or Constant(getattr(world, "amplitude", 1.0))
     world.max_episode_steps = episode_cap
     world_seed, _ = seeds_for(seed)
@@ -85,13 +99,13 @@ def train_run(
     steps = episodes = 0
     first = True
     evaluate(0, 0)
-    while steps < total_steps:
+    while steps < max_steps and episodes < max_episodes:
         if hasattr(world, "amplitude"):
             world.amplitude = schedule.amplitude(episodes)
         obs, _ = world.reset(seed=world_seed if first else None)
         first = False
         done = False
-        while not done and steps < total_steps:
+        while not done and steps < max_steps:
             action = learner.act(obs, explore=True)
             nxt, reward, terminated, truncated, _ = world.step(action)
             learner.learn(obs, action, reward, nxt, terminated)
@@ -102,6 +116,8 @@ def train_run(
                 evaluate(steps, episodes + int(done))
         learner.end_episode()
         episodes += 1
+        if episodes in extra and curve[-1]["learning_steps"] != steps:
+            evaluate(steps, episodes)
     if curve[-1]["learning_steps"] != steps:
         evaluate(steps, episodes)
     return curve
