@@ -1,0 +1,591 @@
+"""NavBrain: the agent-tick API a game loop drives, one call per bot per tick.
+
+A game has no episodes. Each tick a bot asks ``action = brain.act(obs)`` and later reports
+``brain.reward(r)``; learning happens inside these two calls, one transition per tick:
+
+- the transition ``(s, a, r, s')`` of an agent completes when its next ``act`` arrives
+  (the learner bootstraps from ``s'``), or at once with ``reward(r, terminal=True)``
+  (no bootstrap);
+- rewards reported between two acts are summed (like ML-Agents' ``AddReward``); an act
+  with no reward since the previous one completes the transition with reward 0;
+- ``reward(r, truncated=True)`` marks a break in continuity without a terminal state
+  (respawn, teleport, time limit). The right target would bootstrap from the state just
+  before the jump, which the brain only has if the game passes it as ``final_obs``; then
+  the transition is learned with that bootstrap. Without ``final_obs`` the transition is
+  dropped (counted in ``stats()["dropped"]``): learning it without bootstrap would teach
+  that the state is terminal, and bootstrapping from the post-jump observation would
+  link unrelated states. Terminal wins when both flags are set (as in Gymnasium).
+- ``act(obs, explore=False)`` is a pure query: a greedy action, nothing recorded, nothing
+  learned, no random draw. ``learn=True`` overrides that (a deployed bot that acts
+  greedily and keeps adapting); ``learn=False`` with ``explore=True`` draws an
+  exploratory action without recording it.
+
+Many bots share one brain: every call takes ``agent_id`` (an int or a str; default 0) and
+each agent keeps its own pending transition. ``act_batch`` / ``reward_batch`` serve N bots
+in one call: ``act_batch`` first completes every listed agent's pending transition (in
+the order given), then picks all N actions from the updated learner.
+
+Observations outside the observation box are clipped into it by default (games overshoot
+their nominal bounds; the case base's range-normalized distances are only meaningful
+inside the box), counted in ``stats()["clipped"]``; ``out_of_box="raise"`` refuses them.
+NaN/inf, wrong shapes, bad rewards or flags, and rewards with no pending transition raise
+a ``ValueError`` naming the value, before anything in the brain changes.
+
+``save(path)`` writes one ``.npz`` (no pickle; a JSON header with the format name and
+version, the spaces and the config; the learner's arrays, rng included; the pending
+transitions), atomically. ``NavBrain.load(path)`` continues bit-for-bit. Not thread-safe.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from navbot.io import atomic_write_npz, load_npz
+from navbot.learners import LEARNERS, make_learner
+from navbot.learners.base import config_from_dict
+from navbot.spaces import Box, Discrete, check_array, space_from_dict
+
+__all__ = ["BrainConfig", "NavBrain", "as_space", "FORMAT", "VERSION"]
+
+FORMAT = "navbot-brain"
+VERSION = 1
+_OUT_OF_BOX = ("clip", "raise")
+_SMALL_DIM = 8  # up to this many dimensions the box check runs on Python floats (faster)
+
+
+@dataclass
+class BrainConfig:
+    learner: str = "tabular"
+    """registry name of the learner (a key of navbot.learners.LEARNERS)"""
+    learner_config: dict = field(default_factory=dict)
+    """the learner's own config: a dict of its config dataclass fields, or that dataclass"""
+    out_of_box: str = "clip"
+    """an observation outside the observation box is "clip"ped into it, or "raise"s"""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.learner, str) or self.learner not in LEARNERS:
+            raise ValueError(
+                f"brain learner must be one of {sorted(LEARNERS)}, got {self.learner!r}"
+            )
+        if self.out_of_box not in _OUT_OF_BOX:
+            raise ValueError(
+                f"brain out_of_box must be one of {list(_OUT_OF_BOX)}, got {self.out_of_box!r}"
+            )
+        cfg = self.learner_config
+        if dataclasses.is_dataclass(cfg) and not isinstance(cfg, type):
+            expected = LEARNERS[self.learner][1]
+            if not isinstance(cfg, expected):
+                raise ValueError(
+                    f"brain learner_config for {self.learner!r} must be a {expected.__name__} "
+                    f"or a dict, got a {type(cfg).__name__}"
+                )
+            self.learner_config = dataclasses.asdict(cfg)
+        elif cfg is None:
+            self.learner_config = {}
+        elif isinstance(cfg, Mapping):
+            self.learner_config = dict(cfg)
+        else:
+            raise ValueError(f"brain learner_config must be a dict or a dataclass, got {cfg!r}")
+
+
+def _brain_config(config) -> BrainConfig:
+    """Accept None, a BrainConfig, a dict of its fields, or a learner's config dataclass."""
+    if config is None:
+        return BrainConfig()
+    if isinstance(config, BrainConfig):
+        return BrainConfig(config.learner, dict(config.learner_config), config.out_of_box)
+    if dataclasses.is_dataclass(config) and not isinstance(config, type):
+        for name, (_, cfg_cls) in LEARNERS.items():
+            if type(config) is cfg_cls:
+                return BrainConfig(learner=name, learner_config=config)
+        raise ValueError(f"brain config: {type(config).__name__} is no known learner config")
+    if isinstance(config, Mapping):
+        return config_from_dict(BrainConfig, config, where="brain config")
+    raise ValueError(f"brain config must be None, a dict or a dataclass, got {config!r}")
+
+
+def as_space(desc, what: str = "space") -> Box | Discrete:
+    """A navbot space from a Box/Discrete, a plain dict, or a Gymnasium-like space object.
+
+    Dicts: ``{"low": [...], "high": [...], "names": [...]}`` (a box) or
+    ``{"n": 3, "values": [...]}`` (discrete actions 0..n-1); ``"kind"`` may be given.
+    """
+    if isinstance(desc, Box | Discrete):
+        return desc
+    try:
+        if isinstance(desc, Mapping):
+            d = dict(desc)
+            is_discrete = "n" in d or d.get("kind") == "discrete"
+            allowed = {"kind", "n", "values"} if is_discrete else {"kind", "low", "high", "names"}
+            unknown = sorted(set(d) - allowed)
+            if unknown:
+                raise ValueError(f"unknown key(s) {unknown}; expected some of {sorted(allowed)}")
+            if is_discrete:
+                if d.get("kind", "discrete") != "discrete":
+                    raise ValueError(f"kind {d['kind']!r} does not fit the key 'n'")
+                return Discrete(d["n"], tuple(float(v) for v in d.get("values", ())))
+            if d.get("kind", "box") != "box" or "low" not in d or "high" not in d:
+                raise ValueError("a box needs 'low' and 'high' (a discrete space needs 'n')")
+            return Box(
+                check_array("low", d["low"]),
+                check_array("high", d["high"]),
+                tuple(str(n) for n in d.get("names", ())),
+            )
+        # Gymnasium-like objects, by duck typing (navbot does not import gymnasium here)
+        if hasattr(desc, "n") and not hasattr(desc, "low"):
+            if int(getattr(desc, "start", 0)) != 0:
+                raise ValueError("a discrete space must start at 0")
+            return Discrete(int(desc.n))
+        if hasattr(desc, "low") and hasattr(desc, "high"):
+            return Box(check_array("low", desc.low), check_array("high", desc.high))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ValueError(f"bad {what} {desc!r}: {exc}") from exc
+    raise ValueError(
+        f"bad {what} {desc!r}: expected a navbot Box/Discrete or a dict like "
+        "{'low': [...], 'high': [...]} or {'n': 3}"
+    )
+
+
+def _check_agent_id(agent_id):
+    if isinstance(agent_id, np.integer):
+        return int(agent_id)
+    if isinstance(agent_id, bool) or not isinstance(agent_id, int | str):
+        raise ValueError(f"agent_id must be an int or a str, got {agent_id!r}")
+    return agent_id
+
+
+def _check_flag(name: str, value) -> bool:
+    if value is True or value is False or isinstance(value, np.bool_):
+        return bool(value)
+    raise ValueError(f"{name} must be a bool, got {value!r}")
+
+
+def _check_reward(r) -> float:
+    if isinstance(r, bool) or not isinstance(r, int | float | np.integer | np.floating):
+        raise ValueError(f"reward must be a real number, got {r!r}")
+    r = float(r)
+    if not math.isfinite(r):
+        raise ValueError(f"reward must be finite, got {r!r}")
+    return r
+
+
+class NavBrain:
+    """A learner behind the per-tick calls of a game loop; see the module docstring."""
+
+    def __init__(self, observation_space, action_space, config=None, seed: int = 0):
+        obs_space = as_space(observation_space, "observation_space")
+        if not isinstance(obs_space, Box):
+            raise ValueError(f"observation_space must be a box of reals, got {obs_space!r}")
+        act_space = as_space(action_space, "action_space")
+        if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+            raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+        self.config = _brain_config(config)
+        self.observation_space = obs_space
+        self.action_space = act_space
+        self.seed = int(seed)
+        self.learner = make_learner(
+            self.config.learner, obs_space, act_space, self.config.learner_config, self.seed
+        )
+        self._discrete = isinstance(act_space, Discrete)
+        self._shape = obs_space.shape
+        self._low, self._high = obs_space.low, obs_space.high
+        self._lowl, self._highl = obs_space.low.tolist(), obs_space.high.tolist()
+        self._small = obs_space.dim <= _SMALL_DIM
+        self._clip = self.config.out_of_box == "clip"
+        # agent_id -> [state, action, summed reward, rewarded?]
+        self._pending: dict[int | str, list] = {}
+        self._counts = {
+            "ticks": 0,
+            "queries": 0,
+            "transitions": 0,
+            "terminals": 0,
+            "truncations": 0,
+            "dropped": 0,
+            "clipped": 0,
+        }
+
+    # -- validation (no side effects except the clip counter, applied by callers) -----
+    def _check_obs(self, obs, name: str = "observation") -> tuple[np.ndarray, bool]:
+        """An owned float64 copy of ``obs`` inside the box, and whether it was clipped."""
+        try:
+            x = np.array(obs, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{name} must be numeric, got {obs!r}") from exc
+        if x.shape != self._shape:
+            raise ValueError(f"{name} must have shape {self._shape}, got shape {x.shape}")
+        if self._small:
+            for v, lo, hi in zip(x.tolist(), self._lowl, self._highl):
+                if not lo <= v <= hi:  # also catches NaN
+                    break
+            else:
+                return x, False
+        elif bool(np.all(x >= self._low)) and bool(np.all(x <= self._high)):
+            return x, False
+        return self._out_of_box(name, x[None])[0][0], True
+
+    def _check_obs_batch(self, obs, name: str = "observations") -> tuple[np.ndarray, int]:
+        try:
+            X = np.array(obs, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{name} must be numeric, got {obs!r}") from exc
+        if X.ndim != 2 or X.shape[1:] != self._shape:
+            raise ValueError(f"{name} must have shape (n, {self._shape[0]}), got {X.shape}")
+        inside = np.all((X >= self._low) & (X <= self._high), axis=1)
+        if bool(np.all(inside)):
+            return X, 0
+        return self._out_of_box(name, X)
+
+    def _out_of_box(self, name: str, X: np.ndarray) -> tuple[np.ndarray, int]:
+        bad = ~np.all(np.isfinite(X), axis=1)
+        if np.any(bad):
+            i = int(np.argmax(bad))
+            raise ValueError(f"{name} must be finite (no NaN or inf), got {X[i].tolist()}")
+        outside = ~np.all((X >= self._low) & (X <= self._high), axis=1)
+        if not self._clip:
+            i = int(np.argmax(outside))
+            raise ValueError(
+                f"{name} {X[i].tolist()} lies outside the observation box "
+                f"{self._lowl} .. {self._highl} (out_of_box='raise')"
+            )
+        return np.clip(X, self._low, self._high), int(np.sum(outside))
+
+    def _check_ids(self, agent_ids, n: int) -> list:
+        if agent_ids is None:
+            return list(range(n))
+        if isinstance(agent_ids, str) or not isinstance(agent_ids, Sequence | np.ndarray):
+            raise ValueError(f"agent_ids must be a sequence of {n} ids, got {agent_ids!r}")
+        ids = [_check_agent_id(a) for a in agent_ids]
+        if len(ids) != n:
+            raise ValueError(f"agent_ids has {len(ids)} ids for {n} observations/rewards")
+        if len(set(ids)) != n:
+            dup = sorted({str(a) for a in ids if ids.count(a) > 1})
+            raise ValueError(f"agent_ids must be unique within one batch; repeated: {dup}")
+        return ids
+
+    # -- the tick ---------------------------------------------------------------------
+    def act(self, obs, explore: bool = True, agent_id: int | str = 0, learn: bool | None = None):
+        """The action for ``obs``; completes and learns this agent's pending transition.
+
+        ``explore=False`` alone is a pure greedy query (``learn`` defaults to ``explore``).
+        Returns an ``int`` (discrete actions) or a float array of shape ``(k,)``.
+        """
+        s, clipped = self._check_obs(obs)
+        if agent_id.__class__ is not int:
+            agent_id = _check_agent_id(agent_id)
+        if explore is not True and explore is not False:
+            explore = _check_flag("explore", explore)
+        learn = explore if learn is None else _check_flag("learn", learn)
+        counts = self._counts
+        counts["clipped"] += clipped
+        learner = self.learner
+        if not learn:
+            counts["queries"] += 1
+            a = learner.act(s, explore)
+            return a if self._discrete else np.array(a, dtype=np.float64)
+        p = self._pending.get(agent_id)
+        if p is not None:
+            learner.learn(p[0], p[1], p[2], s, False)
+            counts["transitions"] += 1
+        a = learner.act(s, explore)
+        if p is None:
+            self._pending[agent_id] = [s, a, 0.0, False]
+        else:
+            p[0], p[1], p[2], p[3] = s, a, 0.0, False
+        counts["ticks"] += 1
+        return a if self._discrete else np.array(a, dtype=np.float64)
+
+    def reward(
+        self,
+        r: float,
+        terminal: bool = False,
+        truncated: bool = False,
+        agent_id: int | str = 0,
+        final_obs=None,
+    ) -> None:
+        """Report reward ``r`` for this agent's last action (see the module docstring).
+
+        ``final_obs``, only with ``truncated=True``: the state reached just before the
+        jump; the transition then bootstraps from it instead of being dropped.
+        """
+        if r.__class__ is not float or not math.isfinite(r):
+            r = _check_reward(r)
+        if terminal is not False:
+            terminal = _check_flag("terminal", terminal)
+        if truncated is not False:
+            truncated = _check_flag("truncated", truncated)
+        if agent_id.__class__ is not int:
+            agent_id = _check_agent_id(agent_id)
+        p = self._pending.get(agent_id)
+        if p is None:
+            raise ValueError(
+                f"reward for agent {agent_id!r} before any act: there is no pending "
+                "transition (the last one ended, or act was a pure query)"
+            )
+        final = None
+        clipped = 0
+        if final_obs is not None:
+            if not truncated or terminal:
+                raise ValueError("final_obs is only used with truncated=True (and not terminal)")
+            final, clipped = self._check_obs(final_obs, "final_obs")
+        self._counts["clipped"] += clipped
+        if not (terminal or truncated):
+            p[2] += r
+            p[3] = True
+            return
+        self._end(agent_id, p, r, terminal, final)
+
+    def _end(self, agent_id, p: list, r: float, terminal: bool, final) -> None:
+        del self._pending[agent_id]
+        counts = self._counts
+        if terminal:
+            # next_state is unused at a terminal transition; the state itself keeps shapes valid
+            self.learner.learn(p[0], p[1], p[2] + r, p[0], True)
+            counts["transitions"] += 1
+            counts["terminals"] += 1
+        else:
+            counts["truncations"] += 1
+            if final is None:
+                counts["dropped"] += 1
+            else:
+                self.learner.learn(p[0], p[1], p[2] + r, final, False)
+                counts["transitions"] += 1
+        # the navbot learners are one-step (no traces); a trace learner would need them per agent
+        self.learner.end_episode()
+
+    # -- many bots --------------------------------------------------------------------
+    def act_batch(self, obs, agent_ids=None, explore: bool = True, learn: bool | None = None):
+        """Actions for N bots, ``obs`` of shape ``(n, d)``; ``agent_ids`` defaults to 0..n-1.
+
+        Completes each listed agent's pending transition (in order), then picks every
+        action from the updated learner. Returns ``(n,)`` int64 or ``(n, k)`` float64.
+        """
+        X, clipped = self._check_obs_batch(obs)
+        ids = self._check_ids(agent_ids, len(X))
+        explore = _check_flag("explore", explore)
+        learn = explore if learn is None else _check_flag("learn", learn)
+        counts = self._counts
+        counts["clipped"] += clipped
+        learner = self.learner
+        if learn:
+            pending = self._pending
+            for i, agent_id in enumerate(ids):
+                p = pending.get(agent_id)
+                if p is not None:
+                    learner.learn(p[0], p[1], p[2], X[i], False)
+                    counts["transitions"] += 1
+        if not explore:
+            A = np.asarray(learner.greedy_actions(X))
+        elif hasattr(learner, "act_batch"):
+            A = np.asarray(learner.act_batch(X, explore=True))
+        else:
+            A = np.array([learner.act(x, True) for x in X])
+        A = A.astype(np.int64) if self._discrete else A.astype(np.float64).reshape(len(X), -1)
+        if not learn:
+            counts["queries"] += len(X)
+            return A
+        for i, agent_id in enumerate(ids):
+            a = int(A[i]) if self._discrete else A[i].copy()
+            self._pending[agent_id] = [X[i], a, 0.0, False]
+        counts["ticks"] += len(X)
+        return A
+
+    def reward_batch(
+        self, rewards, terminal=False, truncated=False, agent_ids=None, final_obs=None
+    ) -> None:
+        """Rewards for N bots; ``terminal``/``truncated`` are bools or ``(n,)`` bool arrays.
+
+        ``final_obs`` ``(n, d)``: rows of truncated (non-terminal) agents are used as their
+        pre-jump states (see ``reward``); the other rows are ignored.
+        """
+        R = check_array("rewards", rewards)
+        if R.ndim != 1:
+            raise ValueError(f"rewards must have shape (n,), got {R.shape}")
+        n = len(R)
+        ids = self._check_ids(agent_ids, n)
+        term = self._flags("terminal", terminal, n)
+        trunc = self._flags("truncated", truncated, n)
+        missing = [a for a in ids if a not in self._pending]
+        if missing:
+            raise ValueError(f"reward for agent(s) {missing} before any act: no pending transition")
+        F = None
+        clipped = 0
+        if final_obs is not None:
+            use = trunc & ~term
+            try:
+                F = np.array(final_obs, dtype=np.float64)
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"final_obs must be numeric, got {final_obs!r}") from exc
+            if F.shape != (n, *self._shape):
+                raise ValueError(f"final_obs must have shape {(n, *self._shape)}, got {F.shape}")
+            if np.any(use):
+                F[use], clipped = self._check_obs_batch(F[use], "final_obs")
+        self._counts["clipped"] += clipped
+        for i, agent_id in enumerate(ids):
+            p = self._pending[agent_id]
+            if term[i] or trunc[i]:
+                final = F[i] if F is not None and trunc[i] and not term[i] else None
+                self._end(agent_id, p, float(R[i]), bool(term[i]), final)
+            else:
+                p[2] += float(R[i])
+                p[3] = True
+
+    @staticmethod
+    def _flags(name: str, value, n: int) -> np.ndarray:
+        if value is True or value is False or isinstance(value, np.bool_):
+            return np.full(n, bool(value))
+        arr = np.asarray(value)
+        if arr.dtype != np.bool_ or arr.shape != (n,):
+            raise ValueError(
+                f"{name} must be a bool or a bool array of shape ({n},), got {value!r}"
+            )
+        return arr
+
+    # -- readability ------------------------------------------------------------------
+    def explain(self, obs) -> dict:
+        """The active cases at ``obs``, their weights, and the Q-value of each action.
+
+        Keys (case-based learner): ``case_ids``, ``centres``, ``weights``, ``action_grid``,
+        ``q_cases``, ``q``, ``best_action``; plus ``observation`` (after clipping) and
+        ``learner``. Changes nothing.
+        """
+        s, _ = self._check_obs(obs)
+        if hasattr(self.learner, "explain"):
+            out = dict(self.learner.explain(s))
+        else:
+            out = _explain_fallback(self.learner, s)
+        out["observation"] = s
+        out["learner"] = self.learner.name
+        return out
+
+    def stats(self) -> dict:
+        """Case count and memory of the learner, and the brain's tick counters."""
+        ls = self.learner.stats()
+        return {
+            "learner": self.learner.name,
+            "cases": int(ls.get("items", 0)),
+            "bytes": int(ls.get("bytes", 0)),
+            "updates": int(ls.get("updates", self._counts["transitions"])),
+            **self._counts,
+            "pending": len(self._pending),
+            "learner_stats": ls,
+        }
+
+    def pending_agents(self) -> list:
+        """The agents whose last action still awaits its transition."""
+        return list(self._pending)
+
+    # -- persistence ------------------------------------------------------------------
+    def save(self, path: str | os.PathLike) -> None:
+        """Write the whole brain to ``path`` (.npz, no pickle), atomically."""
+        ids = list(self._pending)
+        header = {
+            "format": FORMAT,
+            "version": VERSION,
+            "observation_space": self.observation_space.to_dict(),
+            "action_space": self.action_space.to_dict(),
+            "config": {
+                "learner": self.config.learner,
+                "learner_config": dataclasses.asdict(self.learner.config),
+                "out_of_box": self.config.out_of_box,
+            },
+            "seed": self.seed,
+            "counts": dict(self._counts),
+            "agents": ids,
+            "rewarded": [bool(self._pending[a][3]) for a in ids],
+        }
+        d = self.observation_space.dim
+        arrays = {
+            "header": np.frombuffer(json.dumps(header).encode(), dtype=np.uint8),
+            "pending_states": np.array([self._pending[a][0] for a in ids]).reshape(len(ids), d),
+            "pending_rewards": np.array([self._pending[a][2] for a in ids], dtype=np.float64),
+        }
+        if self._discrete:
+            arrays["pending_actions"] = np.array([self._pending[a][1] for a in ids], np.int64)
+        else:
+            k = self.action_space.dim
+            acts = [np.asarray(self._pending[a][1], np.float64) for a in ids]
+            arrays["pending_actions"] = np.array(acts).reshape(len(ids), k)
+        for key, value in self.learner.get_state().items():
+            arrays[f"learner.{key}"] = np.asarray(value)
+        atomic_write_npz(path, **arrays)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> NavBrain:
+        """Read a brain written by ``save``; a corrupt or foreign file raises ValueError."""
+        path = Path(path)
+        with open(path, "rb") as f:
+            magic = f.read(4)
+        if magic != b"PK\x03\x04":
+            raise ValueError(f"{path}: not a navbot brain file (not an .npz archive)")
+        arrays = load_npz(path)
+        try:
+            header = json.loads(bytes(np.asarray(arrays["header"], dtype=np.uint8)).decode())
+        except (KeyError, TypeError, ValueError, UnicodeDecodeError) as exc:
+            raise ValueError(f"{path}: not a navbot brain file (no readable header)") from exc
+        if not isinstance(header, dict) or header.get("format") != FORMAT:
+            raise ValueError(f"{path}: not a navbot brain file (format is not {FORMAT!r})")
+        if header.get("version") != VERSION:
+            raise ValueError(
+                f"{path}: navbot brain format version {header.get('version')!r} is not "
+                f"supported (this navbot reads version {VERSION})"
+            )
+        try:
+            return cls._from_saved(header, arrays)
+        except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
+            raise ValueError(f"{path}: corrupt navbot brain file: {exc}") from exc
+
+    @classmethod
+    def _from_saved(cls, header: dict, arrays: dict) -> NavBrain:
+        brain = cls(
+            space_from_dict(header["observation_space"]),
+            space_from_dict(header["action_space"]),
+            config=header["config"],
+            seed=header["seed"],
+        )
+        prefix = "learner."
+        learner_state = {k[len(prefix) :]: v for k, v in arrays.items() if k.startswith(prefix)}
+        brain.learner.set_state(learner_state)
+        counts = header["counts"]
+        if set(counts) != set(brain._counts):
+            raise ValueError(f"counters {sorted(counts)} do not match {sorted(brain._counts)}")
+        brain._counts = {k: int(v) for k, v in counts.items()}
+        ids = [_check_agent_id(a) for a in header["agents"]]
+        rewarded = [bool(x) for x in header["rewarded"]]
+        S = np.asarray(arrays["pending_states"], dtype=np.float64)
+        A = arrays["pending_actions"]
+        R = np.asarray(arrays["pending_rewards"], dtype=np.float64)
+        m = len(ids)
+        if len(set(ids)) != m or len(rewarded) != m or len(S) != m or len(A) != m or len(R) != m:
+            raise ValueError(f"pending transitions disagree in length ({m} agents)")
+        for i, agent_id in enumerate(ids):
+            s, _ = brain._check_obs(S[i], "saved pending state")
+            if brain._discrete:
+                a = brain.action_space.check("saved pending action", A[i])
+            else:
+                a = np.asarray(A[i], dtype=np.float64).copy()
+            brain._pending[agent_id] = [s, a, float(R[i]), rewarded[i]]
+        return brain
+
+
+def _explain_fallback(learner, s: np.ndarray) -> dict:
+    """explain() for learners without one; the tabular cell is its one active 'case'."""
+    q = np.asarray(learner.q_values(s[None])[0], dtype=np.float64)
+    out: dict = {"q": q, "best_action": learner.greedy_actions(s[None])[0]}
+    if hasattr(learner, "cells"):
+        box, bins = learner.observation_space, learner.config.bins
+        cell = int(learner.cells(s[None])[0])
+        idx = np.array(np.unravel_index(cell, learner.shape))
+        out["case_ids"] = np.array([cell])
+        out["centres"] = (box.low + (idx + 0.5) * box.span / bins)[None]
+        out["weights"] = np.array([1.0])
+        out["q_cases"] = q[None]
+        out["action_grid"] = getattr(learner, "action_grid", None)
+    return out
