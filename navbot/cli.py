@@ -13,6 +13,7 @@ COMMAND_MODULES = [
     "navbot.commands.optimum",
     "navbot.commands.train",
     "navbot.commands.bench",
+    "navbot.commands.gym",
 ]
 
 
