@@ -27,4 +27,14 @@ def run(args) -> int:
     )
     print(f"velocity heuristic: mean {heur.mean:.2f} ({heur.mean / summary['mean']:.3f}x optimum)")
     print(f"one 2500-start evaluation of the heuristic: {1000 * t_heur:.1f} ms")
+    from navbot.learners import make_learner
+
+    tab = make_learner("tabular", world.observation_space, world.action_space, {}, seed=0)
+    t0 = time.perf_counter()
+    res = evaluate_policy(world, tab.greedy_actions)
+    t_tab = time.perf_counter() - t0
+    print(
+        f"one 2500-start evaluation of an untrained tabular learner (mean {res.mean:.0f} "
+        f"steps, {int(res.steps.sum())} policy steps): {1000 * t_tab:.1f} ms"
+    )
     return 0
