@@ -10,6 +10,7 @@ import sys
 __all__ = ["main", "build_parser"]
 
 COMMAND_MODULES = [
+    "navbot.commands.run",
     "navbot.commands.optimum",
     "navbot.commands.train",
     "navbot.commands.bench",

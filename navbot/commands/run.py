@@ -1,0 +1,90 @@
+"""``navbot run SCENARIO``: run a scenario file (all learners x seeds) into a run folder."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from navbot.commands.common import positive_int
+
+
+def _workers(text: str) -> int:
+    import argparse
+
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
+    return value
+
+
+def register(sub) -> None:
+    from navbot.experiments.backends import BACKENDS
+
+    p = sub.add_parser("run", help="run an experiment scenario (scenarios/*.toml)")
+    p.add_argument("scenario", type=Path, help="a scenario file, e.g. scenarios/fig2.toml")
+    p.add_argument("--seeds", type=positive_int, default=None, help="run seeds 0..N-1 instead")
+    p.add_argument("--quick", action="store_true", help="the scenario's [quick] budgets")
+    p.add_argument("--out", type=Path, default=None, help="run folder (default runs/NAME-TIME)")
+    p.add_argument(
+        "--workers", type=_workers, default=2, help="parallel worker processes (0: in-process)"
+    )
+    p.add_argument("--backend", choices=sorted(BACKENDS), default="local")
+    p.add_argument("--retries", type=_workers, default=1, help="re-runs of a failed task")
+    p.add_argument("--no-progress", action="store_true", help="no progress line on stderr")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from navbot.experiments.claims import render_claims
+    from navbot.experiments.runner import run_scenario
+    from navbot.experiments.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario, quick=args.quick, seeds=args.seeds)
+    run_dir, summary = run_scenario(
+        scenario,
+        out=args.out,
+        backend=args.backend,
+        workers=args.workers,
+        retries=args.retries,
+        show_progress=not args.no_progress,
+    )
+    print(
+        f"{scenario.name}{' (quick)' if scenario.quick else ''}: {len(summary['runs'])} runs "
+        f"in {summary['wall_seconds']:.1f} s"
+    )
+    for label, m in summary.get("metrics", {}).items():
+        f = m["final_mean_steps"]
+        line = (
+            f"  {label:<24} final greedy mean {f['median']:.1f} steps "
+            f"(min {f['min']:.1f}, max {f['max']:.1f}, {f['n']} seeds)"
+        )
+        if "recovery_episodes" in m:
+            r = m["recovery_episodes"]["median"]
+            line += f"; worst recovery {'never' if r is None else f'{r:.0f} episodes'}"
+        if "drift_ratio" in m:
+            line += f"; drift/stationary {m['drift_ratio']['median']:.3f}"
+        print(line)
+    refs = summary.get("references", {})
+    if "optimum" in refs:
+        print(
+            f"  optimum {refs['optimum']['mean_at_a0']:.2f}, velocity heuristic "
+            f"{refs['heuristic']['mean_at_a0']:.2f} (at A0)"
+        )
+    failed = [e for e in summary["expect"] if not e["ok"]]
+    for e in summary["expect"]:
+        print(
+            f"  expect {e['check']}: {e['value']} vs {e['bound']} -> "
+            f"{'ok' if e['ok'] else 'FAILED'}"
+        )
+    if summary.get("claims"):
+        print()
+        print(render_claims([run_dir]), end="")
+    print(f"\nwrote {run_dir}/ (summary.json, curves/*.csv, {', '.join(summary.get('plots', []))})")
+    bad = [r for r in summary["runs"] if not r["ok"]]
+    if bad:
+        print(f"{len(bad)} run(s) failed: {', '.join(r['task'] for r in bad)}", file=sys.stderr)
+        return 1
+    return 3 if failed else 0

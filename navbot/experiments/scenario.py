@@ -1,0 +1,445 @@
+"""Scenario files: a whole experiment, declared in TOML (``scenarios/*.toml``).
+
+The loader checks every field and names the file, the field and the expected form::
+
+    scenarios/x.toml: learners.case-based.config.tau_s: expected a number, got "abc"
+
+Unknown keys are errors. A scenario has an experiment ``kind`` (default ``"curve"``, the
+Mountain-Car learning curve); each kind is an ``ExperimentKind`` in ``KINDS`` (name ->
+``"module:attribute"``, imported lazily) that parses its own keys, lists its tasks, runs
+one task and writes the run folder. Keys common to every kind:
+
+- ``name``, ``description``: strings (name defaults to the file stem);
+- ``kind``: the experiment kind;
+- ``[quick]``: overrides of any other key for ``--quick`` (budgets, seeds, ...), deep-merged;
+- ``[expect]`` / ``[quick.expect]``: assertions on the outcome, full and quick mode;
+- ``[[claims]]``: the paper's claims this scenario tests, rendered by ``navbot.experiments.claims``.
+
+Assertions (``expect`` tables and each claim's ``holds_if``) read
+``learner.<label>.<metric>_below = <bound>`` or ``..._above``: the bound is a number, or
+``"<other label>"`` / ``"<other label>*<factor>"`` (that learner's same metric), or, in claims
+only, ``"<scenario>:<label>[*factor]"`` (the same metric in another scenario's latest run).
+The metric value is the median over seeds.
+"""
+
+from __future__ import annotations
+
+import copy
+import importlib
+import json
+import re
+import tomllib
+import typing
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+__all__ = [
+    "Scenario",
+    "ScenarioError",
+    "MissingLearnerError",
+    "Check",
+    "KINDS",
+    "ExperimentKind",
+    "load_scenario",
+    "get_kind",
+    "execute_task",
+]
+
+
+class ScenarioError(ValueError):
+    """A malformed scenario file; the message names file, field and expected form."""
+
+
+class MissingLearnerError(ScenarioError):
+    """The scenario names a learner that is not (yet) in the registry."""
+
+
+def _show(value: Any) -> str:
+    try:
+        return json.dumps(value)
+    except (TypeError, ValueError):
+        return repr(value)
+
+
+class Ctx:
+    """Error reporting for one file; fields that came from ``[quick]`` are named so."""
+
+    def __init__(self, path: str, quick_table: dict | None = None):
+        self.path = path
+        self.quick_table = quick_table or {}
+
+    def name(self, dotted: str) -> str:
+        node: Any = self.quick_table
+        for part in dotted.split("."):
+            if not isinstance(node, dict) or part not in node:
+                return dotted
+            node = node[part]
+        return f"quick.{dotted}"
+
+    def fail(self, dotted: str, expected: str, got: Any = None, show_got: bool = True):
+        msg = f"{self.path}: {self.name(dotted)}: expected {expected}"
+        if show_got:
+            msg += f", got {_show(got)}"
+        raise ScenarioError(msg)
+
+    # -- typed getters -----------------------------------------------------------------
+    def table(self, d: dict, key: str, where: str, allowed: set[str], default=None) -> dict:
+        v = d.get(key, default if default is not None else {})
+        if not isinstance(v, dict):
+            self.fail(_j(where, key), "a table", v)
+        self.only(v, _j(where, key), allowed)
+        return v
+
+    def only(self, d: dict, where: str, allowed: set[str]) -> None:
+        unknown = sorted(set(d) - allowed)
+        if unknown:
+            self.fail(
+                _j(where, unknown[0]),
+                f"one of the keys {sorted(allowed)} (unknown key)",
+                show_got=False,
+            )
+
+    def int(self, d: dict, key: str, where: str, minimum: int = 1, default=None, optional=False):
+        if key not in d:
+            if optional:
+                return default
+            if default is None:
+                self.fail(_j(where, key), f"an integer >= {minimum} (missing)", show_got=False)
+            return default
+        v = d[key]
+        if isinstance(v, bool) or not isinstance(v, int) or v < minimum:
+            self.fail(_j(where, key), f"an integer >= {minimum}", v)
+        return v
+
+    def number(self, d: dict, key: str, where: str, lo=None, hi=None, default=None, optional=False):
+        if key not in d:
+            if optional or default is not None:
+                return default
+            self.fail(_j(where, key), "a number (missing)", show_got=False)
+        v = d[key]
+        if isinstance(v, bool) or not isinstance(v, int | float) or v != v:
+            self.fail(_j(where, key), _range("a number", lo, hi), v)
+        if (lo is not None and v < lo) or (hi is not None and v > hi):
+            self.fail(_j(where, key), _range("a number", lo, hi), v)
+        return float(v)
+
+    def str(self, d: dict, key: str, where: str, default=None, choices=None):
+        if key not in d:
+            if default is None:
+                self.fail(_j(where, key), "a string (missing)", show_got=False)
+            return default
+        v = d[key]
+        if not isinstance(v, str) or (choices is not None and v not in choices):
+            self.fail(_j(where, key), f"one of {sorted(choices)}" if choices else "a string", v)
+        return v
+
+    def bool(self, d: dict, key: str, where: str, default: bool) -> bool:
+        v = d.get(key, default)
+        if not isinstance(v, bool):
+            self.fail(_j(where, key), "true or false", v)
+        return v
+
+
+def _j(where: str, key: str) -> str:
+    return f"{where}.{key}" if where else key
+
+
+def _range(what: str, lo, hi) -> str:
+    if lo is not None and hi is not None:
+        return f"{what} in [{lo}, {hi}]"
+    if lo is not None:
+        return f"{what} >= {lo}"
+    if hi is not None:
+        return f"{what} <= {hi}"
+    return what
+
+
+# -- assertions ---------------------------------------------------------------------------
+_REF = re.compile(
+    r"^(?:(?P<scn>[A-Za-z0-9_.-]+):)?(?P<label>[A-Za-z0-9_-]+)(?:\*(?P<f>[0-9.eE+-]+))?$"
+)
+
+
+@dataclass(frozen=True)
+class Check:
+    """``label.metric`` below/above ``bound`` (a number, or another learner's same metric)."""
+
+    label: str
+    metric: str
+    op: str
+    """'below' or 'above'"""
+    bound: float | None
+    """the bound when it is a number"""
+    ref_label: str | None = None
+    """the other learner whose metric is the bound"""
+    ref_scenario: str | None = None
+    """another scenario (its latest run), for cross-scenario claims"""
+    factor: float = 1.0
+    """the other learner's metric is multiplied by this"""
+
+    def describe(self) -> str:
+        if self.ref_label is None:
+            rhs = f"{self.bound:g}"
+        else:
+            rhs = (f"{self.ref_scenario}:" if self.ref_scenario else "") + self.ref_label
+            rhs += "" if self.factor == 1.0 else f" x {self.factor:g}"
+        return f"{self.label}.{self.metric} {'<' if self.op == 'below' else '>'} {rhs}"
+
+
+def parse_checks(
+    ctx: Ctx, table: Any, where: str, labels: set[str], metrics: set[str], cross: bool
+) -> list[Check]:
+    if not isinstance(table, dict):
+        ctx.fail(where, "a table like learner.<label>.<metric>_below = <number>", table)
+    ctx.only(table, where, {"learner"})
+    learners = table.get("learner", {})
+    if not isinstance(learners, dict):
+        ctx.fail(f"{where}.learner", "a table of learner labels", learners)
+    out = []
+    for label, items in learners.items():
+        w = f"{where}.learner.{label}"
+        if label not in labels:
+            ctx.fail(w, f"a learner label of this scenario, one of {sorted(labels)}", label)
+        if not isinstance(items, dict):
+            ctx.fail(w, "a table of <metric>_below / <metric>_above bounds", items)
+        for key, val in items.items():
+            m = re.match(r"^(?P<metric>.+)_(?P<op>below|above)$", key)
+            if not m or m["metric"] not in metrics:
+                ctx.fail(
+                    f"{w}.{key}",
+                    f"<metric>_below or <metric>_above with a metric in {sorted(metrics)}",
+                    show_got=False,
+                )
+            if isinstance(val, bool) or not isinstance(val, int | float | str):
+                ctx.fail(f"{w}.{key}", 'a number or "<label>[*factor]"', val)
+            if isinstance(val, str):
+                r = _REF.match(val)
+                ok = r is not None and (cross or r["scn"] is None)
+                if ok and r["scn"] is None and r["label"] not in labels:
+                    ok = False
+                factor = 1.0
+                if ok and r["f"] is not None:
+                    try:
+                        factor = float(r["f"])
+                    except ValueError:
+                        ok = False
+                if not ok:
+                    form = '"<label>[*factor]"' + (' or "<scenario>:<label>"' if cross else "")
+                    ctx.fail(f"{w}.{key}", f"a number or {form} with a known label", val)
+                out.append(Check(label, m["metric"], m["op"], None, r["label"], r["scn"], factor))
+            else:
+                out.append(Check(label, m["metric"], m["op"], float(val)))
+    return out
+
+
+# -- experiment kinds ---------------------------------------------------------------------
+class ExperimentKind(Protocol):
+    """What a kind of experiment provides to the loader and the runner."""
+
+    #: metric names usable in assertions
+    metrics: set[str]
+
+    def parse(self, raw: dict, ctx: Ctx) -> tuple[dict, set[str]]:
+        """Validate the kind's keys of ``raw``; return (spec, learner labels)."""
+
+    def tasks(self, scenario: Scenario) -> list[tuple[str, dict]]:
+        """(task id, plain-data task) for every run of the experiment."""
+
+    def execute(self, task: dict, report: Callable[[float], None]) -> dict:
+        """Run one task (in a worker); return plain data."""
+
+    def finalize(self, scenario: Scenario, run_dir: Path, records: list[dict]) -> dict:
+        """Compute metrics and plots from the run folder; return the summary's results."""
+
+
+#: experiment kind -> "module:attribute" of its ExperimentKind (imported on first use)
+KINDS: dict[str, str] = {
+    "curve": "navbot.experiments.runner:CURVE",
+}
+
+
+def get_kind(name: str) -> ExperimentKind:
+    if name not in KINDS:
+        raise ValueError(f"unknown experiment kind {name!r}; expected one of {sorted(KINDS)}")
+    module, attr = KINDS[name].split(":")
+    return getattr(importlib.import_module(module), attr)
+
+
+def execute_task(task: dict, report: Callable[[float], None]) -> dict:
+    """The backends' task function: dispatch a plain task to its experiment kind."""
+    return get_kind(task["kind"]).execute(task, report)
+
+
+# -- the scenario -------------------------------------------------------------------------
+COMMON_KEYS = {"name", "description", "kind", "quick", "expect", "claims"}
+CLAIM_KEYS = {"text", "figure", "paper", "value", "holds_if"}
+
+
+@dataclass
+class Scenario:
+    """A validated scenario in one mode (full or quick)."""
+
+    path: str
+    name: str
+    kind: str
+    quick: bool
+    description: str
+    spec: dict
+    """the kind's validated settings (plain data)"""
+    labels: list[str]
+    """learner labels, in file order"""
+    expect: list[Check] = field(default_factory=list)
+    claims: list[dict] = field(default_factory=list)
+    """each: text, figure, paper, value ("label.metric"), checks (list[Check])"""
+
+    def to_dict(self) -> dict:
+        return {
+            "path": self.path,
+            "name": self.name,
+            "kind": self.kind,
+            "quick": self.quick,
+            "description": self.description,
+            "spec": self.spec,
+            "labels": self.labels,
+            "expect": [c.describe() for c in self.expect],
+        }
+
+
+def _merge(base: dict, over: dict) -> dict:
+    out = copy.deepcopy(base)
+    for k, v in over.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = _merge(out[k], v)
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
+
+
+def _parse_mode(raw: dict, path: str, quick: bool) -> Scenario:
+    quick_table = raw.get("quick", {})
+    ctx = Ctx(path, quick_table if quick else None)
+    if not isinstance(quick_table, dict):
+        Ctx(path).fail("quick", "a table of overrides", quick_table)
+    body = {k: v for k, v in raw.items() if k not in COMMON_KEYS}
+    if quick:
+        body = _merge(body, {k: v for k, v in quick_table.items() if k != "expect"})
+    kind_name = Ctx(path).str(raw, "kind", "", default="curve", choices=set(KINDS))
+    kind = get_kind(kind_name)
+    spec, labels = kind.parse(body, ctx)
+    name = Ctx(path).str(raw, "name", "", default=Path(path).stem)
+    description = Ctx(path).str(raw, "description", "", default="")
+    metrics = set(kind.metrics)
+    exp_raw = quick_table.get("expect", {}) if quick else raw.get("expect", {})
+    expect = parse_checks(
+        ctx, exp_raw, "quick.expect" if quick else "expect", set(labels), metrics, cross=False
+    )
+    claims_raw = raw.get("claims", [])
+    if not isinstance(claims_raw, list):
+        Ctx(path).fail("claims", "an array of tables ([[claims]])", claims_raw)
+    claims = []
+    for i, c in enumerate(claims_raw):
+        w = f"claims[{i}]"
+        if not isinstance(c, dict):
+            Ctx(path).fail(w, "a table", c)
+        Ctx(path).only(c, w, CLAIM_KEYS)
+        text = Ctx(path).str(c, "text", w)
+        checks = parse_checks(
+            Ctx(path), c.get("holds_if", {}), f"{w}.holds_if", set(labels), metrics, True
+        )
+        if not checks:
+            Ctx(path).fail(f"{w}.holds_if", "at least one bound", show_got=False)
+        value = Ctx(path).str(c, "value", w, default=f"{checks[0].label}.{checks[0].metric}")
+        lab, _, met = value.rpartition(".")
+        if lab not in labels or met not in metrics:
+            Ctx(path).fail(f"{w}.value", '"<label>.<metric>" of this scenario', value)
+        claims.append(
+            {
+                "text": text,
+                "figure": Ctx(path).str(c, "figure", w, default=""),
+                "paper": Ctx(path).str(c, "paper", w, default=""),
+                "value": value,
+                "checks": checks,
+            }
+        )
+    return Scenario(path, name, kind_name, quick, description, spec, labels, expect, claims)
+
+
+def load_scenario(path: str | Path, quick: bool = False, seeds: int | None = None) -> Scenario:
+    """Read and validate a scenario file (both modes are checked); return the chosen mode.
+
+    ``seeds`` overrides the scenario's seeds with ``0 .. seeds-1``.
+    """
+    path = Path(path)
+    shown = str(path)
+    try:
+        raw = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ScenarioError(f"{shown}: no such scenario file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{shown}: not valid TOML ({exc})") from None
+    if seeds is not None:
+        if not isinstance(seeds, int) or seeds < 1:
+            raise ScenarioError(f"--seeds: expected an integer >= 1, got {seeds!r}")
+        raw["seeds"] = seeds
+        if isinstance(raw.get("quick"), dict):
+            raw["quick"].pop("seeds", None)
+    other = _parse_mode(raw, shown, not quick)  # noqa: F841  (validated, not returned)
+    return _parse_mode(raw, shown, quick)
+
+
+# -- learner configs ----------------------------------------------------------------------
+def check_config(ctx: Ctx, cfg_cls: type, config: Any, where: str, learner: str) -> dict:
+    """Type-check a learner config table against its dataclass, then build it once so the
+    dataclass's own range checks run; returns the plain dict."""
+    import dataclasses
+
+    from navbot.learners.base import config_from_dict
+
+    if not isinstance(config, dict):
+        ctx.fail(where, "a table of config values", config)
+    fields = {f.name: f for f in dataclasses.fields(cfg_cls)}
+    ctx.only(config, where, set(fields))
+    hints = typing.get_type_hints(cfg_cls)
+    for key, val in config.items():
+        expected, ok = _type_ok(hints.get(key), val)
+        if not ok:
+            ctx.fail(f"{where}.{key}", expected, val)
+    try:
+        config_from_dict(cfg_cls, config, where=f"{learner} config")
+    except ValueError as exc:
+        ctx.fail(where, f"valid {learner} settings ({exc})", show_got=False)
+    return dict(config)
+
+
+def _type_ok(hint: Any, val: Any) -> tuple[str, bool]:
+    if hint is None or hint is Any:
+        return "a value", True
+    origin = typing.get_origin(hint)
+    args = typing.get_args(hint)
+    if origin in (typing.Union, getattr(__import__("types"), "UnionType", None)):
+        results = [_type_ok(a, val) for a in args]
+        if any(ok for _, ok in results):
+            return "", True
+        return " or ".join(e for e, _ in results), False
+    if hint is type(None):
+        return "nothing (omit the key)", False
+    if hint is bool:
+        return "true or false", isinstance(val, bool)
+    if hint is int:
+        return "an integer", isinstance(val, int) and not isinstance(val, bool)
+    if hint is float:
+        return "a number", isinstance(val, int | float) and not isinstance(val, bool)
+    if hint is str:
+        return "a string", isinstance(val, str)
+    if origin in (tuple, list) or hint in (tuple, list):
+        if not isinstance(val, list):
+            return "an array", False
+        inner = args[0] if args and args[0] is not Ellipsis else None
+        for v in val:
+            e, ok = _type_ok(inner, v)
+            if not ok:
+                return f"an array of {e.removeprefix('a ').removeprefix('an ')}s", False
+        return "an array", True
+    return "a value", True
