@@ -42,6 +42,7 @@ import dataclasses
 import json
 import math
 import os
+import zipfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -525,7 +526,10 @@ class NavBrain:
             magic = f.read(4)
         if magic != b"PK\x03\x04":
             raise ValueError(f"{path}: not a navbot brain file (not an .npz archive)")
-        arrays = load_npz(path)
+        try:
+            arrays = load_npz(path)
+        except (zipfile.BadZipFile, NotImplementedError, RuntimeError) as exc:
+            raise ValueError(f"{path}: not a readable navbot brain file ({exc})") from exc
         try:
             header = json.loads(bytes(np.asarray(arrays["header"], dtype=np.uint8)).decode())
         except (KeyError, TypeError, ValueError, UnicodeDecodeError) as exc:
