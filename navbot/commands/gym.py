@@ -108,14 +108,14 @@ def solve_summary(solved: list[int | None], budget: int) -> dict:
         "median": None if not np.isfinite(med) else med,
         "min": ok[0] if ok else None,
         "max": ok[-1] if len(ok) == n and ok else None,
-        "q25": float(np.quantile(vals, 0.25))
-        if n and np.isfinite(np.quantile(vals, 0.25))
-        else None,
-        "q75": float(np.quantile(vals, 0.75))
-        if n and np.isfinite(np.quantile(vals, 0.75))
-        else None,
+        "q25": _finite(np.quantile(vals, 0.25, method="nearest")) if n else None,
+        "q75": _finite(np.quantile(vals, 0.75, method="nearest")) if n else None,
         "budget": budget,
     }
+
+
+def _finite(v) -> float | None:
+    return float(v) if v is not None and abs(float(v)) != float("inf") else None
 
 
 def _fmt(v) -> str:
