@@ -7,7 +7,14 @@ __all__ = ["MountainCar", "make_world", "velocity_heuristic"]
 WORLDS = {
     "mountain-car": lambda **kw: MountainCar(continuous=False, **kw),
     "mountain-car-continuous": lambda **kw: MountainCar(continuous=True, **kw),
+    "arena": lambda **kw: _arena(**kw),
 }
+
+
+def _arena(**kw):
+    from navbot.worlds.arena import Arena  # lazy: pymunk loads only when an arena is built
+
+    return Arena(**kw)
 
 
 def make_world(name: str, **kwargs):
