@@ -7,12 +7,14 @@
 from __future__ import annotations
 
 from navbot.learners.base import Learner, config_from_dict
+from navbot.learners.case_based import CaseBasedConfig, CaseBasedLearner
 from navbot.learners.tabular import TabularConfig, TabularQ
 
 __all__ = ["Learner", "LEARNERS", "make_learner"]
 
 LEARNERS: dict[str, tuple[type, type]] = {
     "tabular": (TabularQ, TabularConfig),
+    "case-based": (CaseBasedLearner, CaseBasedConfig),
 }
 
 

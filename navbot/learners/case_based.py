@@ -1,0 +1,609 @@
+"""The paper's case-based learner (Gourdin & Sigaud, section 3), for any bounded state box.
+
+Q is interpolated from the active cases by eq. 5 with rho = 1:
+``Q(s, a) = sum_i w_i(s) sum_j u_j(a) q_ij`` with ``w_i`` the normalized state-kernel
+weights of the cases within ``tau_s`` of ``s`` and ``u_j`` the normalized action-kernel
+weights of the grid actions ``a_j`` (see ``navbot.learners.casebase``).
+
+Learning (one transition ``s, a, r, s'``)
+    1. If no case lies within ``Delta_s`` of ``s``, store one at ``s``. ``init="paper"``:
+       ``q_new,j = R_new * u_j(a)`` with ``R_new = r``, the reward of the transition that
+       created the case (the paper's rule); ``"interpolate"``: ``q_new,j`` = the current
+       state-interpolated value ``sum_i w_i q_ij`` (paper rule where no case is active);
+       ``"constant"``: ``q_init``.
+    2. ``delta = r + gamma * max_b Q(s', b) - Q(s, a)`` (no bootstrap when terminal; where
+       no case is active ``Q = q_default``).
+    3. ``dq_ij = alpha * delta * (w_i(s) u_j(a) - phi * gamma * w_i(s') u_j(b)) / norm``,
+       with ``phi = 0`` (``update="direct"``, semi-gradient), ``phi = 1``
+       (``"residual"``, Baird's residual gradient, the paper's) or the config's ``phi``
+       (``"baird"``, Baird's residual mix). ``norm`` is 1 (``normalize="none"``), the
+       squared gradient norm ``sum_i w_i^2 sum_j u_j^2`` (``"nlms"``), or the squared norm
+       of the update direction ``|g - phi gamma g'|^2`` floored at ``1e-3 |g|^2``
+       (``"nlms-residual"``: the TD error then shrinks by the factor ``1 - alpha`` at once).
+
+Actions
+    Discrete: the grid is the actions themselves; their kernel coordinates are
+    ``Discrete.values`` (else the indices), range-normalized to [0, 1]; the greedy action is
+    the argmax of Q over the grid. Box (1-D or 2-D; more works, the grid grows as
+    ``action_bins^k``): a uniform grid of ``action_bins`` points per dimension, then fast
+    retrieval of the best action (FRBA): ``Q(s, .)`` is a normalized Gaussian-RBF function
+    of the action, so after the grid argmax a coordinate-wise golden-section search inside
+    one grid spacing of the best point refines it (two sweeps, ``frba_iters`` steps each,
+    N kernel terms per step), kept only if it beats the grid point. The same retrieval
+    gives ``b`` in the bootstrap.
+
+Exploration: with probability ``epsilon`` a uniformly random action (a grid index, or a
+point of the box); otherwise the greedy one, plus Gaussian noise of ``noise_std`` (in
+normalized action units, clipped to the box) for Box actions. All draws come from the
+learner's seeded generator.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from navbot.learners.base import Learner, rng_from_state_array, rng_state_array
+from navbot.learners.casebase import (
+    EVICTIONS,
+    INDEXES,
+    CaseBase,
+    _action_weights,
+    _best_action,
+    _qbar,
+    _query,
+    _store,
+    _to_z,
+    _weights,
+)
+from navbot.spaces import Box, Discrete, check_array
+
+__all__ = ["CaseBasedConfig", "CaseBasedLearner"]
+
+UPDATES = ("direct", "residual", "baird")
+NORMALIZE = ("nlms", "none", "nlms-residual")
+INITS = ("paper", "interpolate", "constant")
+
+
+@dataclass
+class CaseBasedConfig:
+    tau_s: float = 0.1
+    """activation radius tau_s (normalized state units): cases closer than this are active"""
+    delta_s: float = 0.03
+    """density threshold Delta_s: a case is stored when none lies within it (<= tau_s)"""
+    sigma_s: float = 0.05
+    """width of the Gaussian state kernel K^s (normalized units)"""
+    sigma_a: float = 0.2
+    """width of the Gaussian action kernel K^a (normalized action units, actions in [0, 1])"""
+    state_weights: list[float] | None = None
+    """per-dimension weights of the squared normalized state distance (None: all 1)"""
+    alpha: float = 0.3
+    """step size (with normalize="nlms" the fraction of the TD error corrected per step)"""
+    gamma: float = 0.99
+    """discount factor"""
+    update: str = "direct"
+    """"direct" (semi-gradient), "residual" (residual gradient, the paper's) or "baird" (mix)"""
+    phi: float = 0.5
+    """Baird's residual mix coefficient, used by update="baird" (0 direct .. 1 residual)"""
+    normalize: str = "nlms"
+    """step scaling: "nlms" (divide by |gradient|^2), "none", or "nlms-residual" (|direction|^2)"""
+    init: str = "paper"
+    """new-case values: "paper" (R_new * Ka weights), "interpolate" (current Q) or "constant\""""
+    q_init: float = 0.0
+    """new-case value for init="constant\""""
+    q_default: float = 0.0
+    """Q where no case is active (0 is optimistic under -1 rewards)"""
+    epsilon: float = 0.05
+    """probability of a uniformly random action while exploring"""
+    noise_std: float = 0.1
+    """Gaussian exploration noise on Box actions (normalized action units; 0 = none)"""
+    action_bins: int = 7
+    """grid points per dimension of a Box action space"""
+    frba: bool = True
+    """refine the best grid action of a Box action space by golden-section search"""
+    frba_iters: int = 12
+    """golden-section steps per coordinate and sweep"""
+    index: str = "grid"
+    """spatial index: "grid" (hash grid) or "brute" (scan all cases; for tests)"""
+    index_cell: float = 0.0
+    """hash-grid cell side in units of tau_s (0: 1 up to 3-D, 2 above)"""
+    max_cases: int = 0
+    """cap on stored cases (0: no cap)"""
+    eviction: str = "lru"
+    """what a new case does when the cap is reached: "lru" replaces the least recently
+    activated case, "none" is not stored"""
+
+    def __post_init__(self) -> None:
+        def num(name, lo=None, hi=None, lo_open=True, hi_open=False):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                raise ValueError(f"case-based {name} must be a finite number, got {v!r}")
+            if lo is not None and (v <= lo if lo_open else v < lo):
+                raise ValueError(f"case-based {name} must be {'>' if lo_open else '>='} {lo}, "
+                                 f"got {v!r}")  # fmt: skip
+            if hi is not None and (v >= hi if hi_open else v > hi):
+                raise ValueError(f"case-based {name} must be {'<' if hi_open else '<='} {hi}, "
+                                 f"got {v!r}")  # fmt: skip
+
+        num("tau_s", 0)
+        num("delta_s", 0)
+        if self.delta_s > self.tau_s:
+            raise ValueError(
+                f"case-based delta_s (Delta_s = {self.delta_s!r}) must not exceed "
+                f"tau_s = {self.tau_s!r}, or stored cases would leave states with none active"
+            )
+        num("sigma_s", 0)
+        num("sigma_a", 0)
+        num("alpha", 0, 2)
+        num("gamma", 0, 1, lo_open=False)
+        num("phi", 0, 1, lo_open=False)
+        num("q_init")
+        num("q_default")
+        num("epsilon", 0, 1, lo_open=False)
+        num("noise_std", 0, lo_open=False)
+        num("index_cell", 0, lo_open=False)
+        for name, allowed in (
+            ("update", UPDATES),
+            ("normalize", NORMALIZE),
+            ("init", INITS),
+            ("index", INDEXES),
+            ("eviction", EVICTIONS),
+        ):
+            if getattr(self, name) not in allowed:
+                raise ValueError(
+                    f"case-based {name} must be one of {allowed}, got {getattr(self, name)!r}"
+                )
+        for name, lo in (("action_bins", 2), ("frba_iters", 1), ("max_cases", 0)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+                raise ValueError(f"case-based {name} must be an integer >= {lo}, got {v!r}")
+        if not isinstance(self.frba, bool):
+            raise ValueError(f"case-based frba must be true or false, got {self.frba!r}")
+        if self.state_weights is not None:
+            w = self.state_weights
+            if not isinstance(w, list | tuple) or not all(
+                isinstance(x, int | float)
+                and not isinstance(x, bool)
+                and math.isfinite(x)
+                and x > 0
+                for x in w
+            ):
+                raise ValueError(f"case-based state_weights must be positive numbers, got {w!r}")
+            self.state_weights = [float(x) for x in w]
+
+
+# -- the per-transition kernel --------------------------------------------------------
+# fpar = [tau2, delta2, inv2s2, inv2a2, alpha, gamma, phi, cell, q_default, q_init]
+# ipar = [brute, max_cases, lru, refine, iters, init, normalize]
+@njit(cache=True)
+def _learn_step(
+    Z, S, Q, last, nxt, head, bmark, stamp, meta, ib,
+    ids, d2, w, ids2, d22, w2,
+    grid, U, spacing, low, factor,
+    s, an, r, s2, terminal, fpar, ipar, buf, z, z2,
+):  # fmt: skip
+    """One learning step; returns ``(delta, code)``, code 1/2 = s/s' not finite."""
+    if not _to_z(s, low, factor, z):
+        return 0.0, 1
+    if not terminal and not _to_z(s2, low, factor, z2):
+        return 0.0, 2
+    tau2 = fpar[0]
+    cell = fpar[7]
+    brute = ipar[0] != 0
+    N = Q.shape[1]
+    u = buf[0]
+    u2 = buf[1]
+    qb = buf[2]
+    qg = buf[3]
+    qnew = buf[4]
+    an2 = buf[5]
+    trial = buf[6]
+    uu = _action_weights(an, grid, fpar[3], u)
+    meta[1] += 1
+    k = _query(Z, meta[0], head, nxt, bmark, stamp, z, cell, tau2, brute, ib, ids, d2)
+    dmin = 1e300
+    for p in range(k):
+        if d2[p] < dmin:
+            dmin = d2[p]
+    if k == 0 or dmin >= fpar[1]:
+        mode = ipar[5]
+        if mode == 1 and k > 0:
+            _weights(d2, k, fpar[2], w)
+            _qbar(Q, ids, w, k, qnew)
+        elif mode == 2:
+            for j in range(N):
+                qnew[j] = fpar[9]
+        else:
+            for j in range(N):
+                qnew[j] = r * u[j]
+        slot = _store(Z, S, Q, last, nxt, head, meta, s, z, qnew, cell, brute, ib[3],
+                      ipar[1], ipar[2] != 0)  # fmt: skip
+        if slot >= 0:
+            k = _query(Z, meta[0], head, nxt, bmark, stamp, z, cell, tau2, brute, ib, ids, d2)
+    ww = _weights(d2, k, fpar[2], w)
+    _qbar(Q, ids, w, k, qb)
+    qsa = fpar[8]
+    if k > 0:
+        qsa = 0.0
+        for j in range(N):
+            qsa += u[j] * qb[j]
+    k2 = 0
+    boot = 0.0
+    ww2 = 0.0
+    uu2 = 0.0
+    if not terminal:
+        k2 = _query(Z, meta[0], head, nxt, bmark, stamp, z2, cell, tau2, brute, ib, ids2, d22)
+        if k2 > 0:
+            ww2 = _weights(d22, k2, fpar[2], w2)
+            _qbar(Q, ids2, w2, k2, qb)
+            _b, boot = _best_action(
+                qb, grid, U, fpar[3], ipar[3] != 0, spacing, ipar[4], qg, u2, an2, trial
+            )
+            uu2 = _action_weights(an2, grid, fpar[3], u2)
+        else:
+            boot = fpar[8]
+    gamma = fpar[5]
+    delta = r + gamma * boot - qsa
+    c = fpar[6] * gamma
+    if k2 == 0:
+        c = 0.0
+    norm = 1.0
+    gg = ww * uu
+    if ipar[6] == 1:
+        norm = gg
+    elif ipar[6] == 2:
+        # |g - c g'|^2 with g.g' = (sum over common cases w_i w'_i) (u . u')
+        common = 0.0
+        p = 0
+        q = 0
+        while p < k and q < k2:
+            if ids[p] == ids2[q]:
+                common += w[p] * w2[q]
+                p += 1
+                q += 1
+            elif ids[p] < ids2[q]:
+                p += 1
+            else:
+                q += 1
+        udot = 0.0
+        for j in range(N):
+            udot += u[j] * u2[j]
+        norm = gg + c * c * ww2 * uu2 - 2.0 * c * common * udot
+        if norm < 1e-3 * gg:
+            norm = 1e-3 * gg
+    if k > 0 and norm > 0.0:
+        step = fpar[4] * delta / norm
+        for p in range(k):
+            i = ids[p]
+            a = step * w[p]
+            for j in range(N):
+                Q[i, j] += a * u[j]
+            last[i] = meta[1]
+        if c != 0.0:
+            step2 = step * c
+            for p in range(k2):
+                i = ids2[p]
+                a = step2 * w2[p]
+                for j in range(N):
+                    Q[i, j] -= a * u2[j]
+    meta[2] += 1
+    return delta, 0
+
+
+@njit(cache=True)
+def _greedy_batch(
+    Z, Q, n, head, nxt, bmark, stamp, ib, ids, d2, w,
+    grid, U, spacing, low, factor, states, fpar, ipar, buf, z, out_idx, out_an, out_q,
+):  # fmt: skip
+    """Greedy grid index, normalized action and Q over the grid for each state.
+
+    Returns the index of the first non-finite state, or -1.
+    """
+    qb = buf[2]
+    qg = buf[3]
+    u = buf[1]
+    an = buf[5]
+    trial = buf[6]
+    N = Q.shape[1]
+    for r in range(states.shape[0]):
+        if not _to_z(states[r], low, factor, z):
+            return r
+        k = _query(Z, n, head, nxt, bmark, stamp, z, fpar[7], fpar[0], ipar[0] != 0, ib, ids, d2)
+        if k > 0:
+            _weights(d2, k, fpar[2], w)
+            _qbar(Q, ids, w, k, qb)
+        else:
+            for j in range(N):
+                qb[j] = fpar[8]
+        b, _v = _best_action(qb, grid, U, fpar[3], ipar[3] != 0, spacing, ipar[4], qg, u, an, trial)
+        out_idx[r] = b
+        for t in range(grid.shape[1]):
+            out_an[r, t] = an[t]
+        for j in range(N):
+            out_q[r, j] = qg[j]
+    return -1
+
+
+class _EntryPoint:
+    """Call a numba kernel through its compiled entry point once its types are known.
+
+    The dispatcher resolves the type of every argument on every call (about 0.2 us each,
+    here 20-30 arguments); our kernels are always called with the same types (internal
+    arrays, and states validated to writeable C-contiguous float64), so after the first
+    call the compiled entry point is used directly. Falls back to the dispatcher if numba
+    does not expose it.
+    """
+
+    def __init__(self, dispatcher):
+        self.dispatcher = dispatcher
+        self.entry = None
+
+    def __call__(self, *args):
+        if self.entry is not None:
+            return self.entry(*args)
+        out = self.dispatcher(*args)
+        try:
+            import numba
+
+            sig = tuple(numba.typeof(a) for a in args)
+            self.entry = self.dispatcher.overloads[sig].entry_point
+        except Exception:  # internal numba API: keep the (slower) dispatcher
+            self.entry = None
+        return out
+
+
+_learn_fast = _EntryPoint(_learn_step)
+_greedy_fast = _EntryPoint(_greedy_batch)
+
+
+class CaseBasedLearner(Learner):
+    """The paper's case-based Q-learner; see the module docstring for the model."""
+
+    name = "case-based"
+
+    def __init__(self, observation_space: Box, action_space, config: CaseBasedConfig, seed: int):
+        super().__init__(observation_space, action_space, config, seed)
+        c = config
+        d = observation_space.dim
+        if c.state_weights is not None and len(c.state_weights) != d:
+            raise ValueError(
+                f"case-based state_weights has {len(c.state_weights)} entries, the state "
+                f"space has {d} dimensions"
+            )
+        self.discrete = isinstance(action_space, Discrete)
+        if self.discrete:
+            n = action_space.n
+            vals = np.array(action_space.values if action_space.values else range(n), float)
+            span = vals.max() - vals.min()
+            grid = ((vals - vals.min()) / span if span > 0 else np.zeros(n))[:, None]
+            self.spacing = np.zeros(1)
+        else:
+            k = action_space.dim
+            axes = [np.linspace(0.0, 1.0, c.action_bins)] * k
+            grid = np.array(list(itertools.product(*axes)), dtype=np.float64)
+            self.spacing = np.full(k, 1.0 / (c.action_bins - 1))
+        self.grid = np.ascontiguousarray(grid)
+        self.n_actions = N = len(grid)
+        inv2a2 = 1.0 / (2.0 * c.sigma_a**2)
+        self.U = np.zeros((N, N))
+        for a in range(N):
+            _action_weights(self.grid[a], self.grid, inv2a2, self.U[a])
+        self.cases = CaseBase(
+            observation_space.low,
+            observation_space.high,
+            N,
+            c.tau_s,
+            c.delta_s,
+            c.sigma_s,
+            weights=c.state_weights,
+            index=c.index,
+            index_cell=c.index_cell,
+            max_cases=c.max_cases,
+            eviction=c.eviction,
+        )
+        cb = self.cases
+        phi = {"direct": 0.0, "residual": 1.0, "baird": c.phi}[c.update]
+        self.fpar = np.array(
+            [c.tau_s**2, c.delta_s**2, cb.inv2s2, inv2a2, c.alpha, c.gamma, phi, cb.cell,
+             c.q_default, c.q_init]
+        )  # fmt: skip
+        self.ipar = np.array(
+            [int(cb.brute), c.max_cases, int(cb.lru), int(c.frba and not self.discrete),
+             c.frba_iters, INITS.index(c.init), {"none": 0, "nlms": 1, "nlms-residual": 2}[
+                 c.normalize]],
+            dtype=np.int64,
+        )  # fmt: skip
+        self.buf = np.zeros((7, max(N, self.grid.shape[1])))
+        self.z = np.zeros(d)
+        self.z2 = np.zeros(d)
+        self._an = np.zeros(self.grid.shape[1])
+        self._dshape = (d,)
+        self._out1 = (
+            np.zeros(1, dtype=np.int64),
+            np.zeros((1, self.grid.shape[1])),
+            np.zeros((1, self.n_actions)),
+        )
+        if self.discrete:
+            self.a_low = np.zeros(1)
+            self.a_span = np.ones(1)
+        else:
+            self.a_low = action_space.low
+            self.a_span = action_space.span
+
+    # -- validation helpers -----------------------------------------------------------
+    def _vec(self, name: str, x) -> np.ndarray:
+        # fast path: finiteness is checked inside the kernels; the entry points need
+        # writeable C-contiguous float64 arrays
+        if (
+            type(x) is np.ndarray
+            and x.dtype == np.float64
+            and x.shape == self._dshape
+            and x.flags.c_contiguous
+            and x.flags.writeable
+        ):
+            return x
+        return np.array(check_array(name, x, self._dshape), dtype=np.float64, order="C")
+
+    def _batch(self, states) -> np.ndarray:
+        arr = check_array("states", states)
+        if arr.ndim != 2 or arr.shape[1] != self._dshape[0]:
+            raise ValueError(f"states must have shape (n, {self._dshape[0]}), got {arr.shape}")
+        if not (arr.flags.c_contiguous and arr.flags.writeable):
+            arr = np.array(arr, order="C")
+        return arr
+
+    def _norm_action(self, action) -> np.ndarray:
+        """The normalized kernel coordinates of an action."""
+        if self.discrete:
+            if type(action) is int and 0 <= action < self.n_actions:
+                return self.grid[action]
+            return self.grid[self.action_space.check("action", action)]
+        a = self.action_space.check("action", action)
+        return (a - self.a_low) / self.a_span
+
+    def _to_action(self, idx: int, an: np.ndarray):
+        if self.discrete:
+            return int(idx)
+        return self.a_low + np.clip(an, 0.0, 1.0) * self.a_span
+
+    # -- greedy retrieval -------------------------------------------------------------
+    def _greedy(self, states: np.ndarray, out=None):
+        m = states.shape[0]
+        cb = self.cases
+        if out is None:
+            out = (
+                np.zeros(m, dtype=np.int64),
+                np.zeros((m, self.grid.shape[1])),
+                np.zeros((m, self.n_actions)),
+            )
+        bad = _greedy_fast(
+            cb.Z, cb.Q, cb.meta[0], cb.head, cb.nxt, cb.bmark, cb.stamp, cb.ib, cb.ids, cb.d2,
+            cb.w, self.grid, self.U, self.spacing, cb.low, cb.factor, states, self.fpar,
+            self.ipar, self.buf, self.z, out[0], out[1], out[2],
+        )  # fmt: skip
+        if bad >= 0:
+            raise ValueError(f"states[{bad}] must be finite, got {states[bad].tolist()}")
+        return out
+
+    def _explore(self, idx: np.ndarray, an: np.ndarray) -> None:
+        """Epsilon-random and Gaussian exploration, in place, for a batch."""
+        m = idx.shape[0]
+        c = self.config
+        rand = self.rng.random(m) < c.epsilon
+        if self.discrete:
+            picks = self.rng.integers(self.n_actions, size=m)
+            idx[rand] = picks[rand]
+            an[:] = self.grid[idx]
+        else:
+            uni = self.rng.random(an.shape)
+            noise = self.rng.normal(0.0, 1.0, an.shape) * c.noise_std
+            an[:] = np.where(rand[:, None], uni, np.clip(an + noise, 0.0, 1.0))
+
+    # -- the Learner interface --------------------------------------------------------
+    def act(self, state, explore: bool = True):
+        s = self._vec("state", state)
+        c = self.config
+        if explore and self.rng.random() < c.epsilon:
+            if self.discrete:
+                return int(self.rng.integers(self.n_actions))
+            return self.a_low + self.rng.random(self.grid.shape[1]) * self.a_span
+        idx, an, _ = self._greedy(s[None], self._out1)
+        if self.discrete:
+            return int(idx[0])
+        a = an[0]
+        if explore and c.noise_std > 0:
+            a = np.clip(a + self.rng.normal(0.0, c.noise_std, a.shape), 0.0, 1.0)
+        return self.a_low + np.clip(a, 0.0, 1.0) * self.a_span
+
+    def act_batch(self, states, explore: bool = True) -> np.ndarray:
+        """Actions for many bots at once: (n,) int64 or (n, k) float64."""
+        states = self._batch(states)
+        idx, an, _ = self._greedy(states)
+        if explore:
+            self._explore(idx, an)
+        if self.discrete:
+            return idx
+        return self.a_low + np.clip(an, 0.0, 1.0) * self.a_span
+
+    def greedy_actions(self, states) -> np.ndarray:
+        return self.act_batch(states, explore=False)
+
+    def q_values(self, states) -> np.ndarray:
+        """Interpolated Q at every grid action, shape (n, N)."""
+        return self._greedy(self._batch(states))[2]
+
+    def learn(self, state, action, reward, next_state, terminal) -> float:
+        s = self._vec("state", state)
+        s2 = self._vec("next_state", next_state)
+        an = self._norm_action(action)
+        if type(reward) is not float:
+            reward = float(check_array("reward", reward, ()))
+        elif not math.isfinite(reward):
+            raise ValueError(f"reward must be finite, got {reward!r}")
+        cb = self.cases
+        if cb.n + 1 > cb.capacity:
+            cb.reserve(1)
+        delta, code = _learn_fast(
+            cb.Z, cb.S, cb.Q, cb.last, cb.nxt, cb.head, cb.bmark, cb.stamp, cb.meta, cb.ib,
+            cb.ids, cb.d2, cb.w, cb.ids2, cb.d22, cb.w2,
+            self.grid, self.U, self.spacing, cb.low, cb.factor,
+            s, an, reward, s2, bool(terminal), self.fpar, self.ipar, self.buf, self.z, self.z2,
+        )  # fmt: skip
+        if code == 1:
+            raise ValueError(f"state must be finite, got {s.tolist()}")
+        if code == 2:
+            raise ValueError(f"next_state must be finite, got {s2.tolist()}")
+        return delta
+
+    def explain(self, state) -> dict:
+        """Why the greedy action at ``state``: the active cases and the interpolation.
+
+        Keys: ``case_ids`` (k,) int, ``centres`` (k, d), ``weights`` (k,) summing to 1 (empty
+        when no case is active), ``action_grid`` (N, k_a) in the action space's units,
+        ``q_cases`` (k, N), ``q`` (N,) interpolated Q over the grid, ``best_action``.
+        """
+        s = self._vec("state", state)
+        ids, w = self.cases.activation(s)
+        idx, an, q = self._greedy(s[None])
+        grid = self.grid if self.discrete else self.a_low + self.grid * self.a_span
+        if self.discrete and self.action_space.values:
+            grid = np.asarray(self.action_space.values, dtype=np.float64)[:, None]
+        return {
+            "case_ids": ids,
+            "centres": self.cases.S[ids].copy(),
+            "weights": w,
+            "action_grid": np.array(grid, dtype=np.float64),
+            "q_cases": self.cases.Q[ids].copy(),
+            "q": q[0],
+            "best_action": self._to_action(int(idx[0]), an[0]),
+        }
+
+    def stats(self) -> dict:
+        m = self.cases.meta
+        return {
+            "items": int(m[0]),
+            "bytes": self.cases.nbytes(),
+            "updates": int(m[2]),
+            "inserted": int(m[3]),
+            "evicted": int(m[4]),
+            "capacity": self.cases.capacity,
+        }
+
+    def get_state(self) -> dict[str, np.ndarray]:
+        st = {f"cases_{k}": v for k, v in self.cases.get_state().items()}
+        st["rng"] = rng_state_array(self.rng)
+        st["action_grid"] = self.grid.copy()
+        return st
+
+    def set_state(self, state) -> None:
+        grid = np.asarray(state["action_grid"], dtype=np.float64)
+        if grid.shape != self.grid.shape or not np.array_equal(grid, self.grid):
+            raise ValueError(
+                f"saved action grid {grid.shape} does not match this learner's {self.grid.shape}"
+            )
+        self.cases.set_state({k[6:]: v for k, v in state.items() if k.startswith("cases_")})
+        self.rng = rng_from_state_array(state["rng"])

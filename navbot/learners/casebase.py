@@ -1,0 +1,592 @@
+"""The case base of the paper's model: stored cases, kernels and a spatial index.
+
+A case ``C_i = (s_i, (a_j, q_ij)_{j=1..N})`` holds one value per action of a fixed action
+grid ``a_1..a_N``. Distances are range-normalized and weighted: a state ``s`` is mapped to
+``z = sqrt(w) * (s - low) / (high - low)`` and ``d^s`` is the Euclidean distance between such
+``z``. Actions are range-normalized to ``[0, 1]^k`` the same way (``d^a``).
+
+Kernels are Gaussian, ``K(d) = exp(-d^2 / (2 sigma^2))``. Cases with ``d^s < tau_s`` (the
+activation radius) are active; the normalized state weights of the active cases are
+``Ks(d_i) / sum_m Ks(d_m)`` and the action weights ``Ka(d_j) / sum_m Ka(d_m)`` (eq. 5, rho=1).
+A new case is stored when no case lies within ``Delta_s`` (the density threshold).
+
+Spatial index
+    A hash grid over ``z`` with cell side ``L = index_cell * tau_s``. A query visits the
+    cells of the box ``z +- tau_s`` whose nearest point is closer than ``tau_s`` (pruned
+    enumeration), so its cost depends on the local density of cases, not on their number.
+    Cells are hashed into a power-of-two table of bucket heads with one singly linked list
+    of cases per bucket (a collision merges two cells' lists; the exact distance test
+    filters them). ``L = tau_s`` (the default up to 3-D) visits at most ``3^d`` cells;
+    from 4-D on the default is ``L = 2 tau_s``: at most 2 cells per dimension, and a
+    second one only when the query lies within ``tau_s`` of the cell's face, so about
+    ``(1 + 2 tau_s / L)^d`` cells minus the pruned corners (about 90 at d = 8, against
+    6561 for ``3^d``). The price is more candidates per cell; at high dimension that ratio
+    is set by how the visited states fill the space (bot perceptions lie near a low-
+    dimensional manifold, which keeps it modest). ``index="brute"`` scans every case
+    (reference and tests).
+    The active set is sorted by case id before any sum, so results do not depend on the
+    index layout (a restored case base computes bit-identical values).
+
+Cap and eviction
+    ``max_cases = 0`` means unlimited. With a cap, a new case replaces the least recently
+    activated one (``eviction="lru"``; ties go to the lowest id; O(n) scan per insertion
+    once full) or no case is added (``eviction="none"``; the query simply uses the cases
+    present).
+
+The numba kernels (``cache=True``) do the per-transition work in one call each.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from navbot.spaces import check_array
+
+__all__ = ["CaseBase", "gaussian_weights"]
+
+EVICTIONS = ("lru", "none")
+INDEXES = ("grid", "brute")
+
+
+def gaussian_weights(d2: np.ndarray, sigma: float) -> np.ndarray:
+    """Normalized Gaussian kernel weights for squared distances ``d2`` (reference code)."""
+    k = np.exp(-(np.asarray(d2) - np.min(d2)) / (2.0 * sigma * sigma))
+    return k / k.sum()
+
+
+# -- numba kernels --------------------------------------------------------------------
+@njit(cache=True)
+def _cell_hash(cur, mask):
+    h = np.int64(1469598103934665603)
+    for t in range(cur.size):
+        h = (h ^ cur[t]) * np.int64(1099511628211)
+    h ^= h >> np.int64(31)
+    return h & mask
+
+
+@njit(cache=True)
+def _to_z(s, low, factor, z):
+    """Range-normalize and weight: ``z = (s - low) * factor``; False if s is not finite."""
+    ok = True
+    for t in range(s.size):
+        v = s[t]
+        if not np.isfinite(v):
+            ok = False
+        z[t] = (v - low[t]) * factor[t]
+    return ok
+
+
+@njit(cache=True)
+def _bucket_of(z, cell, cur, mask):
+    for t in range(z.size):
+        cur[t] = np.int64(math.floor(z[t] / cell))
+    return _cell_hash(cur, mask)
+
+
+@njit(cache=True)
+def _sort_by_id(ids, d2s, k):
+    if k > 48:
+        order = np.argsort(ids[:k])
+        a = ids[:k][order].copy()
+        b = d2s[:k][order].copy()
+        ids[:k] = a
+        d2s[:k] = b
+        return
+    for p in range(1, k):
+        i = ids[p]
+        dd = d2s[p]
+        q = p - 1
+        while q >= 0 and ids[q] > i:
+            ids[q + 1] = ids[q]
+            d2s[q + 1] = d2s[q]
+            q -= 1
+        ids[q + 1] = i
+        d2s[q + 1] = dd
+
+
+@njit(cache=True)
+def _query(Z, n, head, nxt, bmark, stamp, z, cell, tau2, brute, ib, ids, d2s):
+    """Active cases of ``z``: fills ``ids``/``d2s`` (sorted by id), returns their count.
+
+    ``ib`` is an int64 scratch of shape (4, d): own cell, low, high, current cell.
+    """
+    d = z.size
+    k = 0
+    if brute:
+        for i in range(n):
+            dd = 0.0
+            for t in range(d):
+                diff = Z[i, t] - z[t]
+                dd += diff * diff
+            if dd < tau2:
+                ids[k] = i
+                d2s[k] = dd
+                k += 1
+        return k
+    tau = math.sqrt(tau2)
+    own = ib[0]
+    lo = ib[1]
+    hi = ib[2]
+    cur = ib[3]
+    for t in range(d):
+        own[t] = np.int64(math.floor(z[t] / cell))
+        lo[t] = np.int64(math.floor((z[t] - tau) / cell))
+        hi[t] = np.int64(math.floor((z[t] + tau) / cell))
+        cur[t] = lo[t]
+    mask = np.int64(head.size - 1)
+    stamp[0] += 1
+    st = stamp[0]
+    while True:
+        g = 0.0
+        for t in range(d):
+            c = cur[t]
+            if c < own[t]:
+                gap = z[t] - (c + 1) * cell
+                g += gap * gap
+            elif c > own[t]:
+                gap = c * cell - z[t]
+                g += gap * gap
+        if g < tau2:
+            b = _cell_hash(cur, mask)
+            if bmark[b] != st:
+                bmark[b] = st
+                i = head[b]
+                while i >= 0:
+                    dd = 0.0
+                    for t in range(d):
+                        diff = Z[i, t] - z[t]
+                        dd += diff * diff
+                    if dd < tau2:
+                        ids[k] = i
+                        d2s[k] = dd
+                        k += 1
+                    i = nxt[i]
+        t = 0
+        while t < d:
+            cur[t] += 1
+            if cur[t] <= hi[t]:
+                break
+            cur[t] = lo[t]
+            t += 1
+        if t == d:
+            break
+    _sort_by_id(ids, d2s, k)
+    return k
+
+
+@njit(cache=True)
+def _weights(d2s, k, inv2s2, w):
+    """Normalized state-kernel weights of the k active cases into ``w``; returns sum w^2."""
+    if k == 0:
+        return 0.0
+    m = d2s[0]
+    for p in range(1, k):
+        if d2s[p] < m:
+            m = d2s[p]
+    tot = 0.0
+    for p in range(k):
+        w[p] = math.exp(-(d2s[p] - m) * inv2s2)
+        tot += w[p]
+    ss = 0.0
+    for p in range(k):
+        w[p] /= tot
+        ss += w[p] * w[p]
+    return ss
+
+
+@njit(cache=True)
+def _qbar(Q, ids, w, k, out):
+    """``out_j = sum_i w_i q_ij``: the state-interpolated case values."""
+    N = Q.shape[1]
+    for j in range(N):
+        out[j] = 0.0
+    for p in range(k):
+        i = ids[p]
+        wp = w[p]
+        for j in range(N):
+            out[j] += wp * Q[i, j]
+
+
+@njit(cache=True)
+def _action_weights(an, grid, inv2a2, u):
+    """Normalized action-kernel weights of the grid at normalized action ``an``; sum u^2."""
+    N = grid.shape[0]
+    best = 1e300
+    for j in range(N):
+        dd = 0.0
+        for t in range(an.size):
+            diff = grid[j, t] - an[t]
+            dd += diff * diff
+        u[j] = dd
+        if dd < best:
+            best = dd
+    tot = 0.0
+    for j in range(N):
+        u[j] = math.exp(-(u[j] - best) * inv2a2)
+        tot += u[j]
+    ss = 0.0
+    for j in range(N):
+        u[j] /= tot
+        ss += u[j] * u[j]
+    return ss
+
+
+@njit(cache=True)
+def _q_at(qbar, an, grid, inv2a2, u):
+    _action_weights(an, grid, inv2a2, u)
+    v = 0.0
+    for j in range(qbar.size):
+        v += u[j] * qbar[j]
+    return v
+
+
+@njit(cache=True)
+def _grid_q(qbar, U, out):
+    """Q at every grid action: ``out_k = sum_j U[k, j] qbar_j``."""
+    N = U.shape[0]
+    for a in range(N):
+        v = 0.0
+        for j in range(N):
+            v += U[a, j] * qbar[j]
+        out[a] = v
+
+
+@njit(cache=True)
+def _argmax(x):
+    b = 0
+    for j in range(1, x.size):
+        if x[j] > x[b]:
+            b = j
+    return b
+
+
+@njit(cache=True)
+def _best_action(qbar, grid, U, inv2a2, refine, spacing, iters, qg, u, an, trial):
+    """Best action at a state with interpolated case values ``qbar``.
+
+    Grid argmax first (N^2 multiply-adds through U). With ``refine`` (continuous actions),
+    coordinate-wise golden-section search on ``Q(s, a) = sum_j u_j(a) qbar_j`` inside one
+    grid spacing of the best grid point, two sweeps; each evaluation costs N kernel terms,
+    so the refinement costs about ``2 * k * iters * N`` of them (k = action dimensions).
+    The refined point is kept only if it beats the grid point. Writes the normalized
+    action into ``an``; returns ``(grid index, value)``.
+    """
+    _grid_q(qbar, U, qg)
+    b = _argmax(qg)
+    best = qg[b]
+    ka = grid.shape[1]
+    for t in range(ka):
+        an[t] = grid[b, t]
+    if not refine:
+        return b, best
+    gr = 0.6180339887498949
+    for t in range(ka):
+        trial[t] = an[t]
+    for _sweep in range(2):
+        for t in range(ka):
+            lo = max(0.0, grid[b, t] - spacing[t])
+            hi = min(1.0, grid[b, t] + spacing[t])
+            x1 = hi - gr * (hi - lo)
+            x2 = lo + gr * (hi - lo)
+            trial[t] = x1
+            f1 = _q_at(qbar, trial, grid, inv2a2, u)
+            trial[t] = x2
+            f2 = _q_at(qbar, trial, grid, inv2a2, u)
+            for _ in range(iters):
+                if f1 >= f2:
+                    hi = x2
+                    x2 = x1
+                    f2 = f1
+                    x1 = hi - gr * (hi - lo)
+                    trial[t] = x1
+                    f1 = _q_at(qbar, trial, grid, inv2a2, u)
+                else:
+                    lo = x1
+                    x1 = x2
+                    f1 = f2
+                    x2 = lo + gr * (hi - lo)
+                    trial[t] = x2
+                    f2 = _q_at(qbar, trial, grid, inv2a2, u)
+            trial[t] = x1 if f1 >= f2 else x2
+    f = _q_at(qbar, trial, grid, inv2a2, u)
+    if f > best:
+        best = f
+        for t in range(ka):
+            an[t] = trial[t]
+    return b, best
+
+
+@njit(cache=True)
+def _link(z, i, head, nxt, cell, cur):
+    b = _bucket_of(z, cell, cur, np.int64(head.size - 1))
+    nxt[i] = head[b]
+    head[b] = i
+
+
+@njit(cache=True)
+def _unlink(z, i, head, nxt, cell, cur):
+    b = _bucket_of(z, cell, cur, np.int64(head.size - 1))
+    p = head[b]
+    if p == i:
+        head[b] = nxt[i]
+    else:
+        while p >= 0:
+            if nxt[p] == i:
+                nxt[p] = nxt[i]
+                break
+            p = nxt[p]
+    nxt[i] = -1
+
+
+@njit(cache=True)
+def _rebuild(Z, n, head, nxt, cell, cur):
+    for b in range(head.size):
+        head[b] = -1
+    for i in range(n):
+        _link(Z[i], i, head, nxt, cell, cur)
+
+
+@njit(cache=True)
+def _store(Z, S, Q, last, nxt, head, meta, s, z, qnew, cell, brute, cur, max_cases, lru):
+    """Store a case at raw state ``s`` (scaled ``z``) with values ``qnew``.
+
+    ``meta`` = [n, tick, updates, inserted, evicted]. Returns the slot, or -1 when the base
+    is full and eviction is off. The caller guarantees capacity when ``n < max_cases``.
+    """
+    n = meta[0]
+    if max_cases > 0 and n >= max_cases:
+        if not lru:
+            return -1
+        slot = 0
+        for i in range(1, n):
+            if last[i] < last[slot]:
+                slot = i
+        if not brute:
+            _unlink(Z[slot], slot, head, nxt, cell, cur)
+        meta[4] += 1
+    else:
+        slot = n
+        meta[0] = n + 1
+    for t in range(z.size):
+        Z[slot, t] = z[t]
+        S[slot, t] = s[t]
+    for j in range(qnew.size):
+        Q[slot, j] = qnew[j]
+    last[slot] = meta[1]
+    if not brute:
+        _link(z, slot, head, nxt, cell, cur)
+    meta[3] += 1
+    return slot
+
+
+class CaseBase:
+    """Cases over a bounded state box with an ``N``-action grid; see the module docstring.
+
+    ``low``/``high`` bound the states, ``weights`` (d,) multiply the squared normalized
+    distances, ``tau_s`` is the activation radius, ``delta_s`` the density threshold and
+    ``sigma_s`` the state-kernel width, all in normalized units.
+    """
+
+    def __init__(
+        self,
+        low,
+        high,
+        n_actions: int,
+        tau_s: float,
+        delta_s: float,
+        sigma_s: float,
+        weights=None,
+        index: str = "grid",
+        index_cell: float = 0.0,
+        max_cases: int = 0,
+        eviction: str = "lru",
+        capacity: int = 1024,
+    ):
+        low = check_array("case base low", low)
+        high = check_array("case base high", high, low.shape)
+        if low.ndim != 1 or np.any(high <= low):
+            raise ValueError(f"case base needs 1-D low < high, got {low} .. {high}")
+        d = low.size
+        w = np.ones(d) if weights is None else check_array("state weights", weights, (d,))
+        if np.any(w <= 0):
+            raise ValueError(f"state weights must be > 0, got {w.tolist()}")
+        if not isinstance(n_actions, int | np.integer) or n_actions < 1:
+            raise ValueError(f"n_actions must be an integer >= 1, got {n_actions!r}")
+        if not tau_s > 0:
+            raise ValueError(f"tau_s must be > 0, got {tau_s!r}")
+        if not 0 < delta_s <= tau_s:
+            raise ValueError(f"Delta_s must lie in (0, tau_s={tau_s}], got {delta_s!r}")
+        if not sigma_s > 0:
+            raise ValueError(f"sigma_s must be > 0, got {sigma_s!r}")
+        if index not in INDEXES:
+            raise ValueError(f"index must be one of {INDEXES}, got {index!r}")
+        if not index_cell >= 0:
+            raise ValueError(f"index_cell must be >= 0 (0 = automatic), got {index_cell!r}")
+        if not isinstance(max_cases, int) or max_cases < 0:
+            raise ValueError(f"max_cases must be an integer >= 0 (0 = no cap), got {max_cases!r}")
+        if eviction not in EVICTIONS:
+            raise ValueError(f"eviction must be one of {EVICTIONS}, got {eviction!r}")
+        self.dim = d
+        self.n_actions = int(n_actions)
+        self.low = low
+        self.high = high
+        self.state_weights = w
+        self.factor = np.sqrt(w) / (high - low)
+        self.tau_s = float(tau_s)
+        self.delta_s = float(delta_s)
+        self.sigma_s = float(sigma_s)
+        self.inv2s2 = 1.0 / (2.0 * self.sigma_s**2)
+        self.brute = index == "brute"
+        self.index = index
+        factor = index_cell if index_cell > 0 else (1.0 if d <= 3 else 2.0)
+        self.cell = float(factor * tau_s)
+        self.max_cases = max_cases
+        self.lru = eviction == "lru"
+        self.eviction = eviction
+        cap = max(16, int(capacity))
+        if max_cases:
+            cap = min(cap, max_cases)
+        self._alloc(cap)
+        # meta = [n, tick, updates, inserted, evicted]
+        self.meta = np.zeros(5, dtype=np.int64)
+        self.stamp = np.zeros(1, dtype=np.int64)
+        self.ib = np.zeros((4, d), dtype=np.int64)
+        self.zbuf = np.zeros(d)
+        self._rehash()
+
+    # -- storage ----------------------------------------------------------------------
+    def _alloc(self, cap: int) -> None:
+        d, N = self.dim, self.n_actions
+        self.Z = np.zeros((cap, d))
+        self.S = np.zeros((cap, d))
+        self.Q = np.zeros((cap, N))
+        self.last = np.zeros(cap, dtype=np.int64)
+        self.nxt = np.full(cap, -1, dtype=np.int64)
+        self.ids = np.zeros(cap, dtype=np.int64)
+        self.ids2 = np.zeros(cap, dtype=np.int64)
+        self.d2 = np.zeros(cap)
+        self.d22 = np.zeros(cap)
+        self.w = np.zeros(cap)
+        self.w2 = np.zeros(cap)
+
+    @property
+    def capacity(self) -> int:
+        return int(self.Z.shape[0])
+
+    @property
+    def n(self) -> int:
+        return int(self.meta[0])
+
+    def _rehash(self) -> None:
+        size = 1 << max(4, int(2 * self.capacity - 1).bit_length())
+        self.head = np.full(size, -1, dtype=np.int64)
+        self.bmark = np.zeros(size, dtype=np.int64)
+        self.stamp[0] = 0
+        if not self.brute:
+            _rebuild(self.Z, self.n, self.head, self.nxt, self.cell, self.ib[3])
+
+    def reserve(self, extra: int = 1) -> None:
+        """Grow the arrays (doubling) so ``extra`` more cases fit, up to ``max_cases``."""
+        need = self.n + extra
+        if need <= self.capacity:
+            return
+        if self.max_cases and self.capacity >= self.max_cases:
+            return
+        cap = self.capacity
+        while cap < need:
+            cap *= 2
+        if self.max_cases:
+            cap = min(cap, self.max_cases)
+        old = (self.Z, self.S, self.Q, self.last, self.nxt)
+        n = self.n
+        self._alloc(cap)
+        for new, o in zip((self.Z, self.S, self.Q, self.last, self.nxt), old):
+            new[:n] = o[:n]
+        self._rehash()
+
+    def scale(self, states: np.ndarray) -> np.ndarray:
+        """Raw states (n, d) -> normalized, weighted coordinates ``z``."""
+        return (np.asarray(states, dtype=np.float64) - self.low) * self.factor
+
+    # -- public helpers (validated; the learner calls the kernels directly) -------------
+    def add_cases(self, states, q) -> np.ndarray:
+        """Store cases at ``states`` (n, d) with values ``q`` (n, N), without the Delta_s test.
+
+        Bulk insertion for benchmarks and tests; returns the slots used (-1 where a capped
+        base without eviction refused the case).
+        """
+        states = check_array("states", states)
+        if states.ndim != 2 or states.shape[1] != self.dim:
+            raise ValueError(f"states must have shape (n, {self.dim}), got {states.shape}")
+        q = check_array("q", q, (states.shape[0], self.n_actions))
+        self.reserve(states.shape[0])
+        z = self.scale(states)
+        slots = np.empty(states.shape[0], dtype=np.int64)
+        for r in range(states.shape[0]):
+            if self.n >= self.capacity:
+                self.reserve(1)
+            slots[r] = _store(
+                self.Z, self.S, self.Q, self.last, self.nxt, self.head, self.meta,
+                states[r], z[r], q[r], self.cell, self.brute, self.ib[3],
+                self.max_cases, self.lru,
+            )  # fmt: skip
+        return slots
+
+    def neighbours(self, state) -> tuple[np.ndarray, np.ndarray]:
+        """Active cases of one state: ``(ids sorted, distances d^s)``."""
+        s = check_array("state", state, (self.dim,))
+        z = self.scale(s[None])[0]
+        k = _query(
+            self.Z, self.n, self.head, self.nxt, self.bmark, self.stamp, z, self.cell,
+            self.tau_s**2, self.brute, self.ib, self.ids, self.d2,
+        )  # fmt: skip
+        return self.ids[:k].copy(), np.sqrt(self.d2[:k])
+
+    def activation(self, state) -> tuple[np.ndarray, np.ndarray]:
+        """Active cases of one state and their normalized state-kernel weights."""
+        ids, d = self.neighbours(state)
+        w = np.zeros(len(ids))
+        _weights(d**2, len(ids), self.inv2s2, w)
+        return ids, w
+
+    def nbytes(self) -> int:
+        arrays = (self.Z, self.S, self.Q, self.last, self.nxt, self.head, self.bmark)
+        scratch = (self.ids, self.ids2, self.d2, self.d22, self.w, self.w2)
+        return int(sum(a.nbytes for a in arrays + scratch))
+
+    def get_state(self) -> dict[str, np.ndarray]:
+        n = self.n
+        return {
+            "centres": self.S[:n].copy(),
+            "q": self.Q[:n].copy(),
+            "last": self.last[:n].copy(),
+            "meta": self.meta.copy(),
+        }
+
+    def set_state(self, state: dict) -> None:
+        S = check_array("saved centres", state["centres"])
+        n = S.shape[0]
+        if S.ndim != 2 or S.shape[1] != self.dim:
+            raise ValueError(f"saved centres must have shape (n, {self.dim}), got {S.shape}")
+        Q = check_array("saved q", state["q"], (n, self.n_actions))
+        last = np.asarray(state["last"], dtype=np.int64)
+        meta = np.asarray(state["meta"], dtype=np.int64)
+        if last.shape != (n,) or meta.shape != (5,) or meta[0] != n:
+            raise ValueError(
+                f"saved case base is inconsistent: {n} centres, last {last.shape}, meta {meta}"
+            )
+        if self.max_cases and n > self.max_cases:
+            raise ValueError(f"saved case base has {n} cases, more than max_cases")
+        cap = max(16, n)
+        if self.max_cases:
+            cap = min(max(cap, min(1024, self.max_cases)), self.max_cases)
+        self.meta = meta.copy()
+        self._alloc(cap)
+        self.S[:n] = S
+        self.Z[:n] = self.scale(S)
+        self.Q[:n] = Q
+        self.last[:n] = last
+        self._rehash()
