@@ -59,7 +59,36 @@ __all__ = ["BrainConfig", "NavBrain", "as_space", "FORMAT", "VERSION"]
 FORMAT = "navbot-brain"
 VERSION = 1
 _OUT_OF_BOX = ("clip", "raise")
-_SMALL_DIM = 8  # up to this many dimensions the box check runs on Python floats (faster)
+_F64 = np.dtype(np.float64)
+
+
+def _inside_check(low: np.ndarray, high: np.ndarray):
+    """A fast ``x -> low <= x <= high`` (False on NaN) for one float64 vector.
+
+    Up to 3-D the test runs unrolled on Python floats, several times cheaper than numpy
+    on tiny arrays; that is most of NavBrain's own cost per tick.
+    """
+    lo, hi = low.tolist(), high.tolist()
+    if len(lo) == 1:
+        (l0,), (h0,) = lo, hi
+        return lambda x: l0 <= x.item() <= h0
+    if len(lo) == 2:
+        (l0, l1), (h0, h1) = lo, hi
+
+        def inside2(x: np.ndarray) -> bool:
+            x0, x1 = x.tolist()
+            return l0 <= x0 <= h0 and l1 <= x1 <= h1
+
+        return inside2
+    if len(lo) == 3:
+        (l0, l1, l2), (h0, h1, h2) = lo, hi
+
+        def inside3(x: np.ndarray) -> bool:
+            x0, x1, x2 = x.tolist()
+            return l0 <= x0 <= h0 and l1 <= x1 <= h1 and l2 <= x2 <= h2
+
+        return inside3
+    return lambda x: bool(np.all(x >= low)) and bool(np.all(x <= high))
 
 
 @dataclass
@@ -199,7 +228,7 @@ class NavBrain:
         self._shape = obs_space.shape
         self._low, self._high = obs_space.low, obs_space.high
         self._lowl, self._highl = obs_space.low.tolist(), obs_space.high.tolist()
-        self._small = obs_space.dim <= _SMALL_DIM
+        self._inside = _inside_check(obs_space.low, obs_space.high)
         self._clip = self.config.out_of_box == "clip"
         # agent_id -> [state, action, summed reward, rewarded?]
         self._pending: dict[int | str, list] = {}
@@ -216,19 +245,16 @@ class NavBrain:
     # -- validation (no side effects except the clip counter, applied by callers) -----
     def _check_obs(self, obs, name: str = "observation") -> tuple[np.ndarray, bool]:
         """An owned float64 copy of ``obs`` inside the box, and whether it was clipped."""
-        try:
-            x = np.array(obs, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"{name} must be numeric, got {obs!r}") from exc
+        if obs.__class__ is np.ndarray and obs.dtype is _F64:
+            x = obs.copy()  # the fast path; the caller may reuse its array
+        else:
+            try:
+                x = np.array(obs, dtype=np.float64)
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"{name} must be numeric, got {obs!r}") from exc
         if x.shape != self._shape:
             raise ValueError(f"{name} must have shape {self._shape}, got shape {x.shape}")
-        if self._small:
-            for v, lo, hi in zip(x.tolist(), self._lowl, self._highl):
-                if not lo <= v <= hi:  # also catches NaN
-                    break
-            else:
-                return x, False
-        elif bool(np.all(x >= self._low)) and bool(np.all(x <= self._high)):
+        if self._inside(x):
             return x, False
         return self._out_of_box(name, x[None])[0][0], True
 
@@ -285,7 +311,8 @@ class NavBrain:
             explore = _check_flag("explore", explore)
         learn = explore if learn is None else _check_flag("learn", learn)
         counts = self._counts
-        counts["clipped"] += clipped
+        if clipped:
+            counts["clipped"] += 1
         learner = self.learner
         if not learn:
             counts["queries"] += 1
@@ -336,7 +363,8 @@ class NavBrain:
             if not truncated or terminal:
                 raise ValueError("final_obs is only used with truncated=True (and not terminal)")
             final, clipped = self._check_obs(final_obs, "final_obs")
-        self._counts["clipped"] += clipped
+        if clipped:
+            self._counts["clipped"] += 1
         if not (terminal or truncated):
             p[2] += r
             p[3] = True

@@ -9,6 +9,7 @@ import importlib
 
 BENCHES = {
     "optimum": "navbot.bench.optimum",
+    "brain": "navbot.bench.brain",
 }
 
 

@@ -1,0 +1,215 @@
+"""NavBrain tick cost: act+reward at 1e3..1e5 cases, ratio to tabular, batch throughput.
+
+One Mountain-Car bot ticks a NavBrain (``act`` then ``reward``; the world step is not
+timed) whose case base was filled by bulk insertion with ``N`` cases uniform over the
+state box. So that ``N`` changes the number of cases and not the work per query, the
+activation radius shrinks with the density: ``tau_s = tau0 * sqrt(1000 / N)`` (2-D),
+``Delta_s = 0.3 tau_s``, ``sigma_s = 0.5 tau_s``, about ``pi tau0^2 1000`` = 31 active
+cases a query at every size. ``--fixed-radius`` keeps the default radius instead (then
+the active set grows with ``N``). All configurations run round-robin in chunks, so load
+from other processes hits them alike; figures are medians over ticks. Also printed:
+the same ticks on the bare learner (NavBrain's own overhead), batch greedy throughput,
+a 500-bot batch tick, and bytes per case.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+__all__ = ["add_arguments", "run"]
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--ticks", type=int, default=20000, help="timed ticks per configuration")
+    p.add_argument("--rounds", type=int, default=10, help="round-robin chunks per configuration")
+    p.add_argument("--sizes", default="1000,10000,100000", help="case-base sizes, comma-separated")
+    p.add_argument("--tau0", type=float, default=0.1, help="tau_s at 1000 cases")
+    p.add_argument("--fixed-radius", action="store_true", help="same tau_s at every size")
+    p.add_argument("--batch", type=int, default=10000, help="states per batch greedy call")
+    p.add_argument("--bots", type=int, default=500, help="bots in the batch tick")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", default=None, help="also write the figures to this JSON file")
+
+
+def _case_config(n: int, tau0: float, fixed: bool) -> dict:
+    tau = tau0 if fixed else tau0 * math.sqrt(1000.0 / n)
+    return {"tau_s": tau, "delta_s": 0.3 * tau, "sigma_s": 0.5 * tau}
+
+
+class _Bot:
+    """One Mountain-Car bot ticking a brain (or a bare learner), timing only the brain."""
+
+    def __init__(self, target, world, seed: int, bare: bool):
+        self.target, self.world, self.bare = target, world, bare
+        self.obs = world.reset(seed=seed)[0]
+        self.prev = None  # bare learner: the pending (s, a, r)
+
+    def run(self, ticks: int) -> np.ndarray:
+        pc = time.perf_counter_ns
+        out = np.empty(ticks, dtype=np.int64)
+        world, obs = self.world, self.obs
+        if self.bare:
+            learner, prev = self.target, self.prev
+            for t in range(ticks):
+                t0 = pc()
+                if prev is not None:
+                    learner.learn(prev[0], prev[1], prev[2], obs, False)
+                a = learner.act(obs, True)
+                t1 = pc()
+                nxt, r, term, trunc, _ = world.step(a)
+                t2 = pc()
+                if term:
+                    learner.learn(obs, a, r, obs, True)
+                    prev = None
+                elif trunc:
+                    learner.learn(obs, a, r, nxt, False)
+                    prev = None
+                else:
+                    prev = (obs, a, r)
+                t3 = pc()
+                out[t] = t1 - t0 + t3 - t2
+                obs = world.reset()[0] if term or trunc else nxt
+            self.prev = prev
+        else:
+            brain = self.target
+            for t in range(ticks):
+                t0 = pc()
+                a = brain.act(obs)
+                t1 = pc()
+                nxt, r, term, trunc, _ = world.step(a)
+                t2 = pc()
+                brain.reward(r, terminal=term, truncated=trunc, final_obs=nxt if trunc else None)
+                t3 = pc()
+                out[t] = t1 - t0 + t3 - t2
+                obs = world.reset()[0] if term or trunc else nxt
+        self.obs = obs
+        return out
+
+
+def _filled_brain(n: int, args, rng):
+    from navbot.brain import NavBrain
+    from navbot.worlds import MountainCar
+
+    box = MountainCar.observation_space
+    cfg = {"learner": "case-based", "learner_config": _case_config(n, args.tau0, args.fixed_radius)}
+    brain = NavBrain(box, {"n": 3}, cfg, seed=args.seed)
+    states = rng.uniform(box.low, box.high, size=(n, box.dim))
+    brain.learner.cases.add_cases(states, rng.uniform(-60.0, 0.0, size=(n, 3)))
+    return brain
+
+
+def _throughput(fn, X, reps: int = 5) -> float:
+    times = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        fn(X)
+        times.append(time.perf_counter() - t0)
+    return len(X) / float(np.median(times))
+
+
+def _batch_tick_us(brain, world, bots: int, ticks: int, rng) -> float:
+    """Median wall time of act_batch + reward_batch for ``bots`` bots, per bot."""
+    box = world.observation_space
+    S = rng.uniform(box.low, box.high, size=(bots, box.dim))
+    R = np.full(bots, -1.0)
+    times = []
+    for _ in range(ticks):
+        t0 = time.perf_counter()
+        A = brain.act_batch(S)
+        t1 = time.perf_counter()
+        S2, term = world.batch_step(S, A)  # not timed
+        t2 = time.perf_counter()
+        brain.reward_batch(R, terminal=term)
+        times.append(t1 - t0 + time.perf_counter() - t2)
+        S = np.where(term[:, None], rng.uniform(box.low, box.high, size=S.shape), S2)
+    return 1e6 * float(np.median(times)) / bots
+
+
+def run(args) -> int:
+    from navbot.brain import NavBrain
+    from navbot.io import atomic_write_json
+    from navbot.learners import LEARNERS
+    from navbot.worlds import MountainCar
+
+    if "case-based" not in LEARNERS:
+        raise ValueError("the case-based learner is not registered; nothing to benchmark")
+    sizes = [int(s) for s in str(args.sizes).split(",") if s.strip()]
+    if not sizes or any(n < 1 for n in sizes):
+        raise ValueError(f"--sizes must list positive integers, got {args.sizes!r}")
+    if args.ticks < args.rounds or args.rounds < 1:
+        raise ValueError(f"--ticks ({args.ticks}) must be >= --rounds ({args.rounds}) >= 1")
+    rng = np.random.default_rng(args.seed)
+    configs: dict[str, _Bot] = {}
+    brains = {}
+    for n in sizes:
+        brains[n] = _filled_brain(n, args, rng)
+        configs[f"brain {n}"] = _Bot(brains[n], MountainCar(), args.seed, bare=False)
+    n_big = max(sizes)
+    bare = _filled_brain(n_big, args, rng).learner
+    configs[f"learner {n_big}"] = _Bot(bare, MountainCar(), args.seed, bare=True)
+    tab = NavBrain(MountainCar.observation_space, {"n": 3}, {"learner": "tabular"}, args.seed)
+    configs["tabular"] = _Bot(tab, MountainCar(), args.seed, bare=False)
+
+    for bot in configs.values():  # warm-up: numba compilation, caches
+        bot.run(1000)
+    chunk = args.ticks // args.rounds
+    samples: dict[str, list[np.ndarray]] = {k: [] for k in configs}
+    for _ in range(args.rounds):
+        for name, bot in configs.items():
+            samples[name].append(bot.run(chunk))
+    med = {k: float(np.median(np.concatenate(v))) / 1000.0 for k, v in samples.items()}
+
+    box = MountainCar.observation_space
+    res: dict = {"ticks": chunk * args.rounds, "sizes": sizes, "fixed_radius": args.fixed_radius}
+    print(
+        f"NavBrain act+reward tick, Mountain-Car, 3 actions, median of {chunk * args.rounds} "
+        f"ticks ({'fixed' if args.fixed_radius else 'density-scaled'} tau_s)"
+    )
+    for n in sizes:
+        st = brains[n].stats()
+        cfg = brains[n].learner.config
+        probes = rng.uniform(box.low, box.high, size=(200, box.dim))
+        active = np.mean([len(brains[n].explain(x)["case_ids"]) for x in probes])
+        per_case = st["bytes"] / max(st["cases"], 1)
+        print(
+            f"  {n:>7} cases (now {st['cases']}, tau_s {cfg.tau_s:.4f}, ~{active:.0f} active): "
+            f"{med[f'brain {n}']:7.2f} us   ({med[f'brain {n}'] / med['tabular']:.2f}x tabular)"
+            f"   {per_case:.0f} bytes/case allocated"
+        )
+        res[f"tick_us_{n}"] = med[f"brain {n}"]
+        res[f"ratio_tabular_{n}"] = med[f"brain {n}"] / med["tabular"]
+        res[f"active_{n}"] = float(active)
+        res[f"bytes_per_case_{n}"] = per_case
+    lo, hi = min(sizes), max(sizes)
+    ratio = med[f"brain {hi}"] / med[f"brain {lo}"]
+    res["ratio_big_small"] = ratio
+    print(f"  ratio {hi}/{lo} cases: {ratio:.2f} (target <= 2)")
+    print(f"  tabular (100x100 cells) tick: {med['tabular']:.2f} us")
+    overhead = med[f"brain {hi}"] - med[f"learner {hi}"]
+    print(
+        f"  bare case-based learner at {hi} cases (learn+act, no NavBrain): "
+        f"{med[f'learner {hi}']:.2f} us; NavBrain's own share {overhead:.2f} us"
+    )
+    res["tabular_tick_us"] = med["tabular"]
+    res["bare_learner_tick_us"] = med[f"learner {hi}"]
+
+    X = rng.uniform(box.low, box.high, size=(args.batch, box.dim))
+    for n in (lo, hi):
+        thr = _throughput(lambda X, b=brains[n]: b.act_batch(X, explore=False), X)
+        res[f"greedy_states_per_s_{n}"] = thr
+        print(f"  batch greedy act_batch({args.batch}) at {n} cases: {thr:,.0f} states/s")
+    thr = _throughput(lambda X: tab.act_batch(X, explore=False), X)
+    res["greedy_states_per_s_tabular"] = thr
+    print(f"  batch greedy act_batch({args.batch}), tabular: {thr:,.0f} states/s")
+    bt = _batch_tick_us(brains[hi], MountainCar(), args.bots, 100, rng)
+    res["batch_tick_us_per_bot"] = bt
+    print(
+        f"  {args.bots}-bot act_batch + reward_batch at ~{hi} cases: {bt:.2f} us per bot "
+        f"({bt * args.bots / 1000:.2f} ms per game tick; 60 Hz leaves 16.7 ms)"
+    )
+    if args.json:
+        atomic_write_json(args.json, res)
+    return 0
