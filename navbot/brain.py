@@ -93,7 +93,7 @@ def _inside_check(low: np.ndarray, high: np.ndarray):
 
 @dataclass
 class BrainConfig:
-    learner: str = "tabular"
+    learner: str = "case-based"
     """registry name of the learner (a key of navbot.learners.LEARNERS)"""
     learner_config: dict = field(default_factory=dict)
     """the learner's own config: a dict of its config dataclass fields, or that dataclass"""
@@ -420,9 +420,10 @@ class NavBrain:
         if not learn:
             counts["queries"] += len(X)
             return A
-        for i, agent_id in enumerate(ids):
-            a = int(A[i]) if self._discrete else A[i].copy()
-            self._pending[agent_id] = [X[i], a, 0.0, False]
+        pending = self._pending
+        acts = A.tolist() if self._discrete else list(A.copy())
+        for agent_id, s, a in zip(ids, X, acts):
+            pending[agent_id] = [s, a, 0.0, False]
         counts["ticks"] += len(X)
         return A
 

@@ -277,10 +277,13 @@ def behaviour_stats(brain):
     return st
 
 
-def test_save_load_continuous_actions(tmp_path):
-    brain = NavBrain(
-        OBS, {"low": [-1.0], "high": [1.0]}, {"learner": "tabular", "learner_config": {"bins": 5}}
-    )
+@pytest.mark.parametrize("name", sorted(LEARNER_CONFIGS))
+def test_save_load_continuous_actions(tmp_path, name):
+    cfg = {"learner": name, "learner_config": {"bins": 5} if name == "tabular" else {}}
+    brain = NavBrain(OBS, {"low": [-1.0], "high": [1.0]}, cfg)
+    for x in ([0.2, 0.0], [0.21, 0.001], [0.3, 0.01]):
+        brain.act(x)
+        brain.reward(-1.0)
     a = brain.act([0.0, 0.0])
     assert isinstance(a, np.ndarray) and a.shape == (1,)
     a[0] = 99.0  # the caller's copy; the brain's pending action must not change
@@ -288,9 +291,34 @@ def test_save_load_continuous_actions(tmp_path):
     brain.save(tmp_path / "b.npz")
     loaded = NavBrain.load(tmp_path / "b.npz")
     assert -1.0 <= load_npz(tmp_path / "b.npz")["pending_actions"][0, 0] <= 1.0
-    x = [0.1, 0.01]
-    np.testing.assert_array_equal(brain.act(x), loaded.act(x))
-    np.testing.assert_array_equal(brain.learner.Q, loaded.learner.Q)
+    for x in ([0.1, 0.01], [0.11, 0.012], [0.12, 0.013]):
+        np.testing.assert_array_equal(brain.act(x), loaded.act(x))
+        brain.reward(-1.0)
+        loaded.reward(-1.0)
+    X = random_obs(np.random.default_rng(0), 20)
+    np.testing.assert_array_equal(brain.learner.q_values(X), loaded.learner.q_values(X))
+
+
+def test_default_learner_is_case_based():
+    brain = NavBrain(OBS, {"n": 3})
+    assert brain.stats()["learner"] == "case-based" and brain.stats()["cases"] == 0
+    with pytest.raises(ValueError, match="before any act"):
+        brain.reward(-1.0)
+    assert brain.stats()["ticks"] == 0
+
+
+def test_bench_brain_runs_small(tmp_path, capsys):
+    import json
+
+    from navbot.cli import main
+
+    out = tmp_path / "bench.json"
+    argv = ["bench", "brain", "--sizes", "50,200", "--ticks", "40", "--rounds", "2"]
+    assert main([*argv, "--batch", "20", "--bots", "4", "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "ratio 200/50 cases" in text and "x tabular" in text and "states/s" in text
+    res = json.loads(out.read_text())
+    assert res["ticks"] == 40 and res["tick_us_200"] > 0 and res["bytes_per_case_50"] > 0
 
 
 def _write_npz(path, **arrays):
