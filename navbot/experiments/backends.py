@@ -228,3 +228,7 @@ def make_backend(name: str, fn: TaskFn, workers: int = 2, retries: int = 1) -> B
     if name not in BACKENDS:
         raise ValueError(f"unknown backend {name!r}; expected one of {sorted(BACKENDS)}")
     return BACKENDS[name](fn, workers=workers, retries=retries)
+
+
+# registers "ray" in BACKENDS; Ray itself is imported only when a RayBackend is built
+import navbot.experiments.ray_backend  # noqa: E402, F401
