@@ -32,6 +32,9 @@ def register(sub) -> None:
         "--workers", type=_workers, default=2, help="parallel worker processes (0: in-process)"
     )
     p.add_argument("--backend", choices=sorted(BACKENDS), default="local")
+    p.add_argument(
+        "--address", default=None, help="Ray cluster to join (with --backend ray; else a local Ray)"
+    )
     p.add_argument("--retries", type=_workers, default=1, help="re-runs of a failed task")
     p.add_argument("--no-progress", action="store_true", help="no progress line on stderr")
     p.set_defaults(func=run)
@@ -43,6 +46,13 @@ def run(args) -> int:
     from navbot.experiments.scenario import load_scenario
 
     scenario = load_scenario(args.scenario, quick=args.quick, seeds=args.seeds)
+    if args.address is not None:
+        import os
+
+        if args.backend != "ray":
+            raise ValueError(f"--address {args.address!r} needs --backend ray")
+
+        os.environ["RAY_ADDRESS"] = args.address  # read by RayBackend (and by ray.init)
     run_dir, summary = run_scenario(
         scenario,
         out=args.out,
