@@ -8,7 +8,15 @@ WORLDS = {
     "mountain-car": lambda **kw: MountainCar(continuous=False, **kw),
     "mountain-car-continuous": lambda **kw: MountainCar(continuous=True, **kw),
     "arena": lambda **kw: _arena(**kw),
+    "hill": lambda **kw: _hill(continuous=False, **kw),
+    "hill-continuous": lambda **kw: _hill(continuous=True, **kw),
 }
+
+
+def _hill(**kw):
+    from navbot.worlds.hill import HillWorld  # lazy: pymunk loads only when a hill is built
+
+    return HillWorld(**kw)
 
 
 def _arena(**kw):
