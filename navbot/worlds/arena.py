@@ -96,7 +96,7 @@ class ArenaConfig:
     """random: a new random goal on reach/timeout; follow: goals track the player"""
     route_hint: bool = False
     """align the frame with the next waypoint of the grid route instead of the goal"""
-    hint_lookahead: int = 6
+    hint_lookahead: int = 4
     """how many grid cells ahead along the route the hint waypoint lies"""
     progress: str = "geodesic"
     """progress measure for the reward: geodesic (grid distance field) or euclidean"""
@@ -384,9 +384,10 @@ class Arena:
             best = np.where(better, nb, best)
             idx = np.clip(flat + dr * cols + dc, 0, rows * cols - 1)
             parent = np.where(better, idx, parent)
-        hint = parent.ravel()
+        step = parent.ravel()
+        hint = step.copy()
         for _ in range(self.config.hint_lookahead - 1):
-            hint = hint[hint]
+            hint = step[hint]
         if len(self._fields) > 4096:
             self._fields.clear()
         self._fields[cell] = (dist, hint)
@@ -669,11 +670,7 @@ class Arena:
         return self.grid.centre((wr, wc))
 
     def _velocities_for(self, pos: np.ndarray, acts: np.ndarray) -> np.ndarray:
-        d = self._targets(pos) - pos
-        n = np.hypot(d[:, 0], d[:, 1])
-        ok = n > 1e-9
-        ex = np.where(ok[:, None], d / np.where(ok, n, 1.0)[:, None], [1.0, 0.0])
-        ey = np.stack([-ex[:, 1], ex[:, 0]], axis=1)
+        ex, ey = _basis(self._targets(range(len(self.bots))) - pos)
         v = (acts[:, :1] * ex + acts[:, 1:] * ey) * self.config.max_speed
         n = np.hypot(v[:, 0], v[:, 1])
         scale = np.where(n > self.config.max_speed, self.config.max_speed / np.maximum(n, 1e-12), 1)
@@ -695,23 +692,25 @@ class Arena:
         v = np.asarray(v_world, dtype=np.float64) / self.config.max_speed
         return np.clip(np.array([v @ ex, v @ ey]), -1.0, 1.0)
 
-    def _targets(self, pos: np.ndarray) -> np.ndarray:
-        if not self.config.route_hint:
-            return np.array([b.goal for b in self.bots])
-        return np.array([b.goal if b.idle else self.hint_point(i) for i, b in enumerate(self.bots)])
+    def _targets(self, idx: list[int]) -> np.ndarray:
+        hint = self.config.route_hint
+        return np.array(
+            [
+                self.bots[i].goal if (not hint or self.bots[i].idle) else self.hint_point(i)
+                for i in idx
+            ]
+        ).reshape(-1, 2)
 
-    def observe(self) -> np.ndarray:
-        """Observations of all bots, shape ``(n_bots, 3 + n_rays)``."""
+    def observe(self, idx: list[int] | None = None) -> np.ndarray:
+        """Observations of all bots (or of bots ``idx``), shape ``(n, 3 + n_rays)``."""
         c = self.config
-        pos = self.positions()
-        vel = self.velocities()
-        goals = self.goals()
-        d = self._targets(pos) - pos
-        n = np.hypot(d[:, 0], d[:, 1])
-        ok = n > 1e-9
-        ex = np.where(ok[:, None], d / np.where(ok, n, 1.0)[:, None], [1.0, 0.0])
-        ey = np.stack([-ex[:, 1], ex[:, 0]], axis=1)
-        out = np.empty((len(self.bots), 3 + c.n_rays))
+        idx = list(range(len(self.bots))) if idx is None else list(idx)
+        bots = [self.bots[i] for i in idx]
+        pos = np.array([b.body.position for b in bots], dtype=np.float64).reshape(-1, 2)
+        vel = np.array([b.body.velocity for b in bots], dtype=np.float64).reshape(-1, 2)
+        goals = np.array([b.goal for b in bots]).reshape(-1, 2)
+        ex, ey = _basis(self._targets(idx) - pos)
+        out = np.empty((len(idx), 3 + c.n_rays))
         out[:, 0] = np.minimum(np.hypot(*(goals - pos).T) / c.distance_scale, 1.0)
         out[:, 1] = np.clip(np.sum(vel * ex, axis=1) / c.max_speed, -1.0, 1.0)
         out[:, 2] = np.clip(np.sum(vel * ey, axis=1) / c.max_speed, -1.0, 1.0)
@@ -747,7 +746,8 @@ class Arena:
         ``actions``: shape ``(n_bots, 2)`` in the action box (clipped). Returns
         ``(obs, rewards, terminated, truncated, info)``; ``terminated[i]``: bot ``i`` reached
         its goal (a new one is in ``obs[i]``); ``truncated[i]``: its goal timed out and moved,
-        or the layout change made it unreachable. ``info["events"]`` lists finished goals.
+        or the layout change made it unreachable. ``info["events"]`` lists finished goals;
+        ``info["final_obs"][i]`` is bot ``i``'s observation of its old goal when truncated.
         """
         c = self.config
         n = len(self.bots)
@@ -774,6 +774,7 @@ class Arena:
             for b in self.bots:
                 b.goal = goal
         now = self.positions()
+        final_obs = np.zeros((n, 3 + c.n_rays))
         for i, b in enumerate(self.bots):
             if b.idle:
                 continue
@@ -793,10 +794,12 @@ class Arena:
                 self._new_goal(i)
             elif elapsed >= b.timeout or i in pending:
                 truncated[i] = True
+                final_obs[i] = self.observe([i])[0]
                 events.append(self._record(i, False, elapsed))
                 self._new_goal(i)
             rewards[i] = r
-        return self.observe(), rewards, terminated, truncated, {"events": events}
+        info = {"events": events, "final_obs": final_obs}
+        return self.observe(), rewards, terminated, truncated, info
 
     def _record(self, i: int, reached: bool, elapsed: float) -> dict:
         b = self.bots[i]
@@ -850,6 +853,14 @@ class Arena:
             "positions": self.positions().tolist(),
             "goals": self.goals().tolist(),
         }
+
+
+def _basis(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit x axes along rows of ``d`` (+x where ``d`` is zero) and their left normals."""
+    n = np.hypot(d[:, 0], d[:, 1])
+    ok = n > 1e-9
+    ex = np.where(ok[:, None], d / np.where(ok, n, 1.0)[:, None], [1.0, 0.0])
+    return ex, np.stack([-ex[:, 1], ex[:, 0]], axis=1)
 
 
 def _acc(dist, r, c, w, tot, wsum):
