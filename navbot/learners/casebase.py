@@ -217,7 +217,7 @@ def _action_weights(an, grid, inv2a2, u):
     best = 1e300
     for j in range(N):
         dd = 0.0
-        for t in range(an.size):
+        for t in range(grid.shape[1]):  # an may be a longer scratch row
             diff = grid[j, t] - an[t]
             dd += diff * diff
         u[j] = dd
