@@ -416,7 +416,10 @@ class NavBrain:
             A = np.asarray(learner.act_batch(X, explore=True))
         else:
             A = np.array([learner.act(x, True) for x in X])
-        A = A.astype(np.int64) if self._discrete else A.astype(np.float64).reshape(len(X), -1)
+        if self._discrete:
+            A = A.astype(np.int64).reshape(len(X))
+        else:
+            A = A.astype(np.float64).reshape(len(X), self.action_space.dim)
         if not learn:
             counts["queries"] += len(X)
             return A

@@ -143,6 +143,8 @@ def test_greedy_act_is_a_pure_query(tmp_path, name):
         a = brain.act(random_obs(rng), explore=False)
         assert isinstance(a, int)
     brain.act_batch(random_obs(rng, 7), explore=False)
+    brain.explain(random_obs(rng))
+    brain.stats()
     after = snapshot(brain, tmp_path)
     # only the query counter moved
     hb, ha = (json_header(x) for x in (before, after))
@@ -297,6 +299,17 @@ def test_save_load_continuous_actions(tmp_path, name):
         loaded.reward(-1.0)
     X = random_obs(np.random.default_rng(0), 20)
     np.testing.assert_array_equal(brain.learner.q_values(X), loaded.learner.q_values(X))
+
+
+@pytest.mark.parametrize("name", sorted(LEARNER_CONFIGS))
+@pytest.mark.parametrize("act_space", [{"n": 3}, {"low": [-1.0, 0.0], "high": [1.0, 2.0]}])
+def test_empty_batches(name, act_space):
+    brain = NavBrain(OBS, act_space, {"learner": name})
+    k = () if "n" in act_space else (2,)
+    assert brain.act_batch(np.zeros((0, 2))).shape == (0, *k)
+    assert brain.act_batch(np.zeros((0, 2)), explore=False).shape == (0, *k)
+    brain.reward_batch([])
+    assert brain.stats()["ticks"] == 0
 
 
 def test_default_learner_is_case_based():
