@@ -338,6 +338,24 @@ class HillWorld:
         v2 = np.clip(v2, -V_MAX, V_MAX)
         return np.stack([x2, v2], axis=1), x2 >= GOAL_X
 
+    def optimum_key(self) -> dict:
+        """The physics constants, for the optimum cache key (a recalibration is a new key)."""
+        return {
+            "physics": [
+                TRACK_SCALE,
+                HILL_HEIGHT,
+                CAR_RADIUS,
+                CAR_MASS,
+                GRAVITY,
+                ENGINE_FORCE,
+                FRICTION,
+                CONTROL_DT,
+                self.substeps,
+                V_MAX,
+                SEGMENT_LENGTH,
+            ]
+        }
+
     # -- the Gymnasium-shaped interface ----------------------------------------------
     def sample_start(self) -> np.ndarray:
         """A learning-episode start, uniform over the state box (x < goal)."""
