@@ -339,7 +339,9 @@ class CurveKind:
         }
 
     # -- metrics, references, plots ------------------------------------------------------
-    def finalize(self, scenario: Scenario, run_dir: Path, records: list[dict]) -> dict:
+    def finalize(
+        self, scenario: Scenario, run_dir: Path, records: list[dict], make_plots: bool = True
+    ) -> dict:
         spec = scenario.spec
         curves: dict[str, dict[int, list[dict]]] = {}
         for rec in records:
@@ -359,7 +361,7 @@ class CurveKind:
                 metrics[f"{label}@stationary"] = curve_metrics(
                     spec, [base[s] for s in sorted(base)], None, refs
                 )
-        plots = plot_run(scenario, run_dir, curves, refs)
+        plots = plot_run(scenario, run_dir, curves, refs) if make_plots else []
         return {"metrics": metrics, "references": refs, "plots": plots}
 
 
@@ -595,8 +597,8 @@ def plot_run(scenario: Scenario, run_dir: Path, curves: dict, refs: dict) -> lis
         fig, ax = plt.subplots(figsize=(9, 5))
         for run, by_seed in curves.items():
             for k, cp in enumerate(
-                _change_points(spec, min(r[-1]["episodes"] for r in by_seed.values()))
-            ):
+                _change_points(spec, min(r[-1]["episodes"] for r in by_seed.values()))[:4]
+            ):  # the first four reversals: enough to read, cheap to draw
                 xs = np.arange(-2 * spec["dense_eval"]["every"], after + 1)
                 ys = []
                 for rows in by_seed.values():
@@ -677,6 +679,7 @@ def run_scenario(
     retries: int = 1,
     show_progress: bool = True,
     stream=None,
+    make_plots: bool = True,
 ) -> tuple[Path, dict]:
     """Run every task of ``scenario``; write the run folder; return (folder, summary)."""
     from navbot.experiments.backends import make_backend
@@ -749,7 +752,7 @@ def run_scenario(
     progress.close(runs=f"{done}/{len(tasks)}")
     summary["runs"].sort(key=lambda r: r["task"])
     summary["wall_seconds"] = time.perf_counter() - t0
-    summary.update(kind.finalize(scenario, run_dir, summary["runs"]))
+    summary.update(kind.finalize(scenario, run_dir, summary["runs"], make_plots=make_plots))
     summary["expect"] = [evaluate_check(c, summary) for c in scenario.expect]
     summary["claims"] = [
         {k: v for k, v in c.items() if k != "checks"}

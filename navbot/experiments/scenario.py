@@ -250,8 +250,10 @@ class ExperimentKind(Protocol):
     def execute(self, task: dict, report: Callable[[float], None]) -> dict:
         """Run one task (in a worker); return plain data."""
 
-    def finalize(self, scenario: Scenario, run_dir: Path, records: list[dict]) -> dict:
-        """Compute metrics and plots from the run folder; return the summary's results."""
+    def finalize(
+        self, scenario: Scenario, run_dir: Path, records: list[dict], make_plots: bool = True
+    ) -> dict:
+        """Compute metrics (and plots) from the run folder; return the summary's results."""
 
 
 #: experiment kind -> "module:attribute" of its ExperimentKind (imported on first use)
