@@ -15,6 +15,7 @@ COMMAND_MODULES = [
     "navbot.commands.train",
     "navbot.commands.bench",
     "navbot.commands.gym",
+    "navbot.commands.sweep",
 ]
 
 

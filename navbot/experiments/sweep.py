@@ -1,0 +1,576 @@
+"""Parameter sweeps: the cross product of learner-config overrides, x seeds, on any backend.
+
+A sweep takes a ``"curve"`` scenario, one of its learners and a grid such as
+``tau_s=0.05,0.1;alpha=0.2,0.5``. Each configuration is that learner's scenario config with
+the grid values put over it; every (configuration, seed) pair is one task. Only the swept
+learner runs. Which learner: ``learner=`` (a label of the scenario, or a registry name used
+by exactly one label); else the scenario's only learner; else the one learner whose config
+has every grid key. A key that several learners have is ambiguous and refused (name one).
+
+Configurations are ranked by a metric, median over seeds, lower is better:
+
+- ``"auc"`` (default): time-averaged greedy mean steps over the run (area under the curve);
+- ``"final"``: greedy mean steps over the last ``final_fraction`` of the run;
+- ``"steps_to_level"``: first learning step with greedy mean steps <= ``level``; a seed that
+  never gets there ranks after every seed that does.
+
+The scenario names it in an optional table::
+
+    [sweep]
+    metric = "steps_to_level"
+    level = 60            # default: the scenario's own ``level``
+
+Results stream to the sweep folder as they arrive: each curve to ``curves/<task>.csv`` and
+one JSON line per run to ``runs.jsonl``; only per-run metric values stay in memory, so a
+sweep of thousands of runs needs no more driver memory than a few curves. At the end:
+``sweep.csv`` and ``sweep.md`` (the ranking), ``heatmap.png`` (2-D grids), ``summary.json``.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import itertools
+import json
+import math
+import shutil
+import sys
+import time
+import tomllib
+import types
+import typing
+from collections.abc import Sequence
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from navbot.experiments import metrics as M
+from navbot.experiments import scenario as S
+from navbot.io import atomic_write_bytes, atomic_write_json
+from navbot.progress import Progress
+
+__all__ = [
+    "SWEEP_METRICS",
+    "SweepSettings",
+    "parse_grid",
+    "typed_grid",
+    "resolve_learner",
+    "load_sweep",
+    "configurations",
+    "run_sweep",
+]
+
+#: metric name -> what it measures (all: lower is better)
+SWEEP_METRICS = {
+    "auc": "time-averaged greedy mean steps (area under the curve / its length)",
+    "final": "greedy mean steps over the last final_fraction of the run",
+    "steps_to_level": "first learning step with greedy mean steps <= level",
+}
+SWEEP_KEYS = {"metric", "level"}
+
+
+@dataclasses.dataclass
+class SweepSettings:
+    """How a sweep ranks its configurations (the scenario's ``[sweep]`` table)."""
+
+    metric: str = "auc"
+    """ranking metric, one of SWEEP_METRICS (median over seeds, lower is better)"""
+    level: float | None = None
+    """level of "steps_to_level" in greedy mean steps (None: the scenario's ``level``)"""
+
+    def __post_init__(self) -> None:
+        if self.metric not in SWEEP_METRICS:
+            raise ValueError(
+                f"sweep metric must be one of {sorted(SWEEP_METRICS)}, got {self.metric!r}"
+            )
+        if self.level is not None and (
+            isinstance(self.level, bool)
+            or not isinstance(self.level, int | float)
+            or not math.isfinite(self.level)
+            or self.level <= 0
+        ):
+            raise ValueError(f"sweep level must be a number > 0, got {self.level!r}")
+
+
+# -- the grid ------------------------------------------------------------------------------
+def parse_grid(text: str) -> list[tuple[str, list[str]]]:
+    """``"a=1,2;b=x"`` -> ``[("a", ["1", "2"]), ("b", ["x"])]``: syntax only, values as text.
+
+    Raises a ValueError naming the offending key or value: a part without ``=``, an empty
+    key, a key given twice, an empty value list or an empty value."""
+    if not isinstance(text, str):
+        raise ValueError(f"--grid: expected a string like 'alpha=0.1,0.5;bins=50', got {text!r}")
+    out: list[tuple[str, list[str]]] = []
+    for part in text.split(";"):
+        if not part.strip():
+            continue
+        if "=" not in part:
+            raise ValueError(f"--grid: {part.strip()!r} has no '=' (expected KEY=V1,V2,...)")
+        key, _, vals = part.partition("=")
+        key = key.strip()
+        if not key:
+            raise ValueError(f"--grid: {part.strip()!r} has an empty key")
+        if any(k == key for k, _ in out):
+            raise ValueError(f"--grid: key {key!r} is given twice")
+        values = [v.strip() for v in vals.split(",")]
+        if all(not v for v in values):
+            raise ValueError(f"--grid: key {key!r} has an empty list of values")
+        if any(not v for v in values):
+            raise ValueError(f"--grid: key {key!r} has an empty value in {vals.strip()!r}")
+        out.append((key, values))
+    if not out:
+        raise ValueError(f"--grid: no KEY=V1,V2,... in {text!r}")
+    return out
+
+
+def _parse_value(key: str, text: str, hint: Any) -> Any:
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin in (typing.Union, types.UnionType):
+        if type(None) in args and text.lower() in ("none", "null"):
+            return None
+        inner = [a for a in args if a is not type(None)]
+        if len(inner) == 1:
+            return _parse_value(key, text, inner[0])
+        raise ValueError(f"--grid: key {key!r} has a type ({hint}) that a grid cannot sweep")
+    if hint is bool:
+        if text.lower() in ("true", "false"):
+            return text.lower() == "true"
+        raise ValueError(f"--grid: {key}={text!r}: expected true or false")
+    if hint is int:
+        try:
+            return int(text)
+        except ValueError:
+            raise ValueError(f"--grid: {key}={text!r}: expected an integer") from None
+    if hint is float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise ValueError(f"--grid: {key}={text!r}: expected a number") from None
+        if not math.isfinite(v):
+            raise ValueError(f"--grid: {key}={text!r}: expected a finite number")
+        return v
+    if hint is str:
+        return text[1:-1] if len(text) >= 2 and text[0] == text[-1] and text[0] in "'\"" else text
+    raise ValueError(f"--grid: key {key!r} has a type ({hint}) that a grid cannot sweep")
+
+
+def typed_grid(
+    grid: Sequence[tuple[str, Sequence[str]]], cfg_cls: type, learner: str
+) -> list[tuple[str, list]]:
+    """Parse each grid value by the type of its field in ``cfg_cls`` (a learner config)."""
+    hints = typing.get_type_hints(cfg_cls)
+    names = [f.name for f in dataclasses.fields(cfg_cls)]
+    out = []
+    for key, texts in grid:
+        if key not in names:
+            raise ValueError(
+                f"--grid: {key!r} is not a setting of learner {learner!r} "
+                f"(its settings: {', '.join(names)})"
+            )
+        values = [_parse_value(key, t, hints[key]) for t in texts]
+        for i, v in enumerate(values):
+            if v in values[:i]:
+                raise ValueError(f"--grid: key {key!r} lists the value {texts[i]!r} twice")
+        out.append((key, values))
+    return out
+
+
+def configurations(grid: Sequence[tuple[str, Sequence[Any]]]) -> list[dict]:
+    """The cross product of the grid, first key slowest, in the order given."""
+    keys = [k for k, _ in grid]
+    return [dict(zip(keys, combo)) for combo in itertools.product(*(v for _, v in grid))]
+
+
+# -- the scenario ------------------------------------------------------------------------------
+def load_sweep(
+    path: str | Path, quick: bool = False, seeds: int | None = None
+) -> tuple[S.Scenario, SweepSettings]:
+    """Load a scenario and its ``[sweep]`` settings (defaults when the table is absent)."""
+    path = Path(path)
+    try:
+        raw = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise S.ScenarioError(f"{path}: no such scenario file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise S.ScenarioError(f"{path}: not valid TOML ({exc})") from None
+    table = raw.get("sweep", {})
+    if not isinstance(table, dict):
+        raise S.ScenarioError(f"{path}: sweep: expected a table ([sweep]), got {table!r}")
+    unknown = sorted(set(table) - SWEEP_KEYS)
+    if unknown:
+        raise S.ScenarioError(
+            f"{path}: sweep.{unknown[0]}: expected one of the keys {sorted(SWEEP_KEYS)} "
+            "(unknown key)"
+        )
+    try:
+        settings = SweepSettings(**table)
+    except ValueError as exc:
+        raise S.ScenarioError(f"{path}: sweep: {exc}") from None
+    if "sweep" in S.COMMON_KEYS or "sweep" not in raw:
+        scenario = S.load_scenario(path, quick=quick, seeds=seeds)
+    else:
+        # the loader does not know [sweep] yet: validate the rest as load_scenario does
+        raw.pop("sweep")
+        if seeds is not None:
+            if not isinstance(seeds, int) or seeds < 1:
+                raise S.ScenarioError(f"--seeds: expected an integer >= 1, got {seeds!r}")
+            raw["seeds"] = seeds
+            if isinstance(raw.get("quick"), dict):
+                raw["quick"].pop("seeds", None)
+        S._parse_mode(raw, str(path), not quick)
+        scenario = S._parse_mode(raw, str(path), quick)
+    if scenario.kind != "curve":
+        raise S.ScenarioError(f'{path}: kind: a sweep needs kind "curve", got {scenario.kind!r}')
+    return scenario, settings
+
+
+def resolve_learner(scenario: S.Scenario, keys: Sequence[str], learner: str | None = None) -> str:
+    """The label of the learner a grid sweeps (see the module docstring for the rule)."""
+    from navbot.learners import LEARNERS
+
+    entries = scenario.spec["learners"]
+    if learner is not None:
+        if learner in entries:
+            return learner
+        by_name = [lab for lab, lt in entries.items() if lt["learner"] == learner]
+        if len(by_name) == 1:
+            return by_name[0]
+        raise ValueError(
+            f"--learner {learner!r}: expected a learner label of {scenario.name}, one of "
+            f"{sorted(entries)}"
+            + (f" ({learner!r} is the learner of several: {by_name})" if by_name else "")
+        )
+    if len(entries) == 1:
+        return next(iter(entries))
+
+    def has_all(label: str) -> bool:
+        fields = {f.name for f in dataclasses.fields(LEARNERS[entries[label]["learner"]][1])}
+        return all(k in fields for k in keys)
+
+    fits = [lab for lab in entries if has_all(lab)]
+    if len(fits) == 1:
+        return fits[0]
+    if not fits:
+        raise ValueError(
+            f"--grid: no learner of {scenario.name} has all of the keys {list(keys)} "
+            f"(learners: {sorted(entries)})"
+        )
+    raise ValueError(
+        f"--grid: the keys {list(keys)} belong to several learners of {scenario.name} "
+        f"({', '.join(fits)}); choose one with --learner"
+    )
+
+
+# -- per-run metrics ---------------------------------------------------------------------------
+def run_metrics(rows: Sequence[dict], spec: dict, level: float) -> dict:
+    """The three ranking metrics of one curve, plus its final success rate."""
+    return {
+        "auc": M.area_under_curve(rows),
+        "final": M.final_level(rows, spec["final_fraction"]),
+        "steps_to_level": M.steps_to_level(rows, level),
+        "final_success": M.final_level(rows, spec["final_fraction"], y="success"),
+        "learning_steps": int(rows[-1]["learning_steps"]),
+    }
+
+
+def _rank_key(entry: dict) -> tuple:
+    med = entry["median"]
+    return (math.inf if med is None else med, entry["config"])
+
+
+# -- the sweep -----------------------------------------------------------------------------------
+def run_sweep(
+    scenario: S.Scenario,
+    grid: Sequence[tuple[str, Sequence[str]]],
+    learner: str | None = None,
+    settings: SweepSettings | None = None,
+    out: str | Path | None = None,
+    backend: str = "local",
+    workers: int = 2,
+    retries: int = 1,
+    show_progress: bool = True,
+    stream=None,
+) -> tuple[Path, dict]:
+    """Run every (configuration, seed) of ``grid`` (as ``parse_grid`` returns it) for one
+    learner of ``scenario``; write the sweep folder; return (folder, summary)."""
+    from navbot.experiments.backends import make_backend
+    from navbot.experiments.runner import curve_csv_bytes, versions
+    from navbot.learners import LEARNERS
+
+    stream = stream or sys.stderr
+    settings = settings or SweepSettings()
+    if scenario.kind != "curve":
+        raise ValueError(f"a sweep needs a scenario of kind 'curve', got {scenario.kind!r}")
+    label = resolve_learner(scenario, [k for k, _ in grid], learner)
+    spec = copy.deepcopy(scenario.spec)
+    spec["stationary_baseline"] = False  # a sweep ranks the learner under the schedule only
+    lt = spec["learners"][label]
+    cfg_cls = LEARNERS[lt["learner"]][1]
+    axes = typed_grid(grid, cfg_cls, label)
+    configs = configurations(axes)
+    level = float(settings.level if settings.level is not None else spec["level"])
+    ctx = S.Ctx("--grid")
+    merged = [
+        S.check_config(
+            ctx, cfg_cls, {**lt["config"], **c}, f"learners.{label}.config", lt["learner"]
+        )
+        for c in configs
+    ]
+    tasks: list[tuple[str, dict]] = []
+    width = len(str(len(configs) - 1))
+    for k, cfg in enumerate(merged):
+        one = {**spec, "learners": {label: {**lt, "config": cfg}}}
+        sc = dataclasses.replace(scenario, spec=one, labels=[label])
+        for _, task in S.get_kind("curve").tasks(sc):
+            task["sweep_config"] = k
+            tasks.append((f"c{k:0{width}d}-seed{task['seed']}", task))
+
+    run_dir = Path(out) if out is not None else _default_dir(scenario, label)
+    (run_dir / "curves").mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(scenario.path, run_dir / "scenario.toml")
+    summary: dict = {
+        "scenario": scenario.to_dict(),
+        "learner": {"label": label, "name": lt["learner"], "base_config": lt["config"]},
+        "grid": [[k, v] for k, v in axes],
+        "configs": configs,
+        "metric": settings.metric,
+        "metric_means": SWEEP_METRICS[settings.metric],
+        "level": level,
+        "seeds": spec["seeds"],
+        "versions": versions(),
+        "backend": {"name": backend, "workers": workers, "retries": retries},
+        "started": datetime.now().isoformat(timespec="seconds"),
+        "status": "running",
+    }
+    atomic_write_json(run_dir / "summary.json", summary)
+
+    t0 = time.perf_counter()
+    records: list[dict] = []  # per-run metric values only; curves live on disk
+    fractions: dict[str, float] = {}
+    progress = Progress(
+        1000 * len(tasks), label=f"sweep {scenario.name}", stream=stream, enabled=show_progress
+    )
+    failed = 0
+
+    def show(force: bool = False) -> None:
+        running = sum(1 for f in fractions.values() if f < 1.0)
+        progress.update(
+            int(1000 * sum(fractions.values())),
+            force=force,
+            done=f"{len(records)}/{len(tasks)}",
+            running=running,
+            failed=failed,
+        )
+
+    def on_progress(task_id: str, f: float) -> None:
+        fractions[task_id] = min(float(f), 0.999)  # 1.0 only once the result is in
+        show()
+
+    with (
+        open(run_dir / "runs.jsonl", "w") as log,
+        make_backend(backend, S.execute_task, workers=workers, retries=retries) as be,
+    ):
+        for tid, task in tasks:
+            be.submit(tid, task)
+        for res in be.results(on_progress=on_progress):
+            fractions[res.task_id] = 1.0
+            rec = {
+                "task": res.task_id,
+                "config": res.task["sweep_config"],
+                "seed": res.task["seed"],
+                "ok": res.ok,
+                "attempts": res.attempts,
+            }
+            if res.ok:
+                rows = res.value.pop("rows")
+                rec["csv"] = f"curves/{res.task_id}.csv"
+                atomic_write_bytes(run_dir / rec["csv"], curve_csv_bytes(rows))
+                rec.update(run_metrics(rows, spec, level))
+                del rows  # the curve is on disk; keep only its metrics
+                rec["wall_seconds"] = res.value.get("wall_seconds")
+            else:
+                failed += 1
+                rec["error"] = res.error
+                print(
+                    f"\nsweep {scenario.name}: task {res.task_id} {configs[rec['config']]} "
+                    f"failed after {res.attempts} attempt(s):\n{res.error}",
+                    file=stream,
+                )
+            log.write(json.dumps(rec, sort_keys=True) + "\n")
+            log.flush()
+            records.append(rec)
+            show(force=True)
+    progress.close(done=f"{len(records)}/{len(tasks)}", running=0, failed=failed)
+
+    ranking = rank(records, configs, settings.metric)
+    records.sort(key=lambda r: (r["config"], r["seed"]))
+    summary["wall_seconds"] = time.perf_counter() - t0
+    summary["ranking"] = ranking
+    summary["runs"] = records
+    summary["failed"] = [r["task"] for r in records if not r["ok"]]
+    summary["files"] = write_tables(run_dir, axes, ranking, settings.metric, level)
+    if len(axes) == 2:
+        plot_heatmap(
+            run_dir / "heatmap.png", scenario.name, label, axes, ranking, settings.metric, level
+        )
+        summary["files"].append("heatmap.png")
+    summary["status"] = "failed" if summary["failed"] else "done"
+    summary["finished"] = datetime.now().isoformat(timespec="seconds")
+    atomic_write_json(run_dir / "summary.json", summary)
+    return run_dir, summary
+
+
+def _default_dir(scenario: S.Scenario, label: str, root: str | Path = "runs") -> Path:
+    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+    quick = "-quick" if scenario.quick else ""
+    return Path(root) / f"{scenario.name}{quick}-sweep-{label}-{stamp}"
+
+
+def rank(records: Sequence[dict], configs: Sequence[dict], metric: str) -> list[dict]:
+    """One entry per configuration, best first: the metric over seeds and the other metrics'
+    medians; a configuration whose runs all failed ranks last."""
+    entries = []
+    for k, cfg in enumerate(configs):
+        ok = [r for r in records if r["config"] == k and r["ok"]]
+        agg = M.aggregate([r[metric] for r in ok])
+        entry = {
+            "config": k,
+            "values": cfg,
+            "median": agg["median"] if ok else None,
+            "min": agg["min"] if ok else None,
+            "max": agg["max"] if ok else None,
+            "seeds": len(ok),
+            "never": agg["n_missing"],
+            "failed": sum(1 for r in records if r["config"] == k and not r["ok"]),
+        }
+        for m in SWEEP_METRICS:
+            entry[f"{m}_median"] = M.aggregate([r[m] for r in ok])["median"] if ok else None
+        entries.append(entry)
+    entries.sort(key=_rank_key)
+    for i, e in enumerate(entries, 1):
+        e["rank"] = i
+    return entries
+
+
+def _fmt(v: Any) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    return str(v)
+
+
+def write_tables(
+    run_dir: Path,
+    axes: Sequence[tuple[str, Sequence]],
+    ranking: Sequence[dict],
+    metric: str,
+    level: float,
+) -> list[str]:
+    """``sweep.csv`` and ``sweep.md``: the ranking, one row per configuration."""
+    import csv
+    import io
+
+    keys = [k for k, _ in axes]
+    head = [
+        "rank",
+        "config",
+        *keys,
+        f"{metric} median",
+        "min",
+        "max",
+        "seeds",
+        "never",
+        "failed",
+        *(f"{m} median" for m in SWEEP_METRICS),
+    ]
+
+    def row(e: dict) -> list[str]:
+        vals = [
+            e["rank"],
+            e["config"],
+            *(e["values"][k] for k in keys),
+            e["median"],
+            e["min"],
+            e["max"],
+            e["seeds"],
+            e["never"],
+            e["failed"],
+            *(e[f"{m}_median"] for m in SWEEP_METRICS),
+        ]
+        return [_fmt(v) for v in vals]
+
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(head)
+    for e in ranking:
+        w.writerow(row(e))
+    atomic_write_bytes(run_dir / "sweep.csv", buf.getvalue().encode())
+    note = f"level {level:g}; " if metric == "steps_to_level" else ""
+    md = [
+        f"Ranked by `{metric}` ({SWEEP_METRICS[metric]}; {note}median over seeds, lower is "
+        "better; `never`: seeds that never reached the level, ranked last).",
+        "",
+        "| " + " | ".join(head) + " |",
+        "|" + "|".join("---" for _ in head) + "|",
+    ]
+    md += ["| " + " | ".join(row(e)) + " |" for e in ranking]
+    atomic_write_bytes(run_dir / "sweep.md", ("\n".join(md) + "\n").encode())
+    return ["sweep.csv", "sweep.md"]
+
+
+def plot_heatmap(
+    path: Path,
+    name: str,
+    label: str,
+    axes: Sequence[tuple[str, Sequence]],
+    ranking: Sequence[dict],
+    metric: str,
+    level: float,
+) -> None:
+    """The metric's median over seeds on the 2-D grid (rows: first key), best cell framed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    (k1, v1), (k2, v2) = axes
+    z = np.full((len(v1), len(v2)), np.nan)
+    by_config = {e["config"]: e for e in ranking}
+    for k in range(len(v1) * len(v2)):
+        e = by_config[k]
+        z[k // len(v2), k % len(v2)] = np.nan if e["median"] is None else e["median"]
+    fig, ax = plt.subplots(figsize=(1.2 * len(v2) + 3, 0.8 * len(v1) + 2))
+    cmap = matplotlib.colormaps["viridis_r"].copy()
+    cmap.set_bad("lightgray")
+    im = ax.imshow(np.ma.masked_invalid(z), cmap=cmap, aspect="auto")
+    for i in range(len(v1)):
+        for j in range(len(v2)):
+            ax.text(
+                j,
+                i,
+                "never" if np.isnan(z[i, j]) else f"{z[i, j]:.4g}",
+                ha="center",
+                va="center",
+                fontsize=8,
+                color="k",
+            )
+    best = ranking[0]["config"]
+    if ranking[0]["median"] is not None:
+        ax.add_patch(
+            plt.Rectangle(
+                (best % len(v2) - 0.5, best // len(v2) - 0.5), 1, 1, fill=False, ec="red", lw=2
+            )
+        )
+    ax.set_xticks(range(len(v2)), [_fmt(v) for v in v2])
+    ax.set_yticks(range(len(v1)), [_fmt(v) for v in v1])
+    ax.set_xlabel(k2)
+    ax.set_ylabel(k1)
+    what = metric + (f" (level {level:g})" if metric == "steps_to_level" else "")
+    ax.set_title(f"{name}: {label}, median {what} over seeds (lower is better)", fontsize=9)
+    fig.colorbar(im, ax=ax)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
