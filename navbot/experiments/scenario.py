@@ -275,7 +275,8 @@ def execute_task(task: dict, report: Callable[[float], None]) -> dict:
 
 
 # -- the scenario -------------------------------------------------------------------------
-COMMON_KEYS = {"name", "description", "kind", "quick", "expect", "claims"}
+#: "sweep" belongs to ``navbot sweep`` (navbot/experiments/sweep.py); ``navbot run`` ignores it
+COMMON_KEYS = {"name", "description", "kind", "quick", "expect", "claims", "sweep"}
 CLAIM_KEYS = {"text", "figure", "paper", "value", "holds_if"}
 
 
