@@ -559,3 +559,28 @@ def test_explain_and_stats(name):
     assert st["learner"] == name and st["ticks"] == 100 and st["cases"] >= 1
     assert st["bytes"] > 0 and st["pending"] in (0, 1)
     assert st["updates"] == st["transitions"] == 100 - st["dropped"] - st["pending"]
+
+
+@pytest.mark.parametrize("name", sorted(LEARNER_CONFIGS))
+def test_game_loop_learns_exactly_as_the_training_loop(name):
+    from navbot.evaluation import grid_starts
+    from navbot.experiments.loop import seeds_for, train_run
+
+    steps, cfg = 3000, LEARNER_CONFIGS[name]
+    world = MountainCar()
+    ref = make_learner(name, world.observation_space, world.action_space, cfg, 5)
+    train_run(world, ref, steps, eval_every=steps, seed=1, eval_grid=4, eval_cap=20)
+    brain = NavBrain(
+        world.observation_space, world.action_space, {"learner": name, "learner_config": cfg}, 5
+    )
+    world = MountainCar(max_episode_steps=200)
+    obs, _ = world.reset(seed=seeds_for(1)[0])
+    for _ in range(steps):
+        nxt, r, term, trunc, _ = world.step(brain.act(obs))
+        # a time limit: the true next state is known, so bootstrap from it (as train_run does)
+        brain.reward(r, terminal=term, truncated=trunc, final_obs=nxt if trunc else None)
+        obs = world.reset()[0] if term or trunc else nxt
+    brain.act(obs)  # completes the last transition, which train_run learned at once
+    X = grid_starts(world.observation_space, 20)
+    np.testing.assert_array_equal(ref.q_values(X), brain.learner.q_values(X))
+    assert brain.stats()["terminals"] > 0 and brain.stats()["truncations"] > 0
