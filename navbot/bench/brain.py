@@ -9,12 +9,14 @@ cases a query at every size. ``--fixed-radius`` keeps the default radius instead
 the active set grows with ``N``). All configurations run round-robin in chunks, so load
 from other processes hits them alike; figures are medians over ticks. Also printed:
 the same ticks on the bare learner (NavBrain's own overhead), batch greedy throughput,
-a 500-bot batch tick, and bytes per case.
+a 500-bot batch tick (bots spread over the box: scattered queries, unlike one bot's
+trajectory), and bytes per case (allocated arrays, spare capacity included).
 """
 
 from __future__ import annotations
 
 import math
+import os
 import time
 
 import numpy as np
@@ -168,6 +170,9 @@ def run(args) -> int:
         f"NavBrain act+reward tick, Mountain-Car, 3 actions, median of {chunk * args.rounds} "
         f"ticks ({'fixed' if args.fixed_radius else 'density-scaled'} tau_s)"
     )
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    res["load_average"] = load
+    print(f"  (1-min load average {load:.1f} on {os.cpu_count()} cores: absolute us scale with it)")
     for n in sizes:
         st = brains[n].stats()
         cfg = brains[n].learner.config
@@ -204,12 +209,13 @@ def run(args) -> int:
     thr = _throughput(lambda X: tab.act_batch(X, explore=False), X)
     res["greedy_states_per_s_tabular"] = thr
     print(f"  batch greedy act_batch({args.batch}), tabular: {thr:,.0f} states/s")
-    bt = _batch_tick_us(brains[hi], MountainCar(), args.bots, 100, rng)
-    res["batch_tick_us_per_bot"] = bt
-    print(
-        f"  {args.bots}-bot act_batch + reward_batch at ~{hi} cases: {bt:.2f} us per bot "
-        f"({bt * args.bots / 1000:.2f} ms per game tick; 60 Hz leaves 16.7 ms)"
-    )
+    for n in (lo, hi):
+        bt = _batch_tick_us(brains[n], MountainCar(), args.bots, 100, rng)
+        res[f"batch_tick_us_per_bot_{n}"] = bt
+        print(
+            f"  {args.bots}-bot act_batch + reward_batch at ~{n} cases: {bt:.2f} us per bot "
+            f"({bt * args.bots / 1000:.2f} ms per game tick; 60 Hz leaves 16.7 ms)"
+        )
     if args.json:
         atomic_write_json(args.json, res)
     return 0
