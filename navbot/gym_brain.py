@@ -64,8 +64,14 @@ MAX_OBS_DIM = 16
 UNBOUNDED = 1e6
 
 
-#: per-env learner configs found to work (the case-based learner); others get the defaults
-PRESETS: dict[str, dict] = {}
+#: per-env case-based learner configs (others get the learner's defaults). On
+#: MountainCar-v0 the defaults already explore: Q = 0 where no case is active is optimistic
+#: under -1 rewards. MountainCarContinuous-v0 pays -0.1 a^2 per step and +100 at the goal,
+#: so Q = 0 is pessimistic and the car learns to sit still; optimistic constant values
+#: (100, the goal reward) for new cases and empty regions make it explore.
+PRESETS: dict[str, dict] = {
+    "MountainCarContinuous-v0": {"init": "constant", "q_init": 100.0, "q_default": 100.0},
+}
 
 
 def default_config(env_id: str) -> dict:

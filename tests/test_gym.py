@@ -237,3 +237,20 @@ def test_navbot_imports_without_gymnasium():
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert proc.returncode == 2, proc.stderr
     assert "pip install navbot[gym]" in proc.stderr
+
+
+def test_navbrain_learns_gymnasium_mountain_car():
+    from navbot.gym_brain import default_config
+    from navbot.learners import LEARNERS
+
+    if "case-based" not in LEARNERS:
+        pytest.skip("the case-based learner is not registered")
+    cfg = default_config("MountainCar-v0")
+    assert cfg["learner"] == "case-based"
+    run = train_gym(
+        "MountainCar-v0", 20_000, seed=0, eval_every=20_000, eval_episodes=20, config=cfg
+    )
+    # a random (or untrained) policy never reaches the flag from the standard start: -200
+    assert run.curve[0]["mean_return"] == -200.0
+    assert run.curve[-1]["mean_return"] > -170.0, run.curve
+    assert run.stats["terminals"] > 20 and run.stats["dropped"] == 0
