@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from navbot.learners.base import Learner, config_from_dict
 from navbot.learners.case_based import CaseBasedConfig, CaseBasedLearner
+from navbot.learners.hedger import Hedger, HedgerConfig
+from navbot.learners.sarsa_lambda import SarsaLambda, SarsaLambdaConfig
 from navbot.learners.tabular import TabularConfig, TabularQ
 
 __all__ = ["Learner", "LEARNERS", "make_learner"]
@@ -15,6 +17,8 @@ __all__ = ["Learner", "LEARNERS", "make_learner"]
 LEARNERS: dict[str, tuple[type, type]] = {
     "tabular": (TabularQ, TabularConfig),
     "case-based": (CaseBasedLearner, CaseBasedConfig),
+    "hedger": (Hedger, HedgerConfig),
+    "sarsa-lambda": (SarsaLambda, SarsaLambdaConfig),
 }
 
 
