@@ -71,8 +71,7 @@ WALL_X = X_MIN - CAR_RADIUS
 TRACK_LEFT = WALL_X - 0.5
 TRACK_RIGHT = 0.75 * TRACK_SCALE
 PARK_Y = 1000.0  # m: idle cars wait up here, 1 m apart
-LANE_SPREAD = 16  # lanes a large batch is spread over
-LANE_START = 64  # cars per lane at first
+LANE_CARS = 100  # cars per lane: more lanes cost Python, fuller ones a busier broad phase
 
 
 def hill_height(x):
@@ -301,7 +300,7 @@ class HillWorld:
 
     def _lane(self, k: int, capacity: int) -> _Lane:
         while len(self._lanes) <= k:
-            self._lanes.append(_Lane(LANE_START))
+            self._lanes.append(_Lane(LANE_CARS))
         lane = self._lanes[k]
         if lane.capacity < capacity:
             # A lane's results do not depend on its capacity (tested), so grow in place.
@@ -326,7 +325,7 @@ class HillWorld:
         x2 = np.empty(n)
         v2 = np.empty(n)
         # Neighbours in x go to different lanes: overlapping bounding boxes cost time.
-        k_lanes = min(LANE_SPREAD, max(1, n // LANE_START))
+        k_lanes = -(-n // LANE_CARS)
         order = np.argsort(states[:, 0], kind="stable")
         for k in range(k_lanes):
             idx = order[k::k_lanes]
