@@ -276,8 +276,11 @@ def run_metrics(rows: Sequence[dict], spec: dict, level: float) -> dict:
 
 
 def _rank_key(entry: dict) -> tuple:
-    med = entry["median"]
-    return (math.inf if med is None else med, entry["config"])
+    # ties (e.g. no seed ever reached the level) go to fewer such seeds, then to the AUC
+    def inf(v):
+        return math.inf if v is None else v
+
+    return (inf(entry["median"]), entry["never"], inf(entry["auc_median"]), entry["config"])
 
 
 # -- the sweep -----------------------------------------------------------------------------------
@@ -359,7 +362,7 @@ def run_sweep(
         progress.update(
             int(1000 * sum(fractions.values())),
             force=force,
-            done=f"{len(records)}/{len(tasks)}",
+            runs=f"{len(records)}/{len(tasks)}",
             running=running,
             failed=failed,
         )
@@ -402,7 +405,7 @@ def run_sweep(
             log.flush()
             records.append(rec)
             show(force=True)
-    progress.close(done=f"{len(records)}/{len(tasks)}", running=0, failed=failed)
+    progress.close(runs=f"{len(records)}/{len(tasks)}", running=0, failed=failed)
 
     ranking = rank(records, configs, settings.metric)
     records.sort(key=lambda r: (r["config"], r["seed"]))
@@ -474,20 +477,21 @@ def write_tables(
     import io
 
     keys = [k for k, _ in axes]
+    others = [m for m in SWEEP_METRICS if m != metric]
     head = [
         "rank",
         "config",
         *keys,
         f"{metric} median",
-        "min",
-        "max",
+        f"{metric} min",
+        f"{metric} max",
         "seeds",
         "never",
         "failed",
-        *(f"{m} median" for m in SWEEP_METRICS),
+        *(f"{m} median" for m in others),
     ]
 
-    def row(e: dict) -> list[str]:
+    def row(e: dict, md: bool = False) -> list[str]:
         vals = [
             e["rank"],
             e["config"],
@@ -498,9 +502,12 @@ def write_tables(
             e["seeds"],
             e["never"],
             e["failed"],
-            *(e[f"{m}_median"] for m in SWEEP_METRICS),
+            *(e[f"{m}_median"] for m in others),
         ]
-        return [_fmt(v) for v in vals]
+        out = [_fmt(v) for v in vals]
+        if md and e["seeds"]:  # None among steps_to_level values means "never reached"
+            out = [o or ("never" if "steps_to_level" in h else o) for o, h in zip(out, head)]
+        return out
 
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
@@ -516,7 +523,7 @@ def write_tables(
         "| " + " | ".join(head) + " |",
         "|" + "|".join("---" for _ in head) + "|",
     ]
-    md += ["| " + " | ".join(row(e)) + " |" for e in ranking]
+    md += ["| " + " | ".join(row(e, md=True)) + " |" for e in ranking]
     atomic_write_bytes(run_dir / "sweep.md", ("\n".join(md) + "\n").encode())
     return ["sweep.csv", "sweep.md"]
 
