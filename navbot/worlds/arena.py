@@ -100,8 +100,8 @@ class ArenaConfig:
     """how many grid cells ahead along the route the hint waypoint lies"""
     progress: str = "geodesic"
     """progress measure for the reward: geodesic (grid distance field) or euclidean"""
-    time_cost: float = 1.0
-    """reward subtracted every control step"""
+    time_cost: float = 0.0
+    """reward subtracted every control step (0: see the module notes on why)"""
     reward_goal: float = 1.0
     """reward on reaching a goal"""
     reward_collision: float = -1.0
