@@ -7,9 +7,11 @@ Importing this module registers the navbot ids with Gymnasium (when it is instal
     env = gymnasium.make("navbot/MountainCar-v0")
     # or, without the import: gymnasium.make("navbot.gym:navbot/MountainCar-v0")
 
-Registered ids (``ENV_IDS``): ``navbot/MountainCar-v0``, ``navbot/MountainCarContinuous-v0``
-and, once those worlds exist in ``navbot.worlds``, ``navbot/HillCar-v0`` and
-``navbot/Arena-v0``. Each wraps one navbot world in :class:`WorldEnv`.
+Registered ids (``ENV_IDS``; an id is registered when its world exists in
+``navbot.worlds``): ``navbot/MountainCar-v0`` and ``navbot/MountainCarContinuous-v0``
+(the analytic car, navbot's protocol: uniform random starts, -1 a step, 200 steps),
+``navbot/HillCar-v0`` and ``navbot/HillCarContinuous-v0`` (the pymunk hill),
+``navbot/Arena-v0`` (one arena bot; an episode is one goal).
 
 Conventions bent to Gymnasium's:
 - observations are float32 (the worlds compute in float64; float32 rounding is monotone,
@@ -33,15 +35,18 @@ import numpy as np
 
 __all__ = ["ENV_IDS", "WorldEnv", "register_envs", "registered_ids"]  # noqa: F822 (lazy)
 
-#: Gymnasium id -> (navbot world name, world kwargs, max_episode_steps, reward_threshold)
-#: Mountain-Car thresholds: mean return -55 over uniform starts, i.e. better than the paper's
-#: tabular level (56 steps); the optimum over uniform starts is about -49.3.
-ENV_IDS: dict[str, tuple[str, dict, int, float | None]] = {
-    "navbot/MountainCar-v0": ("mountain-car", {}, 200, -55.0),
-    "navbot/MountainCarContinuous-v0": ("mountain-car-continuous", {}, 200, -55.0),
-    "navbot/HillCar-v0": ("hill", {}, 200, None),
-    "navbot/Arena-v0": ("arena", {}, 1000, None),
-}
+#: Gymnasium id -> (navbot world name, entry class, make kwargs, max_episode_steps,
+#: reward_threshold). Mountain-Car thresholds: mean return -55 over uniform starts, i.e.
+#: better than the paper's tabular level (56 steps); the optimum is about -49.3.
+ENV_IDS: dict[str, tuple[str, str, dict, int, float | None]] = {
+    "navbot/MountainCar-v0": ("mountain-car", "MountainCarEnv", {}, 200, -55.0),
+    "navbot/MountainCarContinuous-v0": (
+        "mountain-car-continuous", "MountainCarEnv", {}, 200, -55.0,
+    ),
+    "navbot/HillCar-v0": ("hill", "HillCarEnv", {}, 200, None),
+    "navbot/HillCarContinuous-v0": ("hill-continuous", "HillCarEnv", {}, 200, None),
+    "navbot/Arena-v0": ("arena", "ArenaEnv", {}, 1000, None),
+}  # fmt: skip
 
 _NO_LIMIT = sys.maxsize  # the unwrapped world never truncates; TimeLimit does
 
@@ -73,13 +78,13 @@ def register_envs() -> list[str]:
     gym = _gymnasium()
     ids = registered_ids()
     for eid in ids:
-        world, kwargs, max_steps, threshold = ENV_IDS[eid]
+        world, cls, kwargs, max_steps, threshold = ENV_IDS[eid]
         if eid in gym.registry:
             continue
         gym.register(
             id=eid,
-            entry_point="navbot.gym:WorldEnv",
-            kwargs={"world": world, **kwargs},
+            entry_point=f"navbot.gym:{cls}",
+            kwargs=kwargs if cls == "ArenaEnv" else {"world": world, **kwargs},
             max_episode_steps=max_steps,
             reward_threshold=threshold,
         )
@@ -124,12 +129,23 @@ def _build_classes() -> dict[str, type]:
 
     from navbot.spaces import Box, Discrete
 
-    class WorldEnv(gym.Env):
-        """A navbot world behind the Gymnasium ``Env`` API.
+    def box(b: Box):
+        return gspaces.Box(b.low.astype(np.float32), b.high.astype(np.float32), dtype=np.float32)
 
-        ``world`` is a name of ``navbot.worlds.WORLDS`` (or a world instance);
-        ``world_kwargs`` go to the world's constructor. ``env.unwrapped.world`` is the live
-        world (set ``world.amplitude`` for reversal/drift experiments).
+    def check_mode(cls, render_mode):
+        if render_mode is not None and render_mode not in cls.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode {render_mode!r} is not supported by {cls.__name__}; expected one "
+                f"of {cls.metadata['render_modes']} or None"
+            )
+
+    class WorldEnv(gym.Env):
+        """A single-agent navbot world (the MountainCar interface) behind Gymnasium's API.
+
+        ``world`` is a name of ``navbot.worlds.WORLDS``; ``world_kwargs`` go to the world's
+        constructor. ``env.unwrapped.world`` is the live world (set ``world.amplitude`` for
+        reversal/drift experiments). Rendering: the world's own ``render`` when it has one
+        (the hill's pygame view), else the numpy Mountain-Car frame.
         """
 
         metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 30}
@@ -137,31 +153,21 @@ def _build_classes() -> dict[str, type]:
         def __init__(self, world="mountain-car", render_mode: str | None = None, **world_kwargs):
             from navbot.worlds import make_world
 
-            if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-                raise ValueError(
-                    f"render_mode {render_mode!r} is not supported; expected one of "
-                    f"{self.metadata['render_modes']} or None"
-                )
-            self.world = make_world(world, **world_kwargs) if isinstance(world, str) else world
-            self.world_name = world if isinstance(world, str) else getattr(world, "name", "?")
+            check_mode(type(self), render_mode)
+            self._own_render = hasattr(type(self), "world_renders") and type(self).world_renders
+            if self._own_render:
+                world_kwargs["render_mode"] = render_mode
+            self.world = make_world(world, **world_kwargs)
+            self.world_name = world
             if hasattr(self.world, "max_episode_steps"):
                 self.world.max_episode_steps = _NO_LIMIT
-            box = self.world.observation_space
-            if not isinstance(box, Box):
-                raise ValueError(f"world {self.world_name!r} needs a Box observation space")
-            self.observation_space = gspaces.Box(
-                box.low.astype(np.float32), box.high.astype(np.float32), dtype=np.float32
-            )
+            if not isinstance(self.world.observation_space, Box):
+                raise ValueError(f"world {world!r} needs a Box observation space")
+            self.observation_space = box(self.world.observation_space)
             act = self.world.action_space
-            if isinstance(act, Discrete):
-                self.action_space = gspaces.Discrete(act.n)
-            else:
-                self.action_space = gspaces.Box(
-                    act.low.astype(np.float32), act.high.astype(np.float32), dtype=np.float32
-                )
+            self.action_space = gspaces.Discrete(act.n) if isinstance(act, Discrete) else box(act)
             self.render_mode = render_mode
             self._last_push = 0.0
-            self._renderer = None
 
         def _obs(self, state) -> np.ndarray:
             obs = np.asarray(state, dtype=np.float32)
@@ -189,20 +195,88 @@ def _build_classes() -> dict[str, type]:
         def render(self):
             if self.render_mode is None:
                 return None
+            if self._own_render:
+                return self.world.render()
             state = np.asarray(self.world.state, dtype=np.float64)
             return _mountain_car_frame(float(state[0]), self._last_push)
 
         def close(self):
-            self._renderer = None
+            if hasattr(self.world, "close"):
+                self.world.close()
 
-    return {"WorldEnv": WorldEnv}
+    class MountainCarEnv(WorldEnv):
+        """The analytic Mountain-Car (discrete or continuous engine); numpy rgb_array frames."""
+
+    class HillCarEnv(WorldEnv):
+        """The pymunk hill world; frames from its pygame view (``navbot.render``)."""
+
+        metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
+        world_renders = True
+
+        def __init__(self, world="hill", render_mode: str | None = None, **world_kwargs):
+            super().__init__(world, render_mode, **world_kwargs)
+
+        def render(self):
+            frame = super().render()
+            return None if self.render_mode == "human" else frame
+
+    class ArenaEnv(gym.Env):
+        """One bot of the navigation arena; a Gymnasium episode is one goal.
+
+        ``terminated``: the bot reached its goal; ``truncated``: the goal timed out (the
+        arena's own timeout, ``timeout_factor`` x its lower bound) or the TimeLimit
+        wrapper's step limit. ``reset`` rebuilds the arena with a seed drawn from
+        ``np_random``. Keyword options go to ``ArenaConfig`` (``layout="rooms"``...).
+        NavBrain itself needs no episodes: a game can drive ``navbot.worlds.arena`` directly.
+        """
+
+        metadata: dict[str, Any] = {"render_modes": [], "render_fps": 15}
+
+        def __init__(self, render_mode: str | None = None, **config):
+            from navbot.worlds import make_world
+
+            check_mode(type(self), render_mode)
+            if config.get("n_bots", 1) != 1:
+                raise ValueError(f"ArenaEnv drives one bot, got n_bots={config['n_bots']!r}")
+            self.world = make_world("arena", **config)
+            self.observation_space = box(self.world.observation_space)
+            self.action_space = box(self.world.action_space)
+            self.render_mode = render_mode
+
+        def _obs(self, obs) -> np.ndarray:
+            o = np.asarray(obs, dtype=np.float32).reshape(self.observation_space.shape)
+            return np.clip(o, self.observation_space.low, self.observation_space.high)
+
+        def reset(self, *, seed: int | None = None, options: dict | None = None):
+            super().reset(seed=seed)
+            if options:
+                raise ValueError(f"unknown reset option(s) {sorted(options)}; expected none")
+            obs = self.world.reset(seed=int(self.np_random.integers(2**31)))
+            return self._obs(obs[0]), {"time": float(self.world.time)}
+
+        def step(self, action):
+            a = np.asarray(action, dtype=np.float64).reshape(1, 2)
+            obs, rewards, term, trunc, info = self.world.step(a)
+            out = {"time": float(self.world.time), "events": list(info["events"])}
+            if trunc[0]:
+                # the observation of the old goal; obs already shows the next goal
+                return self._obs(info["final_obs"][0]), float(rewards[0]), False, True, out
+            return self._obs(obs[0]), float(rewards[0]), bool(term[0]), False, out
+
+    return {
+        "WorldEnv": WorldEnv,
+        "MountainCarEnv": MountainCarEnv,
+        "HillCarEnv": HillCarEnv,
+        "ArenaEnv": ArenaEnv,
+    }
 
 
 _CLASSES: dict[str, type] = {}
+_CLASS_NAMES = ("WorldEnv", "MountainCarEnv", "HillCarEnv", "ArenaEnv")
 
 
 def __getattr__(name: str):
-    if name in ("WorldEnv",):
+    if name in _CLASS_NAMES:
         if not _CLASSES:
             _CLASSES.update(_build_classes())
         return _CLASSES[name]

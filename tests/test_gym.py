@@ -43,8 +43,9 @@ def test_registered_ids_cover_the_mountain_cars():
     assert "navbot/MountainCar-v0" in ids and "navbot/MountainCarContinuous-v0" in ids
     for eid in ids:
         spec = gym.spec(eid)
-        assert spec.max_episode_steps == ngym.ENV_IDS[eid][2]
-        assert gym.make(eid).metadata["render_modes"]
+        assert spec.max_episode_steps == ngym.ENV_IDS[eid][3]
+        if eid != "navbot/Arena-v0":  # the arena has no renderer (yet)
+            assert gym.make(eid).metadata["render_modes"]
 
 
 def test_module_id_form_and_reset_state_and_dtypes():
@@ -254,3 +255,26 @@ def test_navbrain_learns_gymnasium_mountain_car():
     assert run.curve[0]["mean_return"] == -200.0
     assert run.curve[-1]["mean_return"] > -170.0, run.curve
     assert run.stats["terminals"] > 20 and run.stats["dropped"] == 0
+
+
+def test_hill_and_arena_envs_when_their_worlds_exist():
+    ids = ngym.registered_ids()
+    if "navbot/HillCar-v0" in ids:
+        env = gym.make("navbot/HillCar-v0", render_mode="rgb_array")
+        obs, _ = env.reset(seed=0)
+        assert obs.dtype == np.float32 and env.observation_space.contains(obs)
+        env.step(2)
+        frame = env.render()
+        assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
+        env.close()
+    if "navbot/Arena-v0" in ids:
+        env = gym.make("navbot/Arena-v0", max_episode_steps=400)
+        o1 = env.reset(seed=5)[0]
+        assert np.array_equal(o1, env.reset(seed=5)[0])
+        done, steps = False, 0
+        while not done:  # full speed toward the goal (+x of the bot frame)
+            _, _, term, trunc, info = env.step(np.array([1.0, 0.0], np.float32))
+            done, steps = term or trunc, steps + 1
+        assert steps < 400 or trunc
+        assert isinstance(info["time"], float)
+        env.close()
