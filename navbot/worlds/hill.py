@@ -46,6 +46,8 @@ Determinism and batching
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pymunk
 import pymunk.batch as pb
@@ -102,6 +104,13 @@ class _CentrePath:
         tx = np.interp(x, self.cx, self.tx)
         ty = np.interp(x, self.cx, self.ty)
         n = np.sqrt(tx * tx + ty * ty)
+        return tx / n, ty / n
+
+    def tangent1(self, x: float) -> tuple[float, float]:
+        """:meth:`tangent` for one float, with the same arithmetic (so the same bits)."""
+        tx = float(np.interp(x, self.cx, self.tx))
+        ty = float(np.interp(x, self.cx, self.ty))
+        n = math.sqrt(tx * tx + ty * ty)
         return tx / n, ty / n
 
 
@@ -237,6 +246,30 @@ class _Lane:
         v2 = pv[:, v_off] * tx + pv[:, v_off + 1] * ty
         return cx, v2, pv[:, p_off + 1]
 
+    def run_one(self, x: float, v: float, force: float, substeps: int) -> tuple[float, float]:
+        """:meth:`run` for one car through pymunk's attributes: the same operations on the
+        same numbers (hence the same bits), without the batch buffers' overhead."""
+        body = self.bodies[0]
+        body.angle = 0.0
+        body.position = (0.0, PARK_Y)
+        body.velocity = (0.0, 0.0)
+        body.angular_velocity = 0.0
+        body.force = (0.0, 0.0)
+        self.space.step(self.dt)
+        tx, ty = PATH.tangent1(x)
+        body.position = (x, float(np.interp(x, PATH.cx, PATH.cy)))
+        body.velocity = (v * tx, v * ty)
+        body.angular_velocity = -v / CAR_RADIUS
+        weight = CAR_MASS * GRAVITY
+        cx = x
+        for _ in range(substeps):
+            body.force = (force * tx, force * ty - weight)
+            self.space.step(self.dt)
+            cx = body.position.x
+            tx, ty = PATH.tangent1(cx)
+        vx, vy = body.velocity
+        return cx, vx * tx + vy * ty
+
 
 class HillWorld:
     """Mountain-Car on a pymunk hill; the interface of :class:`navbot.worlds.MountainCar`."""
@@ -279,6 +312,7 @@ class HillWorld:
         self.info_lines: list[str] = []
         self._elapsed = 0
         self._lanes: list[_Lane] = []
+        self._single: _Lane | None = None  # one car alone: step() and batches of one
         self._view = None
 
     # -- the physics, vectorized ------------------------------------------------------
@@ -321,11 +355,21 @@ class HillWorld:
         n = len(states)
         if len(push) != n:
             raise ValueError(f"got {len(push)} actions for {n} states")
-        force = push * self.amplitude * ENGINE_FORCE
+        return self._transition(states, push * self.amplitude * ENGINE_FORCE)
+
+    def _transition(self, states: np.ndarray, force: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        n = len(states)
         x2 = np.empty(n)
         v2 = np.empty(n)
+        if n == 1:
+            if self._single is None:
+                self._single = _Lane(1)
+            x2[0], v2[0] = self._single.run_one(
+                float(states[0, 0]), float(states[0, 1]), float(force[0]), self.substeps
+            )
+            n = 0
         # Neighbours in x go to different lanes: overlapping bounding boxes cost time.
-        k_lanes = -(-n // LANE_CARS)
+        k_lanes = -(-n // LANE_CARS) if n else 0
         order = np.argsort(states[:, 0], kind="stable")
         for k in range(k_lanes):
             idx = order[k::k_lanes]
@@ -393,10 +437,11 @@ class HillWorld:
 
     def step(self, action):
         action = self.check_action(action)
-        nxt, term = self.batch_step(
-            self.state[None, :], [action] if not self.continuous else action[None, :]
+        push = float(np.clip(action[0], -1.0, 1.0)) if self.continuous else action - 1.0
+        nxt, term = self._transition(
+            self.state[None, :], np.array([push * self.amplitude * ENGINE_FORCE])
         )
-        self.last_push = float(self.pushes([action] if not self.continuous else action)[0])
+        self.last_push = push
         self.wheel_angle -= 0.5 * (self.state[1] + nxt[0, 1]) * CONTROL_DT / CAR_RADIUS
         self.state = nxt[0]
         self._elapsed += 1
