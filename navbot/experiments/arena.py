@@ -36,6 +36,8 @@ from navbot.worlds.arena import Arena, ArenaConfig
 from navbot.worlds.arena_layouts import clearance
 
 __all__ = [
+    "ARENA",
+    "ArenaKind",
     "ArenaRun",
     "ROW_FIELDS",
     "apply_change",
@@ -263,6 +265,9 @@ def train_arena(run: ArenaRun, seed: int, report: Callable[[float], None] | None
             baselines[phase] = {
                 "astar": evaluate(run.world, world.layout, epairs, "astar", run.eval_bots),
                 "straight": evaluate(run.world, world.layout, epairs, "straight", run.eval_bots),
+                "random": evaluate(
+                    run.world, world.layout, epairs, _random_policy(eval_seed), run.eval_bots
+                ),
             }
         done = [r for r in world.records]
         recent = [r for r in done if r["start"] >= world.time - 60.0] or done
@@ -341,5 +346,234 @@ def summarize(rows: list[dict], run: ArenaRun, change_minutes: float | None) -> 
     return out
 
 
+def _random_policy(seed: int):
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x4A4D]))
+    return lambda obs: rng.uniform(-1.0, 1.0, (len(obs), 2))
+
+
 def _items(stats: dict) -> int:
     return int(stats.get("items", stats.get("cases", 0)) or 0)
+
+
+# -- the scenario kind "arena" -------------------------------------------------------------
+ARENA_KEYS = {
+    "seeds",
+    "minutes",
+    "eval_every",
+    "eval_goals",
+    "eval_bots",
+    "floor_success",
+    "floor_efficiency",
+    "baselines",
+    "world",
+    "change",
+    "learners",
+}
+ARENA_LEARNER_KEYS = {"learner", "config", "world", "minutes"}
+ARENA_METRICS = {
+    "success",
+    "efficiency",
+    "collisions_per_min",
+    "minutes_to_floor",
+    "recovery_goals",
+    "recovery_minutes",
+    "success_after_change",
+    "success_gain",
+    "astar_success",
+    "astar_efficiency",
+    "astar_collisions_per_min",
+    "straight_success",
+    "straight_efficiency",
+    "random_success",
+    "items",
+}
+
+
+class ArenaKind:
+    """``kind = "arena"``: arena runs (learners x seeds), metrics over seeds, a plot."""
+
+    metrics = ARENA_METRICS
+
+    def parse(self, raw: dict, ctx) -> tuple[dict, list[str]]:
+        from navbot.experiments.scenario import check_config
+        from navbot.learners import LEARNERS
+
+        ctx.only(raw, "", ARENA_KEYS)
+        seeds_raw = raw.get("seeds", 1)
+        if isinstance(seeds_raw, list):
+            if not seeds_raw or not all(
+                isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds_raw
+            ):
+                ctx.fail("seeds", "an integer count >= 1 or an array of integers >= 0", seeds_raw)
+            seeds = list(seeds_raw)
+        else:
+            seeds = list(range(ctx.int(raw, "seeds", "", default=1)))
+        world = ctx.table(raw, "world", "", allowed={f for f in ArenaConfig.__dataclass_fields__})
+        try:
+            config_from_dict(ArenaConfig, world, "world")
+            Arena(dict(world), seed=0)
+        except ValueError as exc:
+            ctx.fail("world", f"valid arena options ({exc})", show_got=False)
+        change = raw.get("change")
+        if change is not None:
+            try:
+                _check_change(change)
+            except ValueError as exc:
+                ctx.fail("change", f"a valid change ({exc})", show_got=False)
+        base = {
+            "minutes": ctx.number(raw, "minutes", "", lo=1e-6, default=30.0),
+            "eval_every": ctx.number(raw, "eval_every", "", lo=1e-6, default=5.0),
+            "eval_goals": ctx.int(raw, "eval_goals", "", default=40),
+            "eval_bots": ctx.int(raw, "eval_bots", "", default=8),
+            "floor_success": ctx.number(raw, "floor_success", "", lo=0, hi=1, default=0.95),
+            "floor_efficiency": ctx.number(raw, "floor_efficiency", "", lo=1, default=1.5),
+            "baselines": ctx.bool(raw, "baselines", "", True),
+            "change": change,
+        }
+        learners_raw = raw.get("learners")
+        if not isinstance(learners_raw, dict) or not learners_raw:
+            ctx.fail("learners", "a table of learners, e.g. [learners.case-based]", learners_raw)
+        learners = {}
+        for label, lt in learners_raw.items():
+            w = f"learners.{label}"
+            if not isinstance(lt, dict):
+                ctx.fail(w, "a table (learner, config, world, minutes)", lt)
+            ctx.only(lt, w, ARENA_LEARNER_KEYS)
+            name = lt.get("learner", label)
+            if not isinstance(name, str) or name not in LEARNERS:
+                ctx.fail(f"{w}.learner", f"a learner in {sorted(LEARNERS)}", name)
+            config = check_config(ctx, LEARNERS[name][1], lt.get("config", {}), f"{w}.config", name)
+            over = lt.get("world", {})
+            if not isinstance(over, dict):
+                ctx.fail(f"{w}.world", "a table of arena options", over)
+            wcfg = {**world, **over}
+            try:
+                ArenaRun(**{**base, "world": wcfg, "learner": name, "learner_config": config})
+                Arena(dict(wcfg), seed=0)
+            except ValueError as exc:
+                ctx.fail(f"{w}.world", f"valid arena options ({exc})", show_got=False)
+            learners[label] = {
+                "learner": name,
+                "config": config,
+                "world": wcfg,
+                "minutes": ctx.number(lt, "minutes", w, lo=1e-6, default=base["minutes"]),
+            }
+        return {**base, "seeds": seeds, "learners": learners}, list(learners)
+
+    def tasks(self, scenario) -> list[tuple[str, dict]]:
+        spec = scenario.spec
+        out = []
+        for label, lt in spec["learners"].items():
+            run = {k: spec[k] for k in ("eval_every", "eval_goals", "eval_bots", "change")}
+            run |= {k: spec[k] for k in ("floor_success", "floor_efficiency", "baselines")}
+            run |= {
+                "world": lt["world"],
+                "learner": lt["learner"],
+                "learner_config": lt["config"],
+                "minutes": lt["minutes"],
+            }
+            for seed in spec["seeds"]:
+                task = {"kind": "arena", "run": label, "label": label, "seed": seed, "arena": run}
+                out.append((f"{label}-seed{seed}", task))
+        return out
+
+    def execute(self, task: dict, report: Callable[[float], None]) -> dict:
+        import time
+
+        t0 = time.perf_counter()
+        res = train_arena(ArenaRun(**task["arena"]), task["seed"], report)
+        return {
+            "arena_rows": res["rows"],
+            "baselines": res["baselines"],
+            "arena": res["summary"],
+            "wall_seconds": time.perf_counter() - t0,
+        }
+
+    def finalize(self, scenario, run_dir, records: list[dict]) -> dict:
+        from navbot.experiments import metrics as M
+        from navbot.io import atomic_write_bytes
+
+        per: dict[str, list[dict]] = {}
+        for rec in records:
+            if not rec.get("ok") or "arena_rows" not in rec:
+                continue
+            rows = rec["arena_rows"]
+            atomic_write_bytes(run_dir / "curves" / f"{rec['task']}.csv", _csv(rows))
+            per.setdefault(rec["label"], []).append(rec)
+        metrics = {}
+        for label in scenario.labels:
+            recs = sorted(per.get(label, []), key=lambda r: r["seed"])
+            if not recs:
+                continue
+            vals: dict[str, list] = {m: [] for m in ARENA_METRICS}
+            for r in recs:
+                s, b = r["arena"], r["baselines"]
+                last = b.get("after", b.get("before", {}))
+                vals["success"].append(s["final_success"])
+                vals["efficiency"].append(s["final_efficiency"])
+                vals["collisions_per_min"].append(s["final_collisions_per_min"])
+                vals["minutes_to_floor"].append(s["minutes_to_floor"])
+                for k in ("recovery_goals", "recovery_minutes", "success_after_change"):
+                    if k in s:
+                        vals[k].append(s[k])
+                for ref in ("astar", "straight", "random"):
+                    if ref in last:
+                        vals[f"{ref}_success"].append(last[ref]["success"])
+                        if ref != "random":
+                            vals[f"{ref}_efficiency"].append(last[ref]["efficiency"])
+                if "astar" in last:
+                    vals["astar_collisions_per_min"].append(last["astar"]["collisions_per_min"])
+                if "random" in last and s["final_success"] is not None:
+                    vals["success_gain"].append(s["final_success"] - last["random"]["success"])
+                vals["items"].append(r["arena_rows"][-1]["items"])
+            metrics[label] = {k: M.aggregate(v) for k, v in vals.items() if v}
+            metrics[label]["per_seed"] = {k: v for k, v in vals.items() if v}
+        plots = _plot(scenario, run_dir, per)
+        return {"metrics": metrics, "plots": plots}
+
+
+def _csv(rows: list[dict]) -> bytes:
+    import csv
+    import io
+
+    buf = io.StringIO()
+    wr = csv.DictWriter(buf, fieldnames=list(ROW_FIELDS), lineterminator="\n")
+    wr.writeheader()
+    for r in rows:
+        wr.writerow({k: ("" if r.get(k) is None else r[k]) for k in ROW_FIELDS})
+    return buf.getvalue().encode()
+
+
+def _plot(scenario, run_dir, per: dict[str, list[dict]]) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if not per:
+        return []
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
+    for label, recs in per.items():
+        xs = [r["minutes"] for r in recs[0]["arena_rows"]]
+        for ax, key in zip(axes, ("success", "efficiency", "collisions_per_min")):
+            ys = []
+            for j in range(len(xs)):
+                v = [rc["arena_rows"][j][key] for rc in recs if j < len(rc["arena_rows"])]
+                v = [x for x in v if x is not None]
+                ys.append(float(np.median(v)) if v else np.nan)
+            ax.plot(xs, ys, marker="o", ms=3, label=label)
+    first = next(iter(per.values()))
+    b = first[0]["baselines"].get("before", {})
+    for ax, key in zip(axes, ("success", "efficiency", "collisions_per_min")):
+        if "astar" in b and b["astar"].get(key) is not None:
+            ax.axhline(b["astar"][key], color="k", ls="--", lw=1, label="A*+steering")
+        ax.set_xlabel("simulated minutes of learning")
+        ax.set_title(key.replace("_", " ") + " (median over seeds)")
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(run_dir / "arena.png", dpi=90)
+    plt.close(fig)
+    return ["arena.png"]
+
+
+ARENA = ArenaKind()

@@ -259,6 +259,7 @@ class ExperimentKind(Protocol):
 #: experiment kind -> "module:attribute" of its ExperimentKind (imported on first use)
 KINDS: dict[str, str] = {
     "curve": "navbot.experiments.runner:CURVE",
+    "arena": "navbot.experiments.arena:ARENA",
 }
 
 
