@@ -550,8 +550,7 @@ def plot_heatmap(
         e = by_config[k]
         z[k // len(v2), k % len(v2)] = np.nan if e["median"] is None else e["median"]
     fig, ax = plt.subplots(figsize=(1.2 * len(v2) + 3, 0.8 * len(v1) + 2))
-    cmap = matplotlib.colormaps["viridis_r"].copy()
-    cmap.set_bad("lightgray")
+    cmap = matplotlib.colormaps["viridis_r"].with_extremes(bad="lightgray")
     im = ax.imshow(np.ma.masked_invalid(z), cmap=cmap, aspect="auto")
     for i in range(len(v1)):
         for j in range(len(v2)):
