@@ -392,6 +392,8 @@ class GymRun:
     """wall time spent acting/learning/stepping the training env"""
     eval_seconds: float = 0.0
     """wall time spent in greedy evaluations"""
+    cpu_seconds: float = 0.0
+    """CPU time of the whole run (process time: on a shared machine, steadier than wall)"""
     stats: dict = field(default_factory=dict)
     """the brain's stats() at the end"""
 
@@ -408,6 +410,7 @@ class GymRun:
             "solved_at": self.solved_at,
             "train_seconds": round(self.train_seconds, 3),
             "eval_seconds": round(self.eval_seconds, 3),
+            "cpu_seconds": round(self.cpu_seconds, 3),
             "stats": {k: v for k, v in self.stats.items() if isinstance(v, int | float | str)},
         }
 
@@ -446,6 +449,7 @@ def train_gym(
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
             raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
     make_kwargs = dict(make_kwargs or {})
+    cpu0 = time.process_time()
     env_seed, brain_seed, eval_seed = _seeds(seed)
     env = gym.make(env_id, **make_kwargs)
     threshold = env.spec.reward_threshold if env.spec is not None else None
@@ -497,6 +501,7 @@ def train_gym(
             if stop_when_solved and run.solved_at is not None:
                 break
     run.stats = brain.stats()
+    run.cpu_seconds = time.process_time() - cpu0
     env.close()
     for e in eval_envs:
         e.close()

@@ -118,8 +118,10 @@ def _finite(v) -> float | None:
     return float(v) if v is not None and abs(float(v)) != float("inf") else None
 
 
-def _fmt(v) -> str:
-    return "n/a" if v is None else f"{v:,.0f}"
+def _fmt(v, budget: int | None = None) -> str:
+    if v is None:
+        return "n/a" if budget is None else f"> {budget:,} (not reached)"
+    return f"{v:,.0f}"
 
 
 def run(args) -> int:
@@ -174,7 +176,7 @@ def run(args) -> int:
             f"seed {seed}: {res.curve[-1]['env_steps']:,} env steps "
             f"({res.curve[-1]['episodes']} episodes), greedy mean return "
             f"{res.curve[-1]['mean_return']:.2f} (best {summary['best_mean_return']:.2f}); "
-            f"reward threshold {thr}: {when}; {wall:.1f} s"
+            f"reward threshold {thr}: {when}; {wall:.1f} s wall, {res.cpu_seconds:.1f} s CPU"
         )
     label = f"{cfg['learner']} NavBrain"
     thr = runs[0].reward_threshold
@@ -195,6 +197,7 @@ def run(args) -> int:
             "train_seconds": round(sum(r.train_seconds for r in runs), 3),
             "eval_seconds": round(sum(r.eval_seconds for r in runs), 3),
             "wall_seconds": round(time.perf_counter() - t_all, 3),
+            "cpu_seconds": round(sum(r.cpu_seconds for r in runs), 3),
             "config": cfg,
             "eval_every": args.eval_every,
             "eval_episodes": args.eval_episodes,
@@ -203,9 +206,10 @@ def run(args) -> int:
         s = total["steps_to_solve"]
         print(
             f"steps to reach {thr}: solved {s['solved']}/{s['seeds']} seeds within "
-            f"{args.steps:,}; median {_fmt(s['median'])} (quartiles {_fmt(s['q25'])}.."
+            f"{args.steps:,}; median {_fmt(s['median'], args.steps)} (quartiles {_fmt(s['q25'])}.."
             f"{_fmt(s['q75'])}, range {_fmt(s['min'])}..{_fmt(s['max'])}); eval every "
-            f"{args.eval_every:,} steps; wall {total['wall_seconds']:.0f} s"
+            f"{args.eval_every:,} steps; {total['wall_seconds']:.0f} s wall, "
+            f"{total['cpu_seconds']:.0f} s CPU"
         )
         print(f"wrote {out / 'summary.json'}")
     print(f"wrote {out}{'/seed*' if args.seeds > 1 else ''}/curve.csv")
