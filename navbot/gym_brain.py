@@ -269,7 +269,11 @@ class GymBrain:
 
     @classmethod
     def for_env(cls, env, config=None, seed: int = 0, obs_bounds=None) -> GymBrain:
-        """A brain for ``env``'s spaces; ``obs_bounds="auto"`` probes ``env`` for bounds."""
+        """A brain for ``env``'s spaces; ``obs_bounds="auto"`` probes ``env`` for bounds.
+        With ``config=None`` the env's preset applies (:func:`default_config`)."""
+        spec = getattr(env, "spec", None)
+        if config is None and spec is not None:
+            config = default_config(spec.id)
         if isinstance(obs_bounds, str):
             if obs_bounds != "auto":
                 raise ValueError(f"obs_bounds must be (low, high) or 'auto', got {obs_bounds!r}")

@@ -117,6 +117,15 @@ def test_round_trip_each_action_kind(env_id, kwargs):
         assert greedy.dtype == env.action_space.dtype
 
 
+def test_for_env_applies_the_env_preset():
+    from navbot.gym_brain import PRESETS
+
+    brain = GymBrain.for_env(gym.make("MountainCarContinuous-v0"))
+    cfg = brain.brain.learner.config
+    for key, value in PRESETS["MountainCarContinuous-v0"].items():
+        assert getattr(cfg, key) == value
+
+
 def test_truncation_bootstraps_from_the_final_observation():
     env = gym.make("MountainCar-v0", max_episode_steps=5)
     brain = GymBrain.for_env(env, config=TABULAR, seed=0)
