@@ -5,4 +5,9 @@ policy insets); one module per world draws it (``hill_view``, ...). Import the s
 directly: importing this package does not import pygame.
 """
 
+import os
+
+# Before any submodule imports pygame: no greeting on stdout.
+os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+
 __all__: list[str] = []

@@ -1,0 +1,190 @@
+"""Train a NavBrain on the hill world (pymunk Mountain-Car), live.
+
+In a window (default): the car learns to rock out of the valley while you watch; on screen
+are the episode, the learning steps, the number of cases, the last greedy evaluation
+(mean steps to the flag from an n x n grid of starts) and the greedy policy as an inset.
+
+    python demos/hill_car.py                      # window; Esc or close to stop
+    python demos/hill_car.py --headless --seconds 60 --out runs/hill-demo
+
+Headless runs draw nothing on screen and never sleep: they write a few PNG frames (and
+``hill.gif`` with ``--gif``), ``curve.csv`` and ``curve.png`` (greedy mean steps against
+learning steps, with this world's optimum when ``navbot optimum hill`` has been cached).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--headless", action="store_true", help="no window; write frames and a curve")
+    p.add_argument("--seconds", type=float, default=0.0, help="stop after this wall time (0: no)")
+    p.add_argument("--steps", type=int, default=0, help="stop after this many learning steps")
+    p.add_argument("--learner", default="case-based", help="the brain's learner (registry name)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--eval-every", type=int, default=10000, help="learning steps between evals")
+    p.add_argument("--eval-grid", type=int, default=20, help="n: evaluate from n x n starts")
+    p.add_argument("--episode-cap", type=int, default=200, help="steps per learning episode")
+    p.add_argument("--draw-every", type=int, default=3, help="window: learning steps per frame")
+    p.add_argument("--fps", type=int, default=60, help="window: frames per second at most")
+    p.add_argument("--frames", type=int, default=6, help="headless: PNG frames to write")
+    p.add_argument("--gif", action="store_true", help="headless: also write hill.gif")
+    p.add_argument("--out", default="runs/hill-demo", help="headless: output folder")
+    args = p.parse_args(argv)
+    for name in ("eval_every", "eval_grid", "episode_cap", "draw_every", "fps"):
+        if getattr(args, name) < 1:
+            p.error(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
+    if args.seconds < 0 or args.steps < 0 or args.frames < 0:
+        p.error("--seconds, --steps and --frames must be >= 0")
+    if args.headless and not (args.seconds or args.steps):
+        p.error("--headless needs --seconds N or --steps N")
+    return args
+
+
+def optimum_mean() -> float | None:
+    """This world's optimum mean steps if ``navbot optimum hill`` has cached it."""
+    from navbot.optimum import cache_dir
+
+    best = None
+    for path in sorted(cache_dir().glob("optimum-hill-*.json")):
+        try:
+            s = json.loads(path.read_text())
+        except (OSError, ValueError):
+            continue
+        if s.get("amplitude") == 1.0 and s.get("n_grid") == 50:
+            if best is None or s["shape"][0] > best[0]:
+                best = (s["shape"][0], float(s["mean"]))
+    return best[1] if best else None
+
+
+def plot_curve(rows: list[dict], path: Path, optimum: float | None) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot([r["steps"] for r in rows], [r["mean_steps"] for r in rows], "o-", label="greedy")
+    if optimum:
+        ax.axhline(optimum, color="k", ls="--", lw=1, label=f"optimum {optimum:.1f}")
+    ax.set_xlabel("learning steps")
+    ax.set_ylabel("mean steps to the flag")
+    ax.set_title("NavBrain on the hill world")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    if args.headless:
+        os.environ["SDL_VIDEODRIVER"] = "dummy"
+    from navbot.brain import NavBrain
+    from navbot.evaluation import evaluate_policy
+    from navbot.render.hill_view import HillView
+    from navbot.render.view import save_gif
+    from navbot.worlds.hill import HillWorld
+
+    world = HillWorld(max_episode_steps=args.episode_cap)
+    brain = NavBrain(
+        world.observation_space, world.action_space, {"learner": args.learner}, seed=args.seed
+    )
+    out = Path(args.out)
+    if args.headless:
+        out.mkdir(parents=True, exist_ok=True)
+    view = HillView(
+        render_mode="rgb_array" if args.headless else "human",
+        fps=args.fps,
+        keep_frames=args.headless and args.gif,
+    )
+    policy = brain.learner.greedy_actions
+    rows: list[dict] = []
+    t0 = time.perf_counter()
+
+    def evaluate(steps: int, episodes: int) -> None:
+        res = evaluate_policy(world, policy, n_grid=args.eval_grid)
+        rows.append(
+            {
+                "steps": steps,
+                "episodes": episodes,
+                "mean_steps": res.mean,
+                "success": res.success,
+                "cases": brain.stats()["cases"],
+                "wall_seconds": round(time.perf_counter() - t0, 2),
+            }
+        )
+        print(
+            f"steps {steps:7d}  episodes {episodes:5d}  greedy mean {res.mean:6.1f} "
+            f"({100 * res.success:.0f}% reach)  cases {rows[-1]['cases']}",
+            flush=True,
+        )
+
+    def lines(episode: int, steps: int) -> list[str]:
+        last = rows[-1] if rows else None
+        greedy = f"{last['mean_steps']:.1f} ({args.eval_grid}x{args.eval_grid})" if last else "-"
+        return [
+            f"episode {episode}   steps {steps}",
+            f"cases {brain.stats()['cases']}",
+            f"greedy mean steps {greedy}",
+        ]
+
+    deadline = t0 + args.seconds if args.seconds else None
+    frame_every = None
+    if args.headless and args.frames:
+        horizon = args.steps or None
+        frame_every = max(1, (horizon or 20000) // args.frames)
+    rng_seed = np.random.SeedSequence(args.seed).generate_state(1)[0]
+    obs, _ = world.reset(seed=int(rng_seed))
+    evaluate(0, 0)
+    steps = episodes = 0
+    saved: list[str] = []
+    while True:
+        a = brain.act(obs)
+        obs2, r, term, trunc, _ = world.step(a)
+        brain.reward(r, terminal=term, truncated=trunc, final_obs=obs2 if trunc else None)
+        steps += 1
+        obs = obs2
+        if not args.headless and steps % args.draw_every == 0:
+            view.draw(world, policy=policy, lines=lines(episodes, steps))
+            if view.closed:
+                break
+        if frame_every and steps % frame_every == 0 and len(saved) < args.frames:
+            view.draw(world, policy=policy, lines=lines(episodes, steps))
+            saved.append(str(view.save_png(out / f"frame_{steps:07d}.png")))
+        if term or trunc:
+            episodes += 1
+            obs, _ = world.reset()
+        if steps % args.eval_every == 0:
+            evaluate(steps, episodes)
+        if (args.steps and steps >= args.steps) or (deadline and time.perf_counter() > deadline):
+            break
+    if not rows or rows[-1]["steps"] != steps:
+        evaluate(steps, episodes)
+    view.draw(world, policy=policy, lines=lines(episodes, steps))
+    if args.headless:
+        saved.append(str(view.save_png(out / "final.png")))
+        with open(out / "curve.csv", "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
+        plot_curve(rows, out / "curve.png", optimum_mean())
+        if args.gif and view.frames:
+            save_gif(view.frames, out / "hill.gif", fps=4)
+        print(f"wrote {len(saved)} frames, curve.csv and curve.png to {out}")
+    view.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
