@@ -369,7 +369,15 @@ ARENA_KEYS = {
     "change",
     "learners",
 }
-ARENA_LEARNER_KEYS = {"learner", "config", "world", "minutes"}
+ARENA_LEARNER_KEYS = {
+    "learner",
+    "config",
+    "world",
+    "minutes",
+    "change",
+    "floor_success",
+    "floor_efficiency",
+}
 ARENA_METRICS = {
     "success",
     "efficiency",
@@ -447,8 +455,12 @@ class ArenaKind:
             if not isinstance(over, dict):
                 ctx.fail(f"{w}.world", "a table of arena options", over)
             wcfg = {**world, **over}
+            own = dict(base)
+            own["change"] = lt.get("change", base["change"])
+            for key in ("floor_success", "floor_efficiency"):
+                own[key] = ctx.number(lt, key, w, lo=0, default=base[key])
             try:
-                ArenaRun(**{**base, "world": wcfg, "learner": name, "learner_config": config})
+                ArenaRun(**{**own, "world": wcfg, "learner": name, "learner_config": config})
                 Arena(dict(wcfg), seed=0)
             except ValueError as exc:
                 ctx.fail(f"{w}.world", f"valid arena options ({exc})", show_got=False)
@@ -457,6 +469,9 @@ class ArenaKind:
                 "config": config,
                 "world": wcfg,
                 "minutes": ctx.number(lt, "minutes", w, lo=1e-6, default=base["minutes"]),
+                "change": own["change"],
+                "floor_success": own["floor_success"],
+                "floor_efficiency": own["floor_efficiency"],
             }
         return {**base, "seeds": seeds, "learners": learners}, list(learners)
 
@@ -464,8 +479,8 @@ class ArenaKind:
         spec = scenario.spec
         out = []
         for label, lt in spec["learners"].items():
-            run = {k: spec[k] for k in ("eval_every", "eval_goals", "eval_bots", "change")}
-            run |= {k: spec[k] for k in ("floor_success", "floor_efficiency", "baselines")}
+            run = {k: spec[k] for k in ("eval_every", "eval_goals", "eval_bots", "baselines")}
+            run |= {k: lt[k] for k in ("change", "floor_success", "floor_efficiency")}
             run |= {
                 "world": lt["world"],
                 "learner": lt["learner"],
@@ -489,7 +504,7 @@ class ArenaKind:
             "wall_seconds": time.perf_counter() - t0,
         }
 
-    def finalize(self, scenario, run_dir, records: list[dict]) -> dict:
+    def finalize(self, scenario, run_dir, records: list[dict], make_plots: bool = True) -> dict:
         from navbot.experiments import metrics as M
         from navbot.io import atomic_write_bytes
 
@@ -528,7 +543,7 @@ class ArenaKind:
                 vals["items"].append(r["arena_rows"][-1]["items"])
             metrics[label] = {k: M.aggregate(v) for k, v in vals.items() if v}
             metrics[label]["per_seed"] = {k: v for k, v in vals.items() if v}
-        plots = _plot(scenario, run_dir, per)
+        plots = _plot(scenario, run_dir, per) if make_plots else []
         return {"metrics": metrics, "plots": plots}
 
 
