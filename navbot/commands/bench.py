@@ -10,6 +10,7 @@ import importlib
 BENCHES = {
     "optimum": "navbot.bench.optimum",
     "brain": "navbot.bench.brain",
+    "arena": "navbot.bench.arena",
 }
 
 

@@ -1,0 +1,82 @@
+"""Arena real-time factor: simulated seconds per wall second, N bots ticking one NavBrain.
+
+Physics runs at 60 Hz; each bot decides every ``--control-every`` frames (4: 15 decisions a
+second). Printed side by side in one run: the world alone (straight-line policy, no
+brain), the world with one shared brain learning online (act_batch + reward_batch every
+control step), and the same with greedy-only queries. The target is a factor >= 1 for
+100 bots.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+DEFAULT_LEARNER = {"tau_s": 0.6, "delta_s": 0.3, "sigma_s": 0.3, "gamma": 0.9, "action_bins": 5}
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--bots", type=int, default=100, help="bots ticking one brain")
+    p.add_argument("--seconds", type=float, default=20.0, help="simulated seconds per mode")
+    p.add_argument("--control-every", type=int, default=4, help="physics frames per decision")
+    p.add_argument("--layout", default="pillars", help="arena layout")
+    p.add_argument("--warmup", type=float, default=20.0, help="simulated seconds before timing")
+
+
+def _run(world, seconds: float, policy) -> float:
+    steps = max(int(round(seconds / world.control_dt)), 1)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        policy()
+    wall = time.perf_counter() - t0
+    return steps * world.control_dt / wall
+
+
+def run(args) -> int:
+    from navbot.brain import NavBrain
+    from navbot.worlds.arena import Arena
+
+    if args.bots < 1 or args.seconds <= 0 or args.control_every < 1:
+        raise ValueError("--bots and --control-every must be >= 1, --seconds > 0")
+    cfg = {"layout": args.layout, "n_bots": args.bots, "control_every": args.control_every}
+    world = Arena(cfg, seed=0)
+    brain = NavBrain(
+        world.observation_space,
+        world.action_space,
+        {"learner": "case-based", "learner_config": DEFAULT_LEARNER},
+        seed=0,
+    )
+    ids = list(range(args.bots))
+    state = {"obs": world.observe()}
+
+    def learning() -> None:
+        acts = brain.act_batch(state["obs"], agent_ids=ids)
+        obs, r, term, trunc, info = world.step(acts)
+        brain.reward_batch(
+            r, terminal=term, truncated=trunc & ~term, agent_ids=ids, final_obs=info["final_obs"]
+        )
+        state["obs"] = obs
+
+    def greedy() -> None:
+        state["obs"] = world.step(brain.act_batch(state["obs"], explore=False))[0]
+
+    def straight() -> None:
+        world.step(np.tile([1.0, 0.0], (args.bots, 1)))
+
+    _run(world, args.warmup, learning)  # numba compilation, case base grows
+    rtf_world = _run(world, args.seconds, straight)
+    state["obs"] = world.observe()
+    rtf_learn = _run(world, args.seconds, learning)
+    rtf_greedy = _run(world, args.seconds, greedy)
+    hz = world.config.physics_hz
+    print(
+        f"arena {args.layout}: {args.bots} bots, physics {hz} Hz, control every "
+        f"{args.control_every} frames ({hz / args.control_every:g} decisions/s per bot), "
+        f"{args.seconds:g} simulated s per mode, cases {brain.stats().get('cases')}"
+    )
+    print(f"  world alone (straight policy):   real-time factor {rtf_world:6.2f}")
+    print(f"  + shared brain, learning:        real-time factor {rtf_learn:6.2f}")
+    print(f"  + shared brain, greedy only:     real-time factor {rtf_greedy:6.2f}")
+    print(f"  learning costs {rtf_world / rtf_learn:.2f}x the world alone")
+    return 0
