@@ -11,6 +11,7 @@ BENCHES = {
     "optimum": "navbot.bench.optimum",
     "brain": "navbot.bench.brain",
     "arena": "navbot.bench.arena",
+    "hill": "navbot.bench.hill",
 }
 
 
