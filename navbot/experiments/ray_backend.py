@@ -13,8 +13,9 @@ failed ``TaskResult`` whose ``error`` says why; the other tasks go on. (Ray's ow
 ``max_retries`` would retry worker deaths without telling us how many attempts were made,
 and apart from the exception budget; one counter keeps "at most retries + 1 attempts" true.)
 
-Running tasks report progress to a small actor (no CPU) that the driver polls; a task's
-first report (0.0) marks it as running.
+Running tasks report progress to a small actor (no CPU) that the driver polls; each attempt
+first reports 0.0 (running), and waits for that report to arrive, so a task is always seen
+running before its result is.
 """
 
 from __future__ import annotations
@@ -81,9 +82,13 @@ class _BoardReporter:
 
 
 def _run_one(fn: TaskFn, task_id: str, task: dict, board) -> dict:
-    report = _BoardReporter(board, task_id)
-    report(0.0)
-    return fn(task, report)
+    import ray
+
+    try:  # wait for "running" to be on the board: it then precedes the task's result
+        ray.get(board.report.remote(task_id, 0.0), timeout=10)
+    except Exception:  # progress is best effort
+        pass
+    return fn(task, _BoardReporter(board, task_id))
 
 
 class RayBackend(Backend):
@@ -156,6 +161,7 @@ class RayBackend(Backend):
         ray = self.ray
         attempts: dict[str, int] = {}
         running: dict = {}  # ObjectRef -> (task_id, task)
+        finished: set[str] = set()  # a late progress report must not revive these
         fn_ref = ray.put(self.fn)
 
         def launch(task_id: str, task: dict) -> None:
@@ -169,7 +175,7 @@ class RayBackend(Backend):
             ready, _ = ray.wait(list(running), num_returns=1, timeout=self.poll_seconds)
             if ready:  # take every result that is already there, not just the first
                 ready, _ = ray.wait(list(running), num_returns=len(running), timeout=0)
-            self._poll(on_progress)
+            self._poll(on_progress, finished)
             for ref in ready:
                 task_id, task = running.pop(ref)
                 try:
@@ -178,15 +184,17 @@ class RayBackend(Backend):
                     if attempts[task_id] <= self.retries:
                         launch(task_id, task)
                     else:
+                        finished.add(task_id)
                         yield TaskResult(
                             task_id, task, False, None, _describe(exc), attempts[task_id]
                         )
                 else:
+                    finished.add(task_id)
                     yield TaskResult(task_id, task, True, value, None, attempts[task_id])
                 del ref  # the object store may free the result now
-        self._poll(on_progress)
+        self._poll(on_progress, finished)
 
-    def _poll(self, on_progress) -> None:
+    def _poll(self, on_progress, finished: set[str]) -> None:
         if on_progress is None:
             return
         try:
@@ -194,7 +202,8 @@ class RayBackend(Backend):
         except Exception:  # a lost progress actor must not stop the results
             return
         for task_id, f in fractions.items():
-            on_progress(task_id, f)
+            if task_id not in finished:
+                on_progress(task_id, f)
 
     def close(self) -> None:
         ray = self.ray
@@ -212,11 +221,9 @@ class RayBackend(Backend):
 def _describe(exc: Exception) -> str:
     """A failed attempt's error text: the remote traceback, or what killed the worker."""
     text = _ANSI.sub("", str(exc)).strip()
-    return (
-        text
-        if text.startswith("ray::") or "Traceback" in text
-        else (f"{type(exc).__name__}: {text}")
-    )
+    if isinstance(exc, _import_ray().exceptions.RayTaskError):
+        return f"Traceback (in a Ray worker):\n{text}"
+    return f"{type(exc).__name__}: {text}"
 
 
 BACKENDS["ray"] = RayBackend

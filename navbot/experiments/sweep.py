@@ -368,6 +368,8 @@ def run_sweep(
         )
 
     def on_progress(task_id: str, f: float) -> None:
+        if fractions.get(task_id) == 1.0:  # a late report of a finished task
+            return
         fractions[task_id] = min(float(f), 0.999)  # 1.0 only once the result is in
         show()
 
