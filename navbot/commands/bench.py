@@ -12,6 +12,7 @@ BENCHES = {
     "brain": "navbot.bench.brain",
     "arena": "navbot.bench.arena",
     "hill": "navbot.bench.hill",
+    "sweep": "navbot.bench.sweep",
 }
 
 
