@@ -1,10 +1,11 @@
 """Arena real-time factor: simulated seconds per wall second, N bots ticking one NavBrain.
 
 Physics runs at 60 Hz; each bot decides every ``--control-every`` frames (4: 15 decisions a
-second). Printed side by side in one run: the world alone (straight-line policy, no
-brain), the world with one shared brain learning online (act_batch + reward_batch every
-control step), and the same with greedy-only queries. The target is a factor >= 1 for
-100 bots.
+second). Printed side by side in one run, per wall second and per CPU second of this
+process (the latter is what one free core would give on a shared machine): the world
+alone (straight-line policy, no brain), the world with one shared brain learning online
+(act_batch + reward_batch every control step), and the same with greedy-only queries.
+The target is a factor >= 1 for 100 bots.
 """
 
 from __future__ import annotations
@@ -24,13 +25,15 @@ def add_arguments(p) -> None:
     p.add_argument("--warmup", type=float, default=20.0, help="simulated seconds before timing")
 
 
-def _run(world, seconds: float, policy) -> float:
+def _run(world, seconds: float, policy) -> tuple[float, float]:
+    """(simulated s per wall s, simulated s per CPU s of this process)."""
     steps = max(int(round(seconds / world.control_dt)), 1)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(steps):
         policy()
-    wall = time.perf_counter() - t0
-    return steps * world.control_dt / wall
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    sim = steps * world.control_dt
+    return sim / wall, sim / max(cpu, 1e-9)
 
 
 def run(args) -> int:
@@ -75,8 +78,13 @@ def run(args) -> int:
         f"{args.control_every} frames ({hz / args.control_every:g} decisions/s per bot), "
         f"{args.seconds:g} simulated s per mode, cases {brain.stats().get('cases')}"
     )
-    print(f"  world alone (straight policy):   real-time factor {rtf_world:6.2f}")
-    print(f"  + shared brain, learning:        real-time factor {rtf_learn:6.2f}")
-    print(f"  + shared brain, greedy only:     real-time factor {rtf_greedy:6.2f}")
-    print(f"  learning costs {rtf_world / rtf_learn:.2f}x the world alone")
+    print("  real-time factor = simulated s / wall s (and / CPU s of this process, which")
+    print("  does not count time lost to other processes on a shared machine)")
+    for name, (w, c) in (
+        ("world alone (straight policy)", rtf_world),
+        ("+ shared brain, learning", rtf_learn),
+        ("+ shared brain, greedy only", rtf_greedy),
+    ):
+        print(f"  {name:<32} wall {w:6.2f}   cpu {c:6.2f}")
+    print(f"  learning costs {rtf_world[1] / rtf_learn[1]:.2f}x the world alone (CPU time)")
     return 0
