@@ -306,7 +306,7 @@ class CurveKind:
         from navbot.schedules import schedule_from_dict
         from navbot.worlds import make_world
 
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         world = make_world(task["world"], **task["world_options"])
         schedule = schedule_from_dict(task["schedule"])
         _, learner_seed = seeds_for(task["seed"])
@@ -335,6 +335,7 @@ class CurveKind:
         return {
             "rows": [{k: r[k] for k in CSV_FIELDS} for r in rows],
             "wall_seconds": time.perf_counter() - t0,
+            "cpu_seconds": time.process_time() - c0,  # load-independent, for sizing budgets
             "learner_stats": stats,
         }
 
