@@ -113,11 +113,16 @@ def run(args) -> int:
 
     best_local = min([t_local, *warm_local])
     best_ray = min(warm_ray)
-    print(f"  local process pool (first run)        {t_local:7.2f} s")
-    print(f"  local process pool (best of {args.repeat} more)    {min(warm_local):7.2f} s")
-    print(f"  ray.init (start-up)                   {t_init:7.2f} s   shutdown {t_down:.2f} s")
-    print(f"  Ray, first run on a fresh Ray         {t_cold:7.2f} s")
-    print(f"  Ray, warm (best of {args.repeat})              {best_ray:7.2f} s")
+    rows = [
+        ("local process pool, first run", t_local),
+        (f"local process pool, best of {args.repeat} more", min(warm_local)),
+        ("ray.init (start-up)", t_init),
+        ("Ray, first run on the fresh Ray", t_cold),
+        (f"Ray, warm, best of {args.repeat}", best_ray),
+        ("ray.shutdown", t_down),
+    ]
+    for what, t in rows:
+        print(f"  {what:<40} {t:7.2f} s")
     print(f"  curves identical on both backends: {'yes' if same else 'NO'}")
     print(
         f"ratio Ray / local: {(t_init + t_cold) / t_local:.2f}x with start-up "
