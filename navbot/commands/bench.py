@@ -13,6 +13,7 @@ BENCHES = {
     "arena": "navbot.bench.arena",
     "hill": "navbot.bench.hill",
     "sweep": "navbot.bench.sweep",
+    "casebase": "navbot.bench.casebase",
 }
 
 
