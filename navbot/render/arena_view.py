@@ -85,6 +85,13 @@ class ArenaView:
         (a, b), (c, d) = self._pts([[x0, y1], [x1, y0]])
         return pygame.Rect(int(a), int(b), max(int(c - a), 1), max(int(d - b), 1))
 
+    def track(self, pos: np.ndarray | None = None) -> None:
+        """Extend the trails without drawing (call every step in headless runs)."""
+        pos = self.world.positions() if pos is None else pos
+        for i in range(min(len(self.trails), len(pos))):
+            if not self.trails[i] or np.any(self.trails[i][-1] != pos[i]):
+                self.trails[i].append(pos[i].copy())
+
     def draw(self) -> pygame.Surface:
         w = self.world
         surf = self.view.begin()
@@ -107,8 +114,7 @@ class ArenaView:
         pos = w.positions()
         vel = w.velocities()
         n = min(len(w.bots), self.max_bots_drawn)
-        for i in range(n):
-            self.trails[i].append(pos[i].copy())
+        self.track(pos)
         obs = w.observe(list(range(n))) if self.show_rays else None
         for i in range(n):
             b = w.bots[i]

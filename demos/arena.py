@@ -1,0 +1,139 @@
+"""Watch bots learn to navigate the arena live, all ticking one NavBrain.
+
+    python demos/arena.py                      # a window; click: new goal for the nearest bot
+                                               # o: toggle an obstacle / door, a: A*+steering
+    python demos/arena.py --headless --seconds 60 --png docs/img/arena.png --gif out.gif
+
+Keys: ``o`` toggles the next obstacle (a door in ``rooms``, a pillar in ``pillars``), ``a``
+switches between the learned policy and the A*+steering baseline, ``g`` greedy/exploring,
+``esc`` quits. Headless runs never sleep.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+import numpy as np
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--layout", default="pillars", choices=["open", "pillars", "rooms"])
+    ap.add_argument("--bots", type=int, default=4)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--hint", action="store_true", help="route hint (rooms)")
+    ap.add_argument("--headless", action="store_true", help="no window, no sleeping")
+    ap.add_argument("--seconds", type=float, default=0.0, help="stop after N simulated s")
+    ap.add_argument("--png", default=None, help="save the last frame as PNG")
+    ap.add_argument("--gif", default=None, help="save a GIF of the run (headless)")
+    ap.add_argument("--gif-every", type=int, default=6, help="control steps between GIF frames")
+    ap.add_argument("--brain", default=None, help="load/save the brain at this .npz path")
+    args = ap.parse_args(argv)
+    if args.headless:
+        os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+    if args.bots < 1:
+        ap.error("--bots must be >= 1")
+
+    from navbot.brain import NavBrain
+    from navbot.planning.steering import AStarSteering
+    from navbot.render.arena_view import ArenaView
+    from navbot.worlds.arena import Arena
+
+    world = Arena(
+        {"layout": args.layout, "n_bots": args.bots, "route_hint": args.hint,
+         "reward_collision": -4.0},
+        seed=args.seed,
+    )  # fmt: skip
+    learner = {"tau_s": 0.6, "delta_s": 0.3, "sigma_s": 0.3, "gamma": 0.9, "action_bins": 5}
+    if args.brain and os.path.exists(args.brain):
+        brain = NavBrain.load(args.brain)
+    else:
+        brain = NavBrain(
+            world.observation_space,
+            world.action_space,
+            {"learner": "case-based", "learner_config": learner},
+            seed=args.seed,
+        )
+    mode = "rgb_array" if args.headless else "human"
+    view = ArenaView(world, render_mode=mode, fps=60, keep_frames=False)
+    toggles = [d["name"] for d in world.layout["doors"]] or [
+        c["name"] for c in world.layout["circles"]
+    ]
+    k_toggle = 0
+    planner = AStarSteering(world)
+    use_astar, explore = False, True
+    ids = list(range(args.bots))
+    obs = world.observe()
+    frames = []
+    steps = int(args.seconds / world.control_dt) if args.seconds > 0 else None
+    t = 0
+    while steps is None or t < steps:
+        if not args.headless:
+            import pygame
+
+            for ev in pygame.event.get():
+                if ev.type == pygame.QUIT or (
+                    ev.type == pygame.KEYDOWN and ev.key == pygame.K_ESCAPE
+                ):
+                    view.view.closed = True
+                elif ev.type == pygame.MOUSEBUTTONDOWN:
+                    p = view.to_world(ev.pos)
+                    i = int(np.argmin(np.hypot(*(world.positions() - p).T)))
+                    try:
+                        world.set_goal(i, p)
+                        view.status = f"new goal for bot {i}"
+                    except ValueError as exc:
+                        view.status = str(exc)[:60]
+                elif ev.type == pygame.KEYDOWN and ev.key == pygame.K_o and toggles:
+                    name = toggles[k_toggle % len(toggles)]
+                    k_toggle += 1
+                    world.toggle(name)
+                    view.status = f"toggled {name}"
+                elif ev.type == pygame.KEYDOWN and ev.key == pygame.K_a:
+                    use_astar = not use_astar
+                    view.status = "A*+steering" if use_astar else "learned policy"
+                elif ev.type == pygame.KEYDOWN and ev.key == pygame.K_g:
+                    explore = not explore
+                    view.status = "exploring" if explore else "greedy"
+            if view.closed:
+                break
+        if use_astar:
+            acts = planner.actions()
+        else:
+            acts = brain.act_batch(obs, agent_ids=ids, explore=explore)
+        obs, r, term, trunc, info = world.step(acts)
+        if not use_astar:
+            brain.reward_batch(
+                r, terminal=term, truncated=trunc & ~term, agent_ids=ids,
+                final_obs=info["final_obs"],
+            )  # fmt: skip
+        view.track()
+        if not args.headless:
+            view.render()
+        elif args.gif and t % args.gif_every == 0:
+            frames.append(view.render())
+        t += 1
+    if args.png:
+        view.save_png(args.png)
+        print(f"wrote {args.png}")
+    if args.gif and frames:
+        from navbot.render.view import save_gif
+
+        save_gif(frames, args.gif, fps=max(int(1 / (world.control_dt * args.gif_every)), 1))
+        print(f"wrote {args.gif} ({len(frames)} frames)")
+    if args.brain:
+        brain.save(args.brain)
+    done = world.records
+    reached = sum(r["reached"] for r in done)
+    print(
+        f"{world.time:.1f} simulated s, {args.bots} bots: {reached}/{len(done)} goals reached, "
+        f"{brain.stats().get('cases')} cases"
+    )
+    view.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
