@@ -297,7 +297,7 @@ class Hedger(Learner):
         ok = (count >= c.min_points) & inside & (wsum > 0)
         w = kappa / np.where(wsum > 0, wsum, 1.0)[:, None]
         Xtw = Xt * w[:, None, :]
-        reg = c.ridge * np.eye(p)
+        reg = (c.ridge + 1e-12) * np.eye(p)  # the floor keeps constant columns solvable
         reg[0, 0] = 1e-12
         A = Xtw @ X + reg
         b = Xtw @ (self.q[safe] * valid)[:, :, None]
@@ -376,7 +376,9 @@ class Hedger(Learner):
         r = float(check_array("reward", reward, ()))
         self.r_min = min(self.r_min, r)
         self.r_max = max(self.r_max, r)
-        x = np.concatenate([self._zs(s[None]), self._za(a if self.candidates else [a])], axis=1)
+        x = np.concatenate(
+            [self._zs(s[None]), self._za(a if self.candidates is not None else [a])], axis=1
+        )
         q_t, idx, kappa = self._predict(x)
         target = r
         if not terminal:

@@ -169,6 +169,7 @@ class SarsaLambda(Learner):
         self.e_q = np.zeros((256, self.n_actions))
         self.e_Q = np.zeros(256)
         self._next: tuple[np.ndarray, object] | None = None
+        self._wcache: tuple | None = None
         self.updates = 0
 
     @property
@@ -264,11 +265,17 @@ class SarsaLambda(Learner):
     def _index_action(self, j: int):
         return int(j) if self.action_grid is None else self.action_grid[j].copy()
 
+    def _weights_one(self, s: np.ndarray):
+        """``_state_weights`` of one state, cached: learn's s2 is the next step's s."""
+        key = (s.tobytes(), self.n_cases)
+        if self._wcache is None or self._wcache[0] != key:
+            self._wcache = (key, self._state_weights(s[None]))
+        return self._wcache[1]
+
     def _behaviour(self, s: np.ndarray, explore: bool):
         if explore and self.rng.random() < self.config.epsilon:
             return self._index_action(int(self.rng.integers(self.n_actions)))
-        idx, w = self._state_weights(s[None])
-        q = self._q_all(idx, w)[0]
+        q = self._q_all(*self._weights_one(s))[0]
         if explore:
             ties = np.flatnonzero(q >= q.max() - 1e-12)
             j = int(ties[self.rng.integers(len(ties))]) if len(ties) > 1 else int(ties[0])
@@ -296,7 +303,7 @@ class SarsaLambda(Learner):
         a = self._check_action(action)
         r = float(check_array("reward", reward, ()))
         self._maybe_add_case(s)
-        idx, w = self._state_weights(s[None])
+        idx, w = self._weights_one(s)
         idx, w = idx[0], w[0]
         act = idx >= 0
         idx, w = idx[act], w[act]
@@ -310,7 +317,7 @@ class SarsaLambda(Learner):
             a2 = self._behaviour(s2, explore=True)
             self._next = (s2.copy(), a2)
             # a' is a grid action, where _q_all is exact for any action kernel
-            q2 = float(self._q_all(*self._state_weights(s2[None]))[0, self._grid_index(a2)])
+            q2 = float(self._q_all(*self._weights_one(s2))[0, self._grid_index(a2)])
             target += c.gamma * q2
         delta = target - q_sa
         decay = c.gamma * c.lam
@@ -412,6 +419,7 @@ class SarsaLambda(Learner):
             new[:n] = arr
             setattr(self, name, new)
         self.updates = int(counters[0])
+        self._wcache = None
         if counters[1]:
             a = np.asarray(state["next_action"], dtype=np.float64)
             a2 = int(a[0]) if self.action_grid is None else a.copy()
