@@ -7,7 +7,9 @@ activation radius shrinks with the density: ``tau_s = tau0 * sqrt(1000 / N)`` (2
 ``Delta_s = 0.3 tau_s``, ``sigma_s = 0.5 tau_s``, about ``pi tau0^2 1000`` = 31 active
 cases a query at every size. ``--fixed-radius`` keeps the default radius instead (then
 the active set grows with ``N``). All configurations run round-robin in chunks, so load
-from other processes hits them alike; figures are medians over ticks. Also printed:
+from other processes hits them alike; figures are medians of wall time over ticks (a
+tick of microseconds is rarely preempted). The batch figures, calls of milliseconds, count
+this thread's CPU time instead. Also printed:
 the same ticks on the bare learner (NavBrain's own overhead), batch greedy throughput,
 a 500-bot batch tick (bots spread over the box: scattered queries, unlike one bot's
 trajectory), and bytes per case (allocated arrays, spare capacity included).
@@ -103,29 +105,40 @@ def _filled_brain(n: int, args, rng):
     return brain
 
 
+def _timer_ns(n: int = 20000) -> float:
+    """Median of an empty ``perf_counter_ns`` interval."""
+    pc = time.perf_counter_ns
+    out = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        t0 = pc()
+        out[i] = pc() - t0
+    return float(np.median(out))
+
+
 def _throughput(fn, X, reps: int = 5) -> float:
+    # calls of milliseconds get preempted on a loaded machine: count this thread's CPU time
     times = []
     for _ in range(reps):
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         fn(X)
-        times.append(time.perf_counter() - t0)
+        times.append(time.thread_time() - t0)
     return len(X) / float(np.median(times))
 
 
 def _batch_tick_us(brain, world, bots: int, ticks: int, rng) -> float:
-    """Median wall time of act_batch + reward_batch for ``bots`` bots, per bot."""
+    """Median CPU time of act_batch + reward_batch for ``bots`` bots, per bot."""
     box = world.observation_space
     S = rng.uniform(box.low, box.high, size=(bots, box.dim))
     R = np.full(bots, -1.0)
     times = []
     for _ in range(ticks):
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         A = brain.act_batch(S)
-        t1 = time.perf_counter()
+        t1 = time.thread_time()
         S2, term = world.batch_step(S, A)  # not timed
-        t2 = time.perf_counter()
+        t2 = time.thread_time()
         brain.reward_batch(R, terminal=term)
-        times.append(t1 - t0 + time.perf_counter() - t2)
+        times.append(t1 - t0 + time.thread_time() - t2)
         S = np.where(term[:, None], rng.uniform(box.low, box.high, size=S.shape), S2)
     return 1e6 * float(np.median(times)) / bots
 
@@ -162,7 +175,10 @@ def run(args) -> int:
     for _ in range(args.rounds):
         for name, bot in configs.items():
             samples[name].append(bot.run(chunk))
-    med = {k: float(np.median(np.concatenate(v))) / 1000.0 for k, v in samples.items()}
+    timer = _timer_ns()  # two timed intervals a tick, each holding about one timer call
+    med = {
+        k: (float(np.median(np.concatenate(v))) - 2 * timer) / 1000.0 for k, v in samples.items()
+    }
 
     box = MountainCar.observation_space
     res: dict = {"ticks": chunk * args.rounds, "sizes": sizes, "fixed_radius": args.fixed_radius}
@@ -172,7 +188,11 @@ def run(args) -> int:
     )
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     res["load_average"] = load
-    print(f"  (1-min load average {load:.1f} on {os.cpu_count()} cores: absolute us scale with it)")
+    res["timer_ns"] = timer
+    print(
+        f"  (1-min load average {load:.1f} on {os.cpu_count()} cores; timer overhead "
+        f"2 x {timer:.0f} ns subtracted from each tick)"
+    )
     for n in sizes:
         st = brains[n].stats()
         cfg = brains[n].learner.config
@@ -205,15 +225,17 @@ def run(args) -> int:
     for n in (lo, hi):
         thr = _throughput(lambda X, b=brains[n]: b.act_batch(X, explore=False), X)
         res[f"greedy_states_per_s_{n}"] = thr
-        print(f"  batch greedy act_batch({args.batch}) at {n} cases: {thr:,.0f} states/s")
+        print(
+            f"  batch greedy act_batch({args.batch}) at {n} cases: {thr:,.0f} states/s (CPU time)"
+        )
     thr = _throughput(lambda X: tab.act_batch(X, explore=False), X)
     res["greedy_states_per_s_tabular"] = thr
-    print(f"  batch greedy act_batch({args.batch}), tabular: {thr:,.0f} states/s")
+    print(f"  batch greedy act_batch({args.batch}), tabular: {thr:,.0f} states/s (CPU time)")
     for n in (lo, hi):
         bt = _batch_tick_us(brains[n], MountainCar(), args.bots, 100, rng)
         res[f"batch_tick_us_per_bot_{n}"] = bt
         print(
-            f"  {args.bots}-bot act_batch + reward_batch at ~{n} cases: {bt:.2f} us per bot "
+            f"  {args.bots}-bot act_batch + reward_batch at ~{n} cases: {bt:.2f} us CPU per bot "
             f"({bt * args.bots / 1000:.2f} ms per game tick; 60 Hz leaves 16.7 ms)"
         )
     if args.json:
