@@ -28,7 +28,8 @@ Actions
     ``action_bins^k``): a uniform grid of ``action_bins`` points per dimension, then fast
     retrieval of the best action (FRBA): ``Q(s, .)`` is a normalized Gaussian-RBF function
     of the action, so after the grid argmax a coordinate-wise golden-section search inside
-    one grid spacing of the best point refines it (two sweeps, ``frba_iters`` steps each,
+    one grid spacing of the best point refines it (one sweep in 1-D, two above, ``frba_iters``
+    steps each,
     N kernel terms per step), kept only if it beats the grid point. The same retrieval
     gives ``b`` in the bootstrap.
 

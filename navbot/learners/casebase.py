@@ -269,8 +269,9 @@ def _best_action(qbar, grid, U, inv2a2, refine, spacing, iters, qg, u, an, trial
 
     Grid argmax first (N^2 multiply-adds through U). With ``refine`` (continuous actions),
     coordinate-wise golden-section search on ``Q(s, a) = sum_j u_j(a) qbar_j`` inside one
-    grid spacing of the best grid point, two sweeps; each evaluation costs N kernel terms,
-    so the refinement costs about ``2 * k * iters * N`` of them (k = action dimensions).
+    grid spacing of the best grid point (one sweep in 1-D, two above); each evaluation
+    costs N kernel terms, so the refinement costs about ``sweeps * k * (iters + 2) * N`` of
+    them (k = action dimensions).
     The refined point is kept only if it beats the grid point. Writes the normalized
     action into ``an``; returns ``(grid index, value)``.
     """
@@ -285,7 +286,7 @@ def _best_action(qbar, grid, U, inv2a2, refine, spacing, iters, qg, u, an, trial
     gr = 0.6180339887498949
     for t in range(ka):
         trial[t] = an[t]
-    for _sweep in range(2):
+    for _sweep in range(1 if ka == 1 else 2):
         for t in range(ka):
             lo = max(0.0, grid[b, t] - spacing[t])
             hi = min(1.0, grid[b, t] + spacing[t])
