@@ -180,9 +180,14 @@ def run(args) -> int:
         )
     label = f"{cfg['learner']} NavBrain"
     thr = runs[0].reward_threshold
+    if args.stop_when_solved and args.seeds > 1:
+        # seeds stop at different steps: one line each (a median would end at the shortest)
+        curves = {f"seed {r.seed}": [r.curve] for r in runs}
+    else:
+        curves = {label: [r.curve for r in runs]}
     png = plot_curves(
         out / "curve.png",
-        {label: [r.curve for r in runs]},
+        curves,
         title=f"NavBrain on {args.env_id}, {args.seeds} seed(s) from {args.seed}",
         x="env_steps",
         y="mean_return",
