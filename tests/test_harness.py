@@ -203,11 +203,14 @@ def test_recovery_after_reversals():
             (2500, 260, 1, 100),  # never recovered before the end
         ]
     )
-    rec = M.recovery_after_changes(curve, [100, 200])
+    rec = M.recovery_after_changes(curve, [100, 200], n_before=1)
     assert [r["episode"] for r in rec] == [100, 200]
     assert rec[0]["level_before"] == 50 and rec[0]["recovery_episodes"] == 30
     assert rec[0]["worst_after"] == 400 and rec[0]["resolution_episodes"] == 10
     assert rec[1]["level_before"] == 52 and rec[1]["recovery_episodes"] is None
+    # the default level before is the median of the last three old-engine evaluations
+    rec3 = M.recovery_after_changes(curve, [100])
+    assert rec3[0]["level_before"] == 60 and rec3[0]["recovery_episodes"] == 20
     assert M.aggregate([30, None, 10]) == {
         "median": 30.0,
         "min": 10.0,

@@ -65,12 +65,12 @@ def steps_to_level(curve: Sequence[dict], level: float, y: str = "mean_steps") -
 
 
 def recovery_after_changes(
-    curve: Sequence[dict], change_points: Sequence[int], tolerance: float = 0.1
+    curve: Sequence[dict], change_points: Sequence[int], tolerance: float = 0.1, n_before: int = 3
 ) -> list[dict]:
     """Recovery after each sudden change (an engine reversal at learning episode ``cp``).
 
-    The level before the change is the last evaluation made with the old engine (episodes
-    <= cp and the old amplitude). Recovery is the number of learning episodes after ``cp``
+    The level before the change is the median of the last ``n_before`` evaluations made with
+    the old engine (episodes <= cp and the old amplitude): one greedy evaluation is noisy. Recovery is the number of learning episodes after ``cp``
     until an evaluation with the new engine is back within ``tolerance`` (10 %) of that
     level; None when it never is before the next change or the end of the run. Its
     resolution is the gap, in episodes, between evaluations after the change, also returned.
@@ -95,7 +95,7 @@ def recovery_after_changes(
         post = [r for r in rows if is_new(r)]
         if not post:
             continue
-        level = float(pre[-1]["mean_steps"])
+        level = float(np.median([float(r["mean_steps"]) for r in pre[-n_before:]]))
         recovered = next(
             (r for r in post if float(r["mean_steps"]) <= level * (1 + tolerance)), None
         )

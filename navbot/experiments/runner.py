@@ -132,6 +132,8 @@ CURVE_METRICS = {
     "final_episode_length",
     "recovery_episodes",
     "drift_ratio",
+    "drift_limit_ratio",
+    "drift_excess",
     "optimum_ratio",
 }
 
@@ -381,7 +383,8 @@ def _dense_episodes(spec: dict, schedule: dict, lt: dict) -> list[int]:
     horizon = lt["episodes"] or lt["steps"]  # an episode has at least one step
     out = []
     for cp in range(schedule["every"], horizon + 1, schedule["every"]):
-        out.extend(range(cp, cp + dense["after"] + 1, dense["every"]))
+        # two evaluations before the change too: the level before is a median of three
+        out.extend(range(cp - 2 * dense["every"], cp + dense["after"] + 1, dense["every"]))
     return sorted(set(out))
 
 
@@ -421,9 +424,21 @@ def curve_metrics(spec: dict, runs: list[list[dict]], base, refs: dict) -> dict:
         if base:
             seeds = sorted(base)
             b = base[seeds[i]] if i < len(seeds) else None
-            per_seed["drift_ratio"].append(
-                M.drift_ratio(rows, b, spec["drift_from_episode"]) if b else None
-            )
+            ratio = M.drift_ratio(rows, b, spec["drift_from_episode"]) if b else None
+            per_seed["drift_ratio"].append(ratio)
+            # the loss the physical limit itself has under this seed's drift: the optimum
+            # at A_t, time-averaged the same way, over the optimum at A0
+            opt = refs.get("optimum")
+            if opt and ratio is not None:
+                amps = refs["amplitudes"]
+                limit = [
+                    dict(r, mean_steps=float(np.interp(abs(r["amplitude"]), amps, opt["mean"])))
+                    for r in rows
+                ]
+                flat = [dict(r, mean_steps=opt["mean_at_a0"]) for r in rows]
+                lr = M.drift_ratio(limit, flat, spec["drift_from_episode"])
+                per_seed["drift_limit_ratio"].append(lr)
+                per_seed["drift_excess"].append(ratio / lr)
     out = {k: M.aggregate(v) for k, v in per_seed.items() if v}
     out["per_seed"] = {k: v for k, v in per_seed.items() if v}
     if recov_by_cp:
@@ -533,7 +548,11 @@ def plot_run(scenario: Scenario, run_dir: Path, curves: dict, refs: dict) -> lis
     amps = refs.get("amplitudes")
     if drift and amps and first_runs:
         xs = np.linspace(0, end, 1500)
-        a_t = _on_grid(first_runs[:1], xs, y="amplitude")[0]
+        from navbot.schedules import schedule_from_dict
+
+        sched = schedule_from_dict(spec["schedule"])
+        ep_t = _on_grid(first_runs[:1], xs, y="episodes")[0]
+        a_t = np.abs([sched.amplitude(int(e)) for e in ep_t])
         if "optimum" in refs:
             ax.plot(
                 xs,
@@ -580,6 +599,11 @@ def plot_run(scenario: Scenario, run_dir: Path, curves: dict, refs: dict) -> lis
             lw=1,
             label=f"velocity heuristic {refs['heuristic']['mean_at_a0']:.1f}",
         )
+    if spec["schedule"]["kind"] == "reversal" and first_runs:
+        rows0 = first_runs[0]
+        for k, cp in enumerate(_change_points(spec, rows0[-1]["episodes"])):
+            x = np.interp(cp, [r["episodes"] for r in rows0], [r["learning_steps"] for r in rows0])
+            ax.axvline(x, color="r", lw=0.6, alpha=0.5, label="engine reversed" if k == 0 else None)
     ax.set_xlabel("learning steps")
     ax.set_ylabel(f"greedy mean steps ({spec['eval_grid']}² starts, cap {spec['eval_cap']})")
     ax.set_yscale("log")
