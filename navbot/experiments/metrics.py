@@ -70,10 +70,11 @@ def recovery_after_changes(
     """Recovery after each sudden change (an engine reversal at learning episode ``cp``).
 
     The level before the change is the median of the last ``n_before`` evaluations made with
-    the old engine (episodes <= cp and the old amplitude): one greedy evaluation is noisy. Recovery is the number of learning episodes after ``cp``
-    until an evaluation with the new engine is back within ``tolerance`` (10 %) of that
-    level; None when it never is before the next change or the end of the run. Its
-    resolution is the gap, in episodes, between evaluations after the change, also returned.
+    the old engine (episodes <= cp and the old amplitude): one greedy evaluation is noisy.
+    Recovery is the number of learning episodes after ``cp`` until an evaluation with the new
+    engine is back within ``tolerance`` (10 %) of that level; None when it never is before
+    the next change or the end of the run. Its resolution is the gap, in episodes, between
+    evaluations after the change, also returned.
     """
     rows = list(curve)
     out = []
