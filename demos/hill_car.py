@@ -31,6 +31,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--seconds", type=float, default=0.0, help="stop after this wall time (0: no)")
     p.add_argument("--steps", type=int, default=0, help="stop after this many learning steps")
     p.add_argument("--learner", default="case-based", help="the brain's learner (registry name)")
+    p.add_argument(
+        "--config", default="{}", help="learner config as JSON, e.g. '{\"delta_s\": 0.02}'"
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--eval-every", type=int, default=10000, help="learning steps between evals")
     p.add_argument("--eval-grid", type=int, default=20, help="n: evaluate from n x n starts")
@@ -48,6 +51,12 @@ def parse_args(argv=None) -> argparse.Namespace:
         p.error("--seconds, --steps and --frames must be >= 0")
     if args.headless and not (args.seconds or args.steps):
         p.error("--headless needs --seconds N or --steps N")
+    try:
+        args.config = json.loads(args.config)
+    except ValueError as exc:
+        p.error(f"--config must be a JSON object, got {args.config!r} ({exc})")
+    if not isinstance(args.config, dict):
+        p.error(f"--config must be a JSON object, got {args.config!r}")
     return args
 
 
@@ -98,7 +107,10 @@ def main(argv=None) -> int:
 
     world = HillWorld(max_episode_steps=args.episode_cap)
     brain = NavBrain(
-        world.observation_space, world.action_space, {"learner": args.learner}, seed=args.seed
+        world.observation_space,
+        world.action_space,
+        {"learner": args.learner, "learner_config": args.config},
+        seed=args.seed,
     )
     out = Path(args.out)
     if args.headless:

@@ -118,3 +118,25 @@ def test_hill_view_draws_a_given_policy_and_lines(tmp_path):
     assert (inset == ACTION_PALETTE[2]).all()  # top rows of the inset: v > 0 -> push right
     path = view.save_png(tmp_path / "hill.png")
     assert Image.open(path).size == (400, 250)
+
+
+def test_headless_demo_writes_frames_and_a_curve(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    demo = Path(__file__).resolve().parents[1] / "demos" / "hill_car.py"
+    cmd = [sys.executable, str(demo), "--headless", "--steps", "400", "--eval-every", "200"]
+    cmd += ["--eval-grid", "4", "--frames", "2", "--gif", "--out", str(tmp_path)]
+    subprocess.run(cmd, check=True, capture_output=True, text=True)
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert names == [
+        "curve.csv",
+        "curve.png",
+        "final.png",
+        "frame_0000200.png",
+        "frame_0000400.png",
+        "hill.gif",
+    ]
+    rows = (tmp_path / "curve.csv").read_text().splitlines()
+    assert rows[0].startswith("steps,episodes,mean_steps") and len(rows) == 4
