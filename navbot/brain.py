@@ -404,12 +404,13 @@ class NavBrain:
         counts["clipped"] += clipped
         learner = self.learner
         if learn:
-            pending = self._pending
-            for i, agent_id in enumerate(ids):
+            pending, learn_one, done = self._pending, learner.learn, 0
+            for agent_id, s2 in zip(ids, X):
                 p = pending.get(agent_id)
                 if p is not None:
-                    learner.learn(p[0], p[1], p[2], X[i], False)
-                    counts["transitions"] += 1
+                    learn_one(p[0], p[1], p[2], s2, False)
+                    done += 1
+            counts["transitions"] += done
         if not explore:
             A = np.asarray(learner.greedy_actions(X))
         elif hasattr(learner, "act_batch"):
@@ -461,13 +462,14 @@ class NavBrain:
             if np.any(use):
                 F[use], clipped = self._check_obs_batch(F[use], "final_obs")
         self._counts["clipped"] += clipped
+        pending, rs, ends = self._pending, R.tolist(), (term | trunc).tolist()
         for i, agent_id in enumerate(ids):
-            p = self._pending[agent_id]
-            if term[i] or trunc[i]:
+            p = pending[agent_id]
+            if ends[i]:
                 final = F[i] if F is not None and trunc[i] and not term[i] else None
-                self._end(agent_id, p, float(R[i]), bool(term[i]), final)
+                self._end(agent_id, p, rs[i], bool(term[i]), final)
             else:
-                p[2] += float(R[i])
+                p[2] += rs[i]
                 p[3] = True
 
     @staticmethod

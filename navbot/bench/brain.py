@@ -105,6 +105,52 @@ def _filled_brain(n: int, args, rng):
     return brain
 
 
+class _NullLearner:
+    """A learner that does nothing: what is left of a tick is NavBrain's own cost."""
+
+    name = "null"
+
+    def act(self, state, explore=True):
+        return 1
+
+    def learn(self, *transition):
+        return 0.0
+
+    def end_episode(self):
+        pass
+
+    def act_batch(self, states, explore=True):
+        return np.ones(len(states), dtype=np.int64)
+
+    def greedy_actions(self, states):
+        return np.ones(len(states), dtype=np.int64)
+
+
+def _own_cost_us(ticks: int, bots: int) -> tuple[float, float]:
+    """NavBrain's own CPU time per act+reward tick, and per bot in a batch tick."""
+    from navbot.brain import NavBrain
+    from navbot.worlds import MountainCar
+
+    box = MountainCar.observation_space
+    brain = NavBrain(box, {"n": 3}, {"learner": "tabular"})
+    brain.learner = _NullLearner()
+    obs = np.array([-0.5, 0.01])
+    t0 = time.thread_time()
+    for _ in range(ticks):
+        brain.act(obs)
+        brain.reward(-1.0)
+    single = (time.thread_time() - t0) / ticks
+    X = np.random.default_rng(0).uniform(box.low, box.high, size=(bots, box.dim))
+    R, ids = np.full(bots, -1.0), list(range(bots))
+    reps = max(1, ticks // bots)
+    t0 = time.thread_time()
+    for _ in range(reps):
+        brain.act_batch(X, agent_ids=ids)
+        brain.reward_batch(R, agent_ids=ids)
+    batch = (time.thread_time() - t0) / (reps * bots)
+    return 1e6 * single, 1e6 * batch
+
+
 def _timer_ns(n: int = 20000) -> float:
     """Median of an empty ``perf_counter_ns`` interval."""
     pc = time.perf_counter_ns
@@ -217,6 +263,12 @@ def run(args) -> int:
     print(
         f"  bare case-based learner at {hi} cases (learn+act, no NavBrain): "
         f"{med[f'learner {hi}']:.2f} us; NavBrain's own share {overhead:.2f} us"
+    )
+    own, own_batch = _own_cost_us(args.ticks, args.bots)
+    res["own_cpu_us_tick"], res["own_cpu_us_batch_bot"] = own, own_batch
+    print(
+        f"  NavBrain alone (no-op learner, CPU time): {own:.2f} us per act+reward tick, "
+        f"{own_batch:.2f} us per bot in a {args.bots}-bot batch tick"
     )
     res["tabular_tick_us"] = med["tabular"]
     res["bare_learner_tick_us"] = med[f"learner {hi}"]
