@@ -401,6 +401,19 @@ class GymRun:
     stats: dict = field(default_factory=dict)
     """the brain's stats() at the end"""
 
+    @property
+    def stable_from(self) -> int | None:
+        """Env steps from which every later evaluation stays at or above the threshold
+        (None if the last one is below it); only meaningful when the run was not stopped."""
+        if self.reward_threshold is None:
+            return None
+        t = None
+        for row in reversed(self.curve):
+            if row["mean_return"] < self.reward_threshold:
+                break
+            t = row["env_steps"]
+        return t
+
     def summary(self) -> dict:
         last = self.curve[-1]
         return {
@@ -412,6 +425,7 @@ class GymRun:
             "best_mean_return": max(r["mean_return"] for r in self.curve),
             "reward_threshold": self.reward_threshold,
             "solved_at": self.solved_at,
+            "stable_from": self.stable_from,
             "train_seconds": round(self.train_seconds, 3),
             "eval_seconds": round(self.eval_seconds, 3),
             "cpu_seconds": round(self.cpu_seconds, 3),

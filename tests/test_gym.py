@@ -229,6 +229,17 @@ def test_cli_writes_curve_and_reports_threshold(tmp_path, capsys):
     assert "obs_bounds" in capsys.readouterr().err
 
 
+def test_stable_from_is_the_start_of_the_last_solved_stretch():
+    from navbot.gym_brain import GymRun
+
+    rows = [{"env_steps": t, "mean_return": r} for t, r in [(0, -200), (5, -100), (10, -150)]]
+    run = GymRun("x", 0, rows, -110.0, 5)
+    assert run.stable_from is None
+    rows.append({"env_steps": 15, "mean_return": -105})
+    rows.append({"env_steps": 20, "mean_return": -110})
+    assert run.stable_from == 15 and GymRun("x", 0, rows, None, None).stable_from is None
+
+
 def test_solve_summary_counts_unsolved_seeds_as_beyond_the_budget():
     from navbot.commands.gym import solve_summary
 

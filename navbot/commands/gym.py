@@ -199,6 +199,8 @@ def run(args) -> int:
             "seeds": list(range(args.seed, args.seed + args.seeds)),
             "solved_at": [r.solved_at for r in runs],
             "steps_to_solve": solve_summary([r.solved_at for r in runs], args.steps),
+            "stable_from": [r.stable_from for r in runs],
+            "steps_to_stay_solved": solve_summary([r.stable_from for r in runs], args.steps),
             "train_seconds": round(sum(r.train_seconds for r in runs), 3),
             "eval_seconds": round(sum(r.eval_seconds for r in runs), 3),
             "wall_seconds": round(time.perf_counter() - t_all, 3),
@@ -216,6 +218,13 @@ def run(args) -> int:
             f"{args.eval_every:,} steps; {total['wall_seconds']:.0f} s wall, "
             f"{total['cpu_seconds']:.0f} s CPU"
         )
+        if not args.stop_when_solved:
+            s = total["steps_to_stay_solved"]
+            print(
+                f"steps from which every later eval stays >= {thr}: {s['solved']}/{s['seeds']} "
+                f"seeds; median {_fmt(s['median'], args.steps)} (range {_fmt(s['min'])}.."
+                f"{_fmt(s['max'])})"
+            )
         print(f"wrote {out / 'summary.json'}")
     print(f"wrote {out}{'/seed*' if args.seeds > 1 else ''}/curve.csv")
     print(f"wrote {png}")
