@@ -14,6 +14,7 @@ BENCHES = {
     "hill": "navbot.bench.hill",
     "sweep": "navbot.bench.sweep",
     "casebase": "navbot.bench.casebase",
+    "learners": "navbot.bench.learners",
 }
 
 

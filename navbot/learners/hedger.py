@@ -379,10 +379,18 @@ class Hedger(Learner):
         x = np.concatenate(
             [self._zs(s[None]), self._za(a if self.candidates is not None else [a])], axis=1
         )
-        q_t, idx, kappa = self._predict(x)
         target = r
-        if not terminal:
-            target += c.gamma * float(self._q_grid(s2[None])[0].max())
+        if self.candidates is None and not terminal:
+            # one batched prediction for (s, a) and every (s', a'); each query is independent
+            z2 = np.repeat(self._zs(s2[None]), len(self._action_z), axis=0)
+            x2 = np.concatenate([z2, self._action_z[:, None]], axis=1)
+            q_all, idx, kappa = self._predict(np.concatenate([x, x2], axis=0))
+            q_t, idx, kappa = q_all[:1], idx[:1], kappa[:1]
+            target += c.gamma * float(q_all[1:].max())
+        else:
+            q_t, idx, kappa = self._predict(x)
+            if not terminal:
+                target += c.gamma * float(self._q_grid(s2[None])[0].max())
         delta = target - float(q_t[0])
         q_new = float(q_t[0]) + c.alpha * delta
         used = idx[0] >= 0

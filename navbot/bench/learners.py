@@ -1,0 +1,159 @@
+"""Learning-tick cost and memory of each learner, as ratios to the case-based learner's.
+
+Every learner is trained on Mountain-Car (discrete actions, the paper's learning episodes:
+random starts, at most 200 steps) for the same ``--steps`` budget, without evaluations.
+Then ``--ticks`` further learning ticks (one ``act`` + one ``learn``) are timed for all
+learners side by side, in interleaved blocks, so machine load affects them alike. Memory is
+the learner's own ``stats()``: ``items`` stored (cases, points, cells) and ``bytes`` of
+stored values. Ratios are to "case-based" when it is registered and among the learners.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+REFERENCE = "case-based"
+
+
+def add_arguments(p) -> None:
+    p.add_argument(
+        "--steps",
+        type=int,
+        default=50_000,
+        help="training budget in learning steps before the timing (default 50000: HEDGER "
+        "stores a point per step, so the fig2 budget of a few 10^5 takes too long here)",
+    )
+    p.add_argument("--ticks", type=int, default=2000, help="timed learning ticks per learner")
+    p.add_argument(
+        "--learners",
+        default="",
+        help="comma-separated registry names (default: all registered learners)",
+    )
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default=None, help="also write the table as JSON here")
+
+
+class _Runner:
+    """One learner on its own Mountain-Car, stepping through learning episodes."""
+
+    def __init__(self, name: str, seed: int):
+        from navbot.experiments.loop import seeds_for
+        from navbot.learners import make_learner
+        from navbot.worlds import MountainCar
+
+        self.name = name
+        self.world = MountainCar(max_episode_steps=200)
+        world_seed, learner_seed = seeds_for(seed)
+        self.learner = make_learner(
+            name, self.world.observation_space, self.world.action_space, {}, learner_seed
+        )
+        self.obs, _ = self.world.reset(seed=world_seed)
+
+    def ticks(self, n: int) -> None:
+        world, learner = self.world, self.learner
+        obs = self.obs
+        for _ in range(n):
+            a = learner.act(obs, explore=True)
+            nxt, r, term, trunc, _ = world.step(a)
+            learner.learn(obs, a, r, nxt, term)
+            obs = nxt
+            if term or trunc:
+                learner.end_episode()
+                obs, _ = world.reset()
+        self.obs = obs
+
+
+def run(args) -> int:
+    from navbot.io import atomic_write_json
+    from navbot.learners import LEARNERS
+    from navbot.progress import Progress
+
+    if args.steps < 1 or args.ticks < 1:
+        raise ValueError(f"--steps and --ticks must be >= 1, got {args.steps} and {args.ticks}")
+    names = [n.strip() for n in args.learners.split(",") if n.strip()] or list(LEARNERS)
+    unknown = sorted(set(names) - set(LEARNERS))
+    if unknown:
+        raise ValueError(f"unknown learner(s) {unknown}; expected some of {sorted(LEARNERS)}")
+    runners: list[_Runner] = []
+    train_s: dict[str, float] = {}
+    for name in names:
+        try:
+            r = _Runner(name, args.seed)
+        except ValueError as exc:  # a learner that does not fit discrete Mountain-Car
+            print(f"{name}: skipped ({exc})")
+            continue
+        prog = Progress(args.steps, label=f"train {name}")
+        t0 = time.perf_counter()
+        block = 1000
+        done = 0
+        while done < args.steps:
+            n = min(block, args.steps - done)
+            r.ticks(n)
+            done += n
+            prog.update(done)
+        train_s[name] = time.perf_counter() - t0
+        prog.close()
+        runners.append(r)
+    # timed ticks, interleaved in blocks so that load changes hit every learner alike
+    spent = {r.name: 0.0 for r in runners}
+    block = max(1, min(200, args.ticks))
+    left = args.ticks
+    while left > 0:
+        n = min(block, left)
+        for r in runners:
+            t0 = time.perf_counter()
+            r.ticks(n)
+            spent[r.name] += time.perf_counter() - t0
+        left -= n
+    rows = []
+    for r in runners:
+        st = r.learner.stats()
+        items = int(st.get("items", 0))
+        nbytes = int(st.get("bytes", 0))
+        rows.append(
+            {
+                "learner": r.name,
+                "items": items,
+                "bytes": nbytes,
+                "bytes_per_item": nbytes / items if items else float("nan"),
+                "tick_us": 1e6 * spent[r.name] / args.ticks,
+                "train_seconds": round(train_s[r.name], 2),
+            }
+        )
+    ref = next((row for row in rows if row["learner"] == REFERENCE), None)
+    for row in rows:
+        for key in ("tick_us", "bytes_per_item", "bytes"):
+            row[f"{key}_ratio"] = row[key] / ref[key] if ref and ref[key] else float("nan")
+    print(
+        f"Mountain-Car, {args.steps} training steps, then {args.ticks} timed ticks (act+learn) "
+        f"per learner, seed {args.seed}"
+    )
+    head = f"{'learner':<14}{'items':>9}{'bytes':>12}{'B/item':>9}{'tick us':>10}"
+    if ref:
+        head += f"{'tick x':>9}{'B/item x':>10}{'bytes x':>9}"
+    print(head)
+    for row in rows:
+        line = (
+            f"{row['learner']:<14}{row['items']:>9d}{row['bytes']:>12d}"
+            f"{row['bytes_per_item']:>9.1f}{row['tick_us']:>10.1f}"
+        )
+        if ref:
+            line += (
+                f"{row['tick_us_ratio']:>9.2f}{row['bytes_per_item_ratio']:>10.2f}"
+                f"{row['bytes_ratio']:>9.2f}"
+            )
+        print(line)
+    if ref is None:
+        print(f"({REFERENCE!r} is not among the learners: no ratios)")
+    else:
+        print(f"ratios (x) are to {REFERENCE}, measured in this run")
+    if args.out:
+        clean = [
+            {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in r.items()}
+            for r in rows
+        ]
+        atomic_write_json(args.out, {"steps": args.steps, "ticks": args.ticks, "rows": clean})
+        print(f"wrote {args.out}")
+    return 0
