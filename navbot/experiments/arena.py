@@ -242,7 +242,8 @@ def train_arena(run: ArenaRun, seed: int, report: Callable[[float], None] | None
                 f"arena change at {run.change['at_minutes']} min lies beyond the "
                 f"{run.minutes} min budget"
             )
-        # dense evaluations after the change, to count goals to recovery
+        # one evaluation right after the change, then dense ones to count goals to recovery
+        eval_steps.add(change_step + 1)
         for j in range(1, 11):
             s = change_step + int(round(j * run.eval_every * steps_per_min / 5))
             if s < total:
