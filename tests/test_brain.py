@@ -584,3 +584,34 @@ def test_game_loop_learns_exactly_as_the_training_loop(name):
     X = grid_starts(world.observation_space, 20)
     np.testing.assert_array_equal(ref.q_values(X), brain.learner.q_values(X))
     assert brain.stats()["terminals"] > 0 and brain.stats()["truncations"] > 0
+
+
+@pytest.mark.parametrize("name", sorted(LEARNER_CONFIGS))
+def test_same_seed_same_brain_other_seed_other_actions(name):
+    rng = np.random.default_rng(8)
+    X = random_obs(rng, 300)
+    runs = []
+    for seed in (3, 3, 4):
+        brain = brain_for(name, seed=seed)
+        acts = []
+        for x in X:
+            acts.append(brain.act(x))
+            brain.reward(-1.0)
+        runs.append((acts, brain.learner.q_values(X)))
+    assert runs[0][0] == runs[1][0]
+    np.testing.assert_array_equal(runs[0][1], runs[1][1])
+    assert runs[0][0] != runs[2][0]  # exploration draws differ with the seed
+
+
+def test_high_dimensional_observations():
+    lo, hi = np.zeros(5), np.arange(1.0, 6.0)
+    brain = NavBrain({"low": lo, "high": hi}, {"n": 2}, TAB | {"learner_config": {"bins": 3}})
+    spy = brain.learner = Spy(brain.learner)
+    brain.act(hi + 1.0)  # clipped
+    brain.reward(-1.0)
+    brain.act(lo)
+    assert spy.calls[0][0].tolist() == hi.tolist() and brain.stats()["clipped"] == 1
+    for bad in ([0, 0, 0, 0, float("nan")], np.zeros(4)):
+        with pytest.raises(ValueError, match="finite|shape"):
+            brain.act(bad)
+    assert brain.stats()["ticks"] == 2
