@@ -93,6 +93,38 @@ class _Bot:
         return out
 
 
+class _Jumper:
+    """One bot that jumps to a random stored case every tick: scattered memory access.
+
+    Each observation lies within ``Delta_s / 4`` of a case centre, so no case is added and
+    the case base keeps its size.
+    """
+
+    def __init__(self, brain, centres: np.ndarray, seed: int):
+        self.brain, self.centres = brain, centres
+        self.rng = np.random.default_rng(seed)
+        box = brain.observation_space
+        self.low, self.high = box.low, box.high
+        self.jitter = 0.25 * brain.learner.config.delta_s * box.span / math.sqrt(box.dim)
+
+    def run(self, ticks: int) -> np.ndarray:
+        pc = time.perf_counter_ns
+        c = self.centres[self.rng.integers(len(self.centres), size=ticks)]
+        obs = c + self.rng.uniform(-1.0, 1.0, size=c.shape) * self.jitter
+        obs = np.clip(obs, self.low, self.high)
+        out = np.empty(ticks, dtype=np.int64)
+        brain = self.brain
+        for t in range(ticks):
+            o = obs[t]
+            t0 = pc()
+            brain.act(o)
+            t1 = pc()
+            t2 = pc()  # two intervals, as in _Bot, so the same timer correction applies
+            brain.reward(-1.0)
+            out[t] = t1 - t0 + pc() - t2
+        return out
+
+
 def _filled_brain(n: int, args, rng):
     from navbot.brain import NavBrain
     from navbot.worlds import MountainCar
@@ -102,7 +134,7 @@ def _filled_brain(n: int, args, rng):
     brain = NavBrain(box, {"n": 3}, cfg, seed=args.seed)
     states = rng.uniform(box.low, box.high, size=(n, box.dim))
     brain.learner.cases.add_cases(states, rng.uniform(-60.0, 0.0, size=(n, 3)))
-    return brain
+    return brain, states
 
 
 class _NullLearner:
@@ -206,10 +238,12 @@ def run(args) -> int:
     configs: dict[str, _Bot] = {}
     brains = {}
     for n in sizes:
-        brains[n] = _filled_brain(n, args, rng)
+        brains[n] = _filled_brain(n, args, rng)[0]
         configs[f"brain {n}"] = _Bot(brains[n], MountainCar(), args.seed, bare=False)
-    n_big = max(sizes)
-    bare = _filled_brain(n_big, args, rng).learner
+    n_big, n_small = max(sizes), min(sizes)
+    for n in sorted({n_small, n_big}):
+        configs[f"scattered {n}"] = _Jumper(*_filled_brain(n, args, rng), args.seed)
+    bare = _filled_brain(n_big, args, rng)[0].learner
     configs[f"learner {n_big}"] = _Bot(bare, MountainCar(), args.seed, bare=True)
     tab = NavBrain(MountainCar.observation_space, {"n": 3}, {"learner": "tabular"}, args.seed)
     configs["tabular"] = _Bot(tab, MountainCar(), args.seed, bare=False)
@@ -258,6 +292,12 @@ def run(args) -> int:
     ratio = med[f"brain {hi}"] / med[f"brain {lo}"]
     res["ratio_big_small"] = ratio
     print(f"  ratio {hi}/{lo} cases: {ratio:.2f} (target <= 2)")
+    sc_lo, sc_hi = med[f"scattered {lo}"], med[f"scattered {hi}"]
+    res["scattered_tick_us_small"], res["scattered_tick_us_big"] = sc_lo, sc_hi
+    print(
+        f"  a bot jumping to a random case every tick (scattered memory access): "
+        f"{sc_lo:.2f} us at {lo}, {sc_hi:.2f} us at {hi} cases, ratio {sc_hi / sc_lo:.2f}"
+    )
     print(f"  tabular (100x100 cells) tick: {med['tabular']:.2f} us")
     overhead = med[f"brain {hi}"] - med[f"learner {hi}"]
     print(
