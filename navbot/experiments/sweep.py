@@ -563,7 +563,8 @@ def plot_heatmap(
                 ha="center",
                 va="center",
                 fontsize=8,
-                color="k",
+                # dark cells (high values in viridis_r) get white text
+                color="w" if not np.isnan(z[i, j]) and im.norm(z[i, j]) > 0.6 else "k",
             )
     best = ranking[0]["config"]
     if ranking[0]["median"] is not None:
