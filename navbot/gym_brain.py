@@ -400,6 +400,8 @@ class GymRun:
     """CPU time of the whole run (process time: on a shared machine, steadier than wall)"""
     stats: dict = field(default_factory=dict)
     """the brain's stats() at the end"""
+    observation_box: dict = field(default_factory=dict)
+    """the bounds the brain used (the env's, the user's or the probe's)"""
 
     @property
     def stable_from(self) -> int | None:
@@ -430,6 +432,7 @@ class GymRun:
             "eval_seconds": round(self.eval_seconds, 3),
             "cpu_seconds": round(self.cpu_seconds, 3),
             "stats": {k: v for k, v in self.stats.items() if isinstance(v, int | float | str)},
+            "observation_box": self.observation_box,
         }
 
 
@@ -519,6 +522,8 @@ def train_gym(
             if stop_when_solved and run.solved_at is not None:
                 break
     run.stats = brain.stats()
+    box = brain.observation_box
+    run.observation_box = {"low": box.low.tolist(), "high": box.high.tolist()}
     run.cpu_seconds = time.process_time() - cpu0
     env.close()
     for e in eval_envs:
