@@ -317,8 +317,16 @@ def run(args) -> int:
     for n in (lo, hi):
         thr = _throughput(lambda X, b=brains[n]: b.act_batch(X, explore=False), X)
         res[f"greedy_states_per_s_{n}"] = thr
+        learner = brains[n].learner
+        t0 = time.thread_time()
+        for x in X:
+            learner.act(x, False)
+        one = 1e6 * (time.thread_time() - t0) / len(X)
+        res[f"greedy_one_call_us_{n}"] = one
         print(
-            f"  batch greedy act_batch({args.batch}) at {n} cases: {thr:,.0f} states/s (CPU time)"
+            f"  batch greedy act_batch({args.batch}) at {n} cases: {thr:,.0f} states/s, "
+            f"{1e6 / thr:.2f} us a state; the learner's act(state, explore=False) one call "
+            f"at a time: {one:.2f} us a state (CPU time)"
         )
     thr = _throughput(lambda X: tab.act_batch(X, explore=False), X)
     res["greedy_states_per_s_tabular"] = thr
