@@ -513,6 +513,13 @@ class NavBrain:
             "learner_stats": ls,
         }
 
+    def __repr__(self) -> str:
+        st = self.learner.stats()
+        return (
+            f"NavBrain({self.learner.name}, {int(st.get('items', 0))} cases, "
+            f"{self._counts['ticks']} ticks, {len(self._pending)} pending)"
+        )
+
     def pending_agents(self) -> list:
         """The agents whose last action still awaits its transition."""
         return list(self._pending)
@@ -554,7 +561,10 @@ class NavBrain:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> NavBrain:
-        """Read a brain written by ``save``; a corrupt or foreign file raises ValueError."""
+        """Read a brain written by ``save``; a corrupt or foreign file raises ValueError.
+
+        A missing file raises the usual OSError. Nothing in the file is executed.
+        """
         path = Path(path)
         with open(path, "rb") as f:
             magic = f.read(4)

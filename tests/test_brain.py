@@ -557,6 +557,7 @@ def test_explain_and_stats(name):
     assert int(ex["best_action"]) == brain.act(obs, explore=False)
     st = brain.stats()
     assert st["learner"] == name and st["ticks"] == 100 and st["cases"] >= 1
+    assert repr(brain).startswith(f"NavBrain({name}, {st['cases']} cases, 100 ticks")
     assert st["bytes"] > 0 and st["pending"] in (0, 1)
     assert st["updates"] == st["transitions"] == 100 - st["dropped"] - st["pending"]
 
