@@ -65,8 +65,8 @@ _F64 = np.dtype(np.float64)
 def _inside_check(low: np.ndarray, high: np.ndarray):
     """A fast ``x -> low <= x <= high`` (False on NaN) for one float64 vector.
 
-    Up to 3-D the test runs unrolled on Python floats, several times cheaper than numpy
-    on tiny arrays; that is most of NavBrain's own cost per tick.
+    Up to 3-D the test runs unrolled on Python floats, cheaper than numpy calls on tiny
+    arrays; it runs on every tick.
     """
     lo, hi = low.tolist(), high.tolist()
     if len(lo) == 1:
