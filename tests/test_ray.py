@@ -39,6 +39,7 @@ config = { bins = 4, alpha = 0.2 }
 def ray_session():
     # one Ray for the module: backends see it initialized, use it and leave it running
     ray.init(
+        address="local",  # never join a cluster someone started on this machine
         num_cpus=2,
         include_dashboard=False,
         log_to_driver=False,

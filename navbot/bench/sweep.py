@@ -88,6 +88,7 @@ def run(args) -> int:
         t_local, ref = once("local")
         t0 = time.perf_counter()
         ray.init(
+            address="local",  # a new Ray, even if `ray start` left one running here
             num_cpus=args.workers,
             include_dashboard=False,
             log_to_driver=False,

@@ -139,6 +139,7 @@ class RayBackend(Backend):
                 ray.init(address=self.address, runtime_env=env, **common)
             else:
                 ray.init(
+                    address="local",  # a new Ray, even if `ray start` left one running here
                     num_cpus=self.workers or os.cpu_count() or 1,
                     object_store_memory=_LOCAL_OBJECT_STORE_BYTES,
                     **common,
