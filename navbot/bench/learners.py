@@ -21,9 +21,9 @@ def add_arguments(p) -> None:
     p.add_argument(
         "--steps",
         type=int,
-        default=50_000,
-        help="training budget in learning steps before the timing (default 50000: HEDGER "
-        "stores a point per step, so the fig2 budget of a few 10^5 takes too long here)",
+        default=20_000,
+        help="training budget in learning steps before the timing (default 20000, below the "
+        "fig2 budget: HEDGER costs ~5-10 ms a step here, so 10^5 steps take too long)",
     )
     p.add_argument("--ticks", type=int, default=2000, help="timed learning ticks per learner")
     p.add_argument(
