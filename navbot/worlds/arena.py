@@ -23,11 +23,15 @@ Bot frame and perception (8 dims by default, all in a box)
     are the fewest that see a pillar ahead and a wall alongside, and the case base's size
     grows with every input.
 Reward (per control step of ``control_every`` physics frames)
-    ``progress / (max_speed * dt) - time_cost`` (progress: decrease of the geodesic distance to
-    the goal, from a grid distance field; at most ``1 - time_cost`` per step), plus
-    ``reward_collision`` per new wall contact, plus ``reward_goal`` on reaching it. Progress
-    on a potential is shaping in the sense of Ng et al. (1999), so with ``time_cost`` the
-    return ranks paths by time to the goal.
+    ``progress / (max_speed * dt) - time_cost``: progress is the decrease of the geodesic
+    distance to the goal (a grid distance field, bilinear between cells; ``euclidean`` is
+    the alternative), so full speed along the shortest route earns about 1 per step;
+    plus ``reward_collision`` per new wall contact, plus ``reward_goal`` on reaching it.
+    With ``gamma < 1`` the discounted sum of progress favours getting there sooner.
+    ``time_cost`` defaults to 0: with a cost of 1 per step every reward is <= 0, the
+    learner's optimistic ``q_default = 0`` makes each untried action of each new case look
+    best, and one bot tried them all for minutes (success 35% vs 100% after 4 simulated
+    minutes on ``pillars``, one seed; see docs/notes/issue-6.md).
 Goals (continuous episodes)
     A bot reaches its goal when its centre passes within ``goal_radius`` of it (checked on
     the segment travelled during the control step): ``terminated`` for that bot, and a new
