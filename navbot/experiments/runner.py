@@ -116,6 +116,7 @@ CURVE_KEYS = {
     "eval_grid",
     "eval_cap",
     "level",
+    "level_at_steps",
     "final_fraction",
     "dense_eval",
     "stationary_baseline",
@@ -126,6 +127,7 @@ CURVE_KEYS = {
 LEARNER_KEYS = {"learner", "config", "steps", "episodes", "eval_every"}
 CURVE_METRICS = {
     "final_mean_steps",
+    "level_at_steps",
     "auc_mean_steps",
     "steps_to_level",
     "final_success",
@@ -249,6 +251,7 @@ class CurveKind:
             "eval_cap": ctx.int(raw, "eval_cap", "", default=500),
             "level": ctx.number(raw, "level", "", lo=0, default=60.0),
             "final_fraction": ctx.number(raw, "final_fraction", "", lo=0, hi=1, default=0.1),
+            "level_at_steps": ctx.int(raw, "level_at_steps", "", optional=True),
             "dense_eval": dense_eval,
             "stationary_baseline": ctx.bool(raw, "stationary_baseline", "", False),
             "drift_from_episode": ctx.int(raw, "drift_from_episode", "", minimum=0, default=0),
@@ -403,6 +406,11 @@ def curve_metrics(spec: dict, runs: list[list[dict]], base, refs: dict) -> dict:
         frac = spec["final_fraction"]
         per_seed["final_mean_steps"].append(M.final_level(rows, frac))
         per_seed["auc_mean_steps"].append(M.area_under_curve(rows))
+        at = spec.get("level_at_steps")
+        if at is not None:  # the level at a common budget: learners compared at equal steps
+            upto = [r for r in rows if r["learning_steps"] <= at]
+            reached = rows[-1]["learning_steps"] >= at
+            per_seed["level_at_steps"].append(M.final_level(upto, frac) if reached else None)
         per_seed["steps_to_level"].append(M.steps_to_level(rows, spec["level"]))
         per_seed["final_success"].append(M.final_level(rows, frac, y="success"))
         tail = [r for r in rows if r["learning_steps"] >= rows[-1]["learning_steps"] * (1 - frac)]
