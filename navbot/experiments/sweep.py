@@ -208,19 +208,7 @@ def load_sweep(
         settings = SweepSettings(**table)
     except ValueError as exc:
         raise S.ScenarioError(f"{path}: sweep: {exc}") from None
-    if "sweep" in S.COMMON_KEYS or "sweep" not in raw:
-        scenario = S.load_scenario(path, quick=quick, seeds=seeds)
-    else:
-        # the loader does not know [sweep] yet: validate the rest as load_scenario does
-        raw.pop("sweep")
-        if seeds is not None:
-            if not isinstance(seeds, int) or seeds < 1:
-                raise S.ScenarioError(f"--seeds: expected an integer >= 1, got {seeds!r}")
-            raw["seeds"] = seeds
-            if isinstance(raw.get("quick"), dict):
-                raw["quick"].pop("seeds", None)
-        S._parse_mode(raw, str(path), not quick)
-        scenario = S._parse_mode(raw, str(path), quick)
+    scenario = S.load_scenario(path, quick=quick, seeds=seeds)  # it ignores [sweep]
     if scenario.kind != "curve":
         raise S.ScenarioError(f'{path}: kind: a sweep needs kind "curve", got {scenario.kind!r}')
     return scenario, settings
@@ -395,6 +383,7 @@ def run_sweep(
                 rec.update(run_metrics(rows, spec, level))
                 del rows  # the curve is on disk; keep only its metrics
                 rec["wall_seconds"] = res.value.get("wall_seconds")
+                rec["cpu_seconds"] = res.value.get("cpu_seconds")
             else:
                 failed += 1
                 rec["error"] = res.error
