@@ -227,3 +227,13 @@ def test_arena_scenarios_parse(name):
     quick = load_scenario(path, quick=True)
     assert full.kind == "arena" and len(full.spec["seeds"]) == 10
     assert quick.expect and quick.spec["minutes"] < full.spec["minutes"]
+
+
+def test_a_goal_covered_by_a_moved_pillar_moves_on():
+    layout = {**OPEN_LAYOUT, "circles": [{"name": "p", "center": [8.5, 6.5], "radius": 0.5}]}
+    w = one_bot(layout, spawn=(2.0, 2.0), route_hint=True)
+    w.set_goal(0, [5.0, 4.0])
+    w.move_obstacle("p", [5.0, 4.0])
+    obs, r, term, trunc, info = w.step(np.zeros((1, 2)))
+    assert trunc[0] and not info["events"][0]["reached"]
+    assert clearance(w.layout, w.bots[0].goal[None])[0] > w.config.bot_radius

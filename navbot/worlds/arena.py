@@ -662,6 +662,8 @@ class Arena:
         """The route-hint waypoint: ``hint_lookahead`` cells ahead on the grid route."""
         b = self.bots[i]
         pos = np.array(b.body.position)
+        if self.grid.blocked[self.grid.cell_of(b.goal)]:
+            return b.goal  # a change just covered the goal; it moves on the next step
         dist, hint = self._field(b.goal)
         cell = self._free_cell_near(pos)
         if not math.isfinite(dist[cell]):
@@ -783,6 +785,14 @@ class Arena:
             if b.idle:
                 continue
             pos = now[i]
+            if i in pending:  # the change made this goal unreachable: it moves
+                b.goal_contacts += b.contacts
+                rewards[i] = c.reward_collision * b.contacts
+                truncated[i] = True
+                final_obs[i] = self.observe([i])[0]
+                events.append(self._record(i, False, (self.frame - b.goal_t0) * self.dt))
+                self._new_goal(i)
+                continue
             d = self._distance(b.goal, pos)
             r = (b.dist - d) / (c.max_speed * self.control_dt) - c.time_cost
             r += c.reward_collision * b.contacts
@@ -796,7 +806,7 @@ class Arena:
                 if c.goal_mode == "follow":
                     self._respawn_player()
                 self._new_goal(i)
-            elif elapsed >= b.timeout or i in pending:
+            elif elapsed >= b.timeout:
                 truncated[i] = True
                 final_obs[i] = self.observe([i])[0]
                 events.append(self._record(i, False, elapsed))
