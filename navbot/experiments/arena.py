@@ -393,6 +393,7 @@ ARENA_METRICS = {
     "astar_collisions_per_min",
     "straight_success",
     "straight_efficiency",
+    "straight_collisions_per_min",
     "random_success",
     "items",
 }
@@ -537,8 +538,9 @@ class ArenaKind:
                         vals[f"{ref}_success"].append(last[ref]["success"])
                         if ref != "random":
                             vals[f"{ref}_efficiency"].append(last[ref]["efficiency"])
-                if "astar" in last:
-                    vals["astar_collisions_per_min"].append(last["astar"]["collisions_per_min"])
+                for ref in ("astar", "straight"):
+                    if ref in last:
+                        vals[f"{ref}_collisions_per_min"].append(last[ref]["collisions_per_min"])
                 if "random" in last and s["final_success"] is not None:
                     vals["success_gain"].append(s["final_success"] - last["random"]["success"])
                 vals["items"].append(r["arena_rows"][-1]["items"])
