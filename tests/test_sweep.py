@@ -154,8 +154,8 @@ def test_cli_grid_errors_exit_2_and_name_the_key(tmp_path, capsys):
 RANK = """
 name = "rank"
 seeds = 1
-steps = 8000
-eval_every = 4000
+steps = 30000
+eval_every = 10000
 eval_grid = 5
 eval_cap = 150
 optimum = { enabled = false }
@@ -163,30 +163,33 @@ optimum = { enabled = false }
 [sweep]
 metric = "final"
 
-[learners.cb]
-learner = "case-based"
+[learners.tab]
+learner = "tabular"
+config = { bins = 10 }
 """
 
 
 def test_sweep_ranks_the_known_better_configuration_first(tmp_path, capsys):
-    # a step size of 1e-4 leaves the case base near its initial values: it cannot learn
+    # with a step size of 0.001 the Q-table barely moves from its initial values in 30k
+    # steps; 0.5 learns (final greedy mean 90 vs 114 steps here)
     p = write(tmp_path, RANK)
     out = tmp_path / "rank"
     code = main(
-        ["sweep", str(p), "--grid", "alpha=0.0001,0.3", "--workers", "0", "--out", str(out)]
+        ["sweep", str(p), "--grid", "alpha=0.001,0.5", "--workers", "0", "--out", str(out)]
         + ["--no-progress"]
     )
     assert code == 0
     printed = capsys.readouterr().out
-    assert "1. alpha=0.3" in printed and "2. alpha=0.0001" in printed
+    assert "1. alpha=0.5" in printed and "2. alpha=0.001" in printed
     s = json.loads((out / "summary.json").read_text())
     assert s["status"] == "done" and s["metric"] == "final"
-    assert [e["values"]["alpha"] for e in s["ranking"]] == [0.3, 0.0001]
+    assert [e["values"]["alpha"] for e in s["ranking"]] == [0.5, 0.001]
     good, bad = s["ranking"]
-    assert good["median"] < bad["median"] - 20  # about 79 vs 128 steps here
+    assert good["seeds"] == bad["seeds"] == 1
+    assert good["median"] < bad["median"] - 10
     with open(out / "sweep.csv", newline="") as f:
         rows = list(csv.DictReader(f))
-    assert [r["alpha"] for r in rows] == ["0.3", "0.0001"]
+    assert [r["alpha"] for r in rows] == ["0.5", "0.001"]
     assert float(rows[0]["final median"]) == pytest.approx(good["median"], rel=1e-5)
     md = (out / "sweep.md").read_text()
     assert "| rank | config | alpha | final median |" in md
