@@ -416,8 +416,21 @@ class GymRun:
             t = row["env_steps"]
         return t
 
+    def tail(self) -> tuple[float, float | None]:
+        """Mean greedy return over the evaluations of the second half of the run, and the
+        fraction of them at or above the threshold (None without one)."""
+        end = self.curve[-1]["env_steps"]
+        rows = [r["mean_return"] for r in self.curve if r["env_steps"] >= end / 2] or [
+            self.curve[-1]["mean_return"]
+        ]
+        frac = None
+        if self.reward_threshold is not None:
+            frac = float(np.mean([r >= self.reward_threshold for r in rows]))
+        return float(np.mean(rows)), frac
+
     def summary(self) -> dict:
         last = self.curve[-1]
+        tail_mean, tail_frac = self.tail()
         return {
             "env_id": self.env_id,
             "seed": self.seed,
@@ -428,6 +441,8 @@ class GymRun:
             "reward_threshold": self.reward_threshold,
             "solved_at": self.solved_at,
             "stable_from": self.stable_from,
+            "tail_mean_return": round(tail_mean, 3),
+            "tail_solved_fraction": tail_frac,
             "train_seconds": round(self.train_seconds, 3),
             "eval_seconds": round(self.eval_seconds, 3),
             "cpu_seconds": round(self.cpu_seconds, 3),

@@ -238,6 +238,8 @@ def test_stable_from_is_the_start_of_the_last_solved_stretch():
     rows.append({"env_steps": 15, "mean_return": -105})
     rows.append({"env_steps": 20, "mean_return": -110})
     assert run.stable_from == 15 and GymRun("x", 0, rows, None, None).stable_from is None
+    mean, frac = run.tail()  # evaluations at steps >= 10: -150, -105, -110
+    assert mean == pytest.approx(-365 / 3) and frac == pytest.approx(2 / 3)
 
 
 def test_solve_summary_counts_unsolved_seeds_as_beyond_the_budget():

@@ -133,6 +133,8 @@ def run(args) -> int:
             file=sys.stderr,
         )
         return 2
+    import numpy as np
+
     from navbot.gym_brain import train_gym
     from navbot.io import atomic_write_json
     from navbot.plots import plot_curves
@@ -200,6 +202,8 @@ def run(args) -> int:
             "solved_at": [r.solved_at for r in runs],
             "steps_to_solve": solve_summary([r.solved_at for r in runs], args.steps),
             "stable_from": [r.stable_from for r in runs],
+            "tail_mean_return": [round(r.tail()[0], 3) for r in runs],
+            "tail_solved_fraction": [r.tail()[1] for r in runs],
             "steps_to_stay_solved": solve_summary([r.stable_from for r in runs], args.steps),
             "train_seconds": round(sum(r.train_seconds for r in runs), 3),
             "eval_seconds": round(sum(r.eval_seconds for r in runs), 3),
@@ -224,6 +228,13 @@ def run(args) -> int:
                 f"steps from which every later eval stays >= {thr}: {s['solved']}/{s['seeds']} "
                 f"seeds; median {_fmt(s['median'], args.steps)} (range {_fmt(s['min'])}.."
                 f"{_fmt(s['max'])})"
+            )
+            tails = np.array(total["tail_mean_return"])
+            fracs = [f for f in total["tail_solved_fraction"] if f is not None]
+            print(
+                f"second half of the run: greedy mean return {np.median(tails):.2f} median over "
+                f"seeds (range {tails.min():.2f}..{tails.max():.2f})"
+                + (f", {100 * np.mean(fracs):.0f}% of its evaluations >= {thr}" if fracs else "")
             )
         print(f"wrote {out / 'summary.json'}")
     print(f"wrote {out}{'/seed*' if args.seeds > 1 else ''}/curve.csv")
