@@ -7,6 +7,9 @@ processes on the machine do not inflate. Three workloads:
 - ``step``: one car, ``world.step(a)`` with resets (what a learning episode costs);
 - ``batch``: ``batch_step`` on the 2500 evaluation starts (what evaluation costs);
 - ``eval``: one full 2500-start evaluation of the velocity heuristic.
+
+It also prints the heuristic's scores and the hill's calibration figures (full throttle
+from the valley, coasting period).
 """
 
 from __future__ import annotations
@@ -37,13 +40,27 @@ def _batch(world, starts: np.ndarray, actions: np.ndarray) -> float:
     return time.process_time() - t0
 
 
-def _eval(world) -> tuple[float, float]:
+def _eval(world) -> tuple[float, float, object]:
     from navbot.evaluation import evaluate_policy
     from navbot.worlds import velocity_heuristic
 
     t0 = time.process_time()
     res = evaluate_policy(world, velocity_heuristic(world))
-    return time.process_time() - t0, float(res.steps.sum())
+    return time.process_time() - t0, float(res.steps.sum()), res
+
+
+def calibration() -> dict:
+    """Full throttle from rest in the valley, and the coasting period there."""
+    from navbot.worlds.hill import TRACK_SCALE, HillWorld
+
+    valley = -np.pi / 6 * TRACK_SCALE
+    world = HillWorld()
+    world.reset(options={"state": (valley, 0.0)})
+    xs = [world.step(2)[0][0] for _ in range(300)]
+    world.reset(options={"state": (valley + 1.0, 0.0)})
+    coast = np.array([world.step(1)[0][0] for _ in range(300)])
+    up = np.flatnonzero((coast[1:] > valley) & (coast[:-1] <= valley))
+    return {"throttle_max_x": max(xs), "period_steps": float(np.mean(np.diff(up)))}
 
 
 def run(args) -> int:
@@ -62,12 +79,14 @@ def run(args) -> int:
     for w in worlds.values():  # warm-up: lanes built, caches filled
         _single(w, 50, acts)
     worlds["hill"].batch_step(starts, b_acts)
+    heuristic = {}
     t = {k: {"step": 0.0, "batch": 0.0, "eval": 0.0, "eval_steps": 0.0} for k in worlds}
     for _ in range(args.repeats):
         for name, w in worlds.items():
             t[name]["step"] += _single(w, args.steps, acts)
             t[name]["batch"] += _batch(w, starts if name == "hill" else mc_starts, b_acts)
-            secs, n_steps = _eval(w)
+            secs, n_steps, res = _eval(w)
+            heuristic[name] = res
             t[name]["eval"] += secs
             t[name]["eval_steps"] += n_steps
     n_step = args.steps * args.repeats
@@ -91,4 +110,15 @@ def run(args) -> int:
         print(f"{label:<34}{mc:>14,.0f}{hill:>12,.0f}{hill / mc:>10.4f}")
     per_eval = t["hill"]["eval"] / args.repeats
     print(f"one 2500-start heuristic evaluation on the hill: {per_eval:.2f} s CPU")
+    for name, res in heuristic.items():
+        print(
+            f"velocity heuristic on {name}: mean {res.mean:.2f} median {res.median:.0f} "
+            f"max {res.max} success {100 * res.success:.1f}%"
+        )
+    cal = calibration()
+    print(
+        f"hill calibration: full throttle from rest in the valley reaches at most "
+        f"x = {cal['throttle_max_x']:.2f} m (goal 6.0 m); coasting period "
+        f"{cal['period_steps']:.1f} control steps"
+    )
     return 0
