@@ -74,7 +74,7 @@ def test_update_is_local():
 
 
 def test_paper_initialization():
-    L = learner({"sigma_a": 0.3})
+    L = learner({"sigma_a": 0.3, "init": "paper"})
     s = np.array([0.3, 0.6])
     L.learn(s, 0, -1.0, s, True)
     assert L.cases.n == 1
@@ -171,16 +171,18 @@ def test_single_case_direct_update_by_hand():
     np.testing.assert_allclose(R.cases.Q[0], [0.25, -0.75, 0.0], atol=1e-12)
 
 
-def _brute_best(L, s, axes):
+def _nw(L, points, qbar):
+    """Q(s, a) = sum_j u_j(a) qbar_j for many normalized actions at once."""
+    d2 = np.sum((points[:, None, :] - L.grid[None]) ** 2, axis=2)
+    u = np.exp(-(d2 - d2.min(axis=1, keepdims=True)) / (2 * L.config.sigma_a**2))
+    return (u / u.sum(axis=1, keepdims=True)) @ qbar
+
+
+def _brute_best(L, s, fine_points):
     e = L.explain(s)
     qbar = e["weights"] @ e["q_cases"]
-    best = -np.inf
-    for a in itertools.product(*axes):
-        u = gaussian_weights(np.sum((L.grid - np.array(a)) ** 2, axis=1), L.config.sigma_a)
-        best = max(best, u @ qbar)
     an = (np.atleast_1d(e["best_action"]) - L.a_low) / L.a_span
-    u = gaussian_weights(np.sum((L.grid - an) ** 2, axis=1), L.config.sigma_a)
-    return u @ qbar, best, e["q"].max()
+    return _nw(L, an[None], qbar)[0], _nw(L, fine_points, qbar).max(), e["q"].max()
 
 
 @pytest.mark.parametrize("k,bins,fine", [(1, 7, 4001), (2, 5, 201)])
@@ -194,10 +196,10 @@ def test_continuous_argmax_matches_brute_force_search(k, bins, fine):
     peaks = rng.random((n, k))
     q = -np.sum((L.grid[None] - peaks[:, None]) ** 2, axis=2) * rng.uniform(1, 5, (n, 1))
     L.cases.add_cases(states, q)
-    axes = [np.linspace(0, 1, fine)] * k
+    fine_points = np.array(list(itertools.product(*[np.linspace(0, 1, fine)] * k)))
     gains = []
     for s in rng.random((15, 2)):
-        got, brute, grid_best = _brute_best(L, s, axes)
+        got, brute, grid_best = _brute_best(L, s, fine_points)
         scale = np.ptp(L.explain(s)["q"]) + 1e-12
         assert got >= grid_best - 1e-12
         assert got >= brute - 1e-4 * scale

@@ -84,6 +84,9 @@ class CaseBasedConfig:
     """per-dimension weights of the squared normalized state distance (None: all 1)"""
     alpha: float = 0.3
     """step size (with normalize="nlms" the fraction of the TD error corrected per step)"""
+    alpha_decay: float = 0.0
+    """harmonic step decay alpha / (1 + t / alpha_decay), t = updates so far (0: constant;
+    keep 0 for non-stationary worlds)"""
     gamma: float = 0.99
     """discount factor"""
     update: str = "direct"
@@ -140,6 +143,7 @@ class CaseBasedConfig:
         num("sigma_s", 0)
         num("sigma_a", 0)
         num("alpha", 0, 2)
+        num("alpha_decay", 0, lo_open=False)
         num("gamma", 0, 1, lo_open=False)
         num("phi", 0, 1, lo_open=False)
         num("q_init")
@@ -178,7 +182,7 @@ class CaseBasedConfig:
 
 
 # -- the per-transition kernel --------------------------------------------------------
-# fpar = [tau2, delta2, inv2s2, inv2a2, alpha, gamma, phi, cell, q_default, q_init]
+# fpar = [tau2, delta2, inv2s2, inv2a2, alpha, gamma, phi, cell, q_default, q_init, decay]
 # ipar = [brute, max_cases, lru, refine, iters, init, normalize]
 @njit(cache=True)
 def _learn_step(
@@ -278,6 +282,8 @@ def _learn_step(
             norm = 1e-3 * gg
     if k > 0 and norm > 0.0:
         step = fpar[4] * delta / norm
+        if fpar[10] > 0.0:
+            step /= 1.0 + meta[2] / fpar[10]
         for p in range(k):
             i = ids[p]
             a = step * w[p]
@@ -410,7 +416,7 @@ class CaseBasedLearner(Learner):
         phi = {"direct": 0.0, "residual": 1.0, "baird": c.phi}[c.update]
         self.fpar = np.array(
             [c.tau_s**2, c.delta_s**2, cb.inv2s2, inv2a2, c.alpha, c.gamma, phi, cb.cell,
-             c.q_default, c.q_init]
+             c.q_default, c.q_init, c.alpha_decay]
         )  # fmt: skip
         self.ipar = np.array(
             [int(cb.brute), c.max_cases, int(cb.lru), int(c.frba and not self.discrete),
