@@ -136,7 +136,11 @@ class RayBackend(Backend):
                 # nodes have installed (numpy, numba, ... must be installed there)
                 pkg = str(Path(navbot.__file__).parent)
                 env = {"py_modules": [pkg], "excludes": ["__pycache__", "*.nbi", "*.nbc"]}
-                ray.init(address=self.address, runtime_env=env, **common)
+                try:
+                    ray.init(address=self.address, runtime_env=env, **common)
+                except ConnectionError as exc:  # e.g. no cluster at that address
+                    msg = f"cannot join the Ray cluster at {self.address!r}: {exc}"
+                    raise ValueError(msg) from None
             else:
                 ray.init(
                     address="local",  # a new Ray, even if `ray start` left one running here
