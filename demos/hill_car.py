@@ -6,10 +6,13 @@ are the episode, the learning steps, the number of cases, the last greedy evalua
 
     python demos/hill_car.py                      # window; Esc or close to stop
     python demos/hill_car.py --headless --seconds 60 --out runs/hill-demo
+    python demos/hill_car.py --plot-run runs/hill-2026... --out hill-curve.png
 
 Headless runs draw nothing on screen and never sleep: they write a few PNG frames (and
 ``hill.gif`` with ``--gif``), ``curve.csv`` and ``curve.png`` (greedy mean steps against
 learning steps, with this world's optimum when ``navbot optimum hill`` has been cached).
+``--plot-run`` draws the curves of a ``navbot run scenarios/hill.toml`` folder (median and
+range over seeds) against the optimum and the velocity heuristic, and writes one PNG.
 """
 
 from __future__ import annotations
@@ -43,7 +46,12 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--frames", type=int, default=6, help="headless: PNG frames to write")
     p.add_argument("--gif", action="store_true", help="headless: also write hill.gif")
     p.add_argument("--out", default="runs/hill-demo", help="headless: output folder")
+    p.add_argument("--plot-run", default=None, help="a navbot run folder: plot it to --out")
     args = p.parse_args(argv)
+    if args.plot_run:
+        if not args.out.endswith(".png"):
+            p.error(f"--plot-run writes a PNG: --out must end in .png, got {args.out!r}")
+        return args
     for name in ("eval_every", "eval_grid", "episode_cap", "draw_every", "fps"):
         if getattr(args, name) < 1:
             p.error(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
@@ -95,8 +103,51 @@ def plot_curve(rows: list[dict], path: Path, optimum: float | None) -> None:
     plt.close(fig)
 
 
+def plot_run(run_dir: Path, out: Path) -> None:
+    """Median and min-max over seeds of a hill run's curves, with the reference lines."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from navbot.evaluation import evaluate_policy
+    from navbot.experiments.runner import read_curve_csv
+    from navbot.worlds import velocity_heuristic
+    from navbot.worlds.hill import HillWorld
+
+    files = sorted((run_dir / "curves").glob("*-seed*.csv"))
+    if not files:
+        raise SystemExit(f"{run_dir}: no curves/*-seed*.csv (not a navbot run folder?)")
+    runs = [read_curve_csv(f) for f in files]
+    xs = np.array([r["learning_steps"] for r in runs[0]])
+    ys = np.array([[r["mean_steps"] for r in rows] for rows in runs if len(rows) == len(xs)])
+    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    ax.fill_between(xs, ys.min(0), ys.max(0), alpha=0.25, label=f"min-max, {len(ys)} seeds")
+    ax.plot(xs, np.median(ys, 0), "o-", label="case-based, median")
+    opt = optimum_mean()
+    if opt:
+        ax.axhline(opt, color="k", ls="--", lw=1, label=f"optimum {opt:.1f}")
+        ax.axhline(1.15 * opt, color="k", ls=":", lw=1, label=f"1.15 x optimum {1.15 * opt:.1f}")
+    world = HillWorld()
+    heur = evaluate_policy(world, velocity_heuristic(world)).mean
+    ax.axhline(heur, color="tab:red", ls="-.", lw=1, label=f"velocity heuristic {heur:.1f}")
+    ax.set_ylim(40, 200)
+    ax.set_xlabel("learning steps")
+    ax.set_ylabel("greedy mean steps to the flag (2500 starts)")
+    ax.set_title("Hill world (pymunk): case-based learner")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+    print(f"wrote {out}")
+
+
 def main(argv=None) -> int:
     args = parse_args(argv)
+    if args.plot_run:
+        plot_run(Path(args.plot_run), Path(args.out))
+        return 0
     if args.headless:
         os.environ["SDL_VIDEODRIVER"] = "dummy"
     from navbot.brain import NavBrain
