@@ -6,9 +6,13 @@ Query cost
     has about the same number of active cases and only the number of stored cases changes.
     The figure is the time per state of one batch greedy call over ``--queries`` random
     states (spatial query + eq. 5 + argmax), hash grid against the brute-force scan, and
-    its ratio to the 1e3 figure. 2-D: uniform states. 8-D: states on a random 2-D plane
-    through the 8-D box plus 1 % noise (perceptions lie near a low-dimensional manifold);
-    the hash grid there uses cells of 2 tau_s.
+    its ratio to the 1e3 figure; "walk" is the same over consecutive states of a random
+    walk (steps of tau_s / 4), the access pattern of one bot: scattered queries into 1e5
+    cases pay main-memory latency per candidate, which a trajectory mostly does not.
+    2-D: uniform states. 8-D: states uniform on a square
+    patch of a random 2-D plane through the 8-D box (perceptions lie near a low-dimensional
+    manifold), radius scaled to the same expected active count; the hash grid there uses
+    cells of 2 tau_s.
 Tick cost
     ``act`` + ``learn`` on a Mountain-Car trajectory (world step not timed), 2-D state, 3
     actions, for the numba learner and a plain-numpy reference implementation of the same
@@ -49,13 +53,28 @@ def _learner(dim: int, n: int, tau: float, index: str, rng, manifold: bool, act=
     return L
 
 
+#: side of the 2-D square patch the 8-D states lie on (its area sets their density)
+PLANE = 0.35
+
+
 def _states(dim: int, n: int, rng, manifold: bool) -> np.ndarray:
     if not manifold:
         return rng.random((n, dim))
-    basis = np.random.default_rng(1234).normal(size=(2, dim))
-    basis /= np.linalg.norm(basis, axis=1, keepdims=True) * 2.5
-    x = 0.5 + (rng.random((n, 2)) - 0.5) @ basis + rng.normal(0, 0.01, (n, dim))
-    return np.clip(x, 0, 1)
+    # an orthonormal pair of directions of the 8-D box, fixed across sizes
+    basis = np.linalg.qr(np.random.default_rng(1234).normal(size=(dim, 2)))[0].T
+    return 0.5 + (rng.random((n, 2)) - 0.5) * PLANE @ basis
+
+
+def _walk(dim: int, n: int, tau: float, rng, manifold: bool) -> np.ndarray:
+    """Consecutive states a bot would query: a random walk with steps of tau_s / 4."""
+    side = PLANE if manifold else 1.0
+    steps = rng.normal(0, tau / 4 / side, (n, 2))
+    u = np.abs((0.5 + np.cumsum(steps, axis=0)) % 2.0)
+    u = np.where(u > 1.0, 2.0 - u, u)  # reflect into [0, 1]
+    if not manifold:
+        return u if dim == 2 else None
+    basis = np.linalg.qr(np.random.default_rng(1234).normal(size=(dim, 2)))[0].T
+    return 0.5 + (u - 0.5) * PLANE @ basis
 
 
 class NumpyReference:
@@ -115,7 +134,8 @@ def run(args) -> int:
     configs = {}
     for dim, manifold in ((2, False), (8, True)):
         for n in sizes:
-            tau = args.tau0 * (1000.0 / n) ** 0.5
+            # same expected active count in both: the 8-D patch has area PLANE^2
+            tau = args.tau0 * (1000.0 / n) ** 0.5 * (PLANE if manifold else 1.0)
             for index in ("grid", "brute"):
                 if index == "brute" and n > 10000:
                     continue  # seconds per call; the trend is clear by then
@@ -123,6 +143,8 @@ def run(args) -> int:
                 q = _states(dim, args.queries, rng, manifold)
                 L.greedy_actions(q[:10])  # load the compiled kernels outside the timing
                 configs[(dim, n, index)] = (L, q)
+                if index == "grid":
+                    configs[(dim, n, "walk")] = (L, _walk(dim, args.queries, tau, rng, manifold))
     # ticks: a Mountain-Car trajectory, learner trained 20k steps first
     world = make_world("mountain-car")
     L = make_learner("case-based", world.observation_space, world.action_space, {}, seed=0)
@@ -178,6 +200,8 @@ def run(args) -> int:
                 [len(act.cases.neighbours(s)[0]) for s in configs[(dim, n, "grid")][1][:200]]
             )
             line = f"  {label:<22} {n:>7} cases  ~{k:4.1f} active  grid {g:7.2f} ({g / base:4.2f}x)"
+            wk = med[(dim, n, "walk")]
+            line += f"  walk {wk:6.2f} ({wk / med[(dim, sizes[0], 'walk')]:4.2f}x)"
             if (dim, n, "brute") in med:
                 b = med[(dim, n, "brute")]
                 line += f"  brute {b:8.2f} ({b / g:5.1f}x grid)"
