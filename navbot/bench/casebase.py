@@ -20,8 +20,9 @@ Tick cost
 FRBA
     Batch greedy with continuous 1-D and 2-D actions (grid argmax + golden-section
     refinement) against the 3-action discrete greedy, per state.
-All configurations run round-robin, so load from other processes hits them alike; the
-figures are medians over rounds.
+Times are thread CPU time (``time.thread_time``), so other processes on a shared machine
+inflate them less than wall time would (cache and memory-bandwidth contention remain);
+all configurations run round-robin and the figures are medians over rounds.
 """
 
 from __future__ import annotations
@@ -117,11 +118,11 @@ class NumpyReference:
 
 
 def _time_ticks(target, transitions) -> float:
-    t0 = time.perf_counter()
+    t0 = time.thread_time()
     for s, a, r, s2, te in transitions:
         target.act(s)
         target.learn(s, a, r, s2, te)
-    return (time.perf_counter() - t0) / len(transitions)
+    return (time.thread_time() - t0) / len(transitions)
 
 
 def run(args) -> int:
@@ -174,9 +175,9 @@ def run(args) -> int:
     res: dict = {}
     for _ in range(args.rounds):
         for key, (M, q) in configs.items():
-            t0 = time.perf_counter()
+            t0 = time.thread_time()
             M.greedy_actions(q)
-            res.setdefault(key, []).append((time.perf_counter() - t0) / len(q))
+            res.setdefault(key, []).append((time.thread_time() - t0) / len(q))
         for name in ("numba", "numpy"):
             fresh = make_learner(
                 "case-based", world.observation_space, world.action_space, {}, seed=0
@@ -185,12 +186,12 @@ def run(args) -> int:
             target = fresh if name == "numba" else NumpyReference(fresh)
             res.setdefault(name, []).append(_time_ticks(target, transitions))
         for key, M in (("frba1", cont[1]), ("frba2", cont[2]), ("discrete", disc)):
-            t0 = time.perf_counter()
+            t0 = time.thread_time()
             M.greedy_actions(fq)
-            res.setdefault(key, []).append((time.perf_counter() - t0) / len(fq))
+            res.setdefault(key, []).append((time.thread_time() - t0) / len(fq))
     med = {k: float(np.median(v)) * 1e6 for k, v in res.items()}
 
-    print(f"batch greedy, microseconds per state (median of {args.rounds} rounds)")
+    print(f"batch greedy, CPU microseconds per state (median of {args.rounds} rounds)")
     for dim, label in ((2, "2-D uniform"), (8, "8-D near a 2-D plane")):
         base = med[(dim, sizes[0], "grid")]
         for n in sizes:
