@@ -94,6 +94,27 @@ def test_same_seed_same_csv_bytes_serial_and_parallel(tmp_path):
     assert "| finer is no worse |" in table and "| yes |" in table
 
 
+def test_resume_keeps_finished_runs(tmp_path):
+    sc = load_scenario(write(tmp_path, TINY.replace("seeds = 2", "seeds = 1")))
+    kw = {"show_progress": False, "make_plots": False, "workers": 0}
+    a, _ = run_scenario(sc, out=tmp_path / "a", **kw)
+    before = csv_bytes(a)
+    (a / "curves" / "coarse-seed0.csv").unlink()
+    _, s = run_scenario(sc, out=tmp_path / "a", resume=True, **kw)
+    assert s["resumed_runs"] == ["tabular-seed0"]
+    assert csv_bytes(a) == before and len(s["runs"]) == 2 and s["status"] == "done"
+    # a changed setup is not resumed
+    sc2 = load_scenario(
+        write(
+            tmp_path,
+            TINY.replace("seeds = 2", "seeds = 1").replace("bins = 20", "bins = 21"),
+            "y.toml",
+        )
+    )
+    _, s2 = run_scenario(sc2, out=tmp_path / "a", resume=True, **kw)
+    assert s2["resumed_runs"] == ["coarse-seed0"]
+
+
 def test_seeds_override_and_quick(tmp_path):
     p = write(tmp_path, TINY + "\n[quick]\nsteps = 500\nseeds = 1\n")
     q = load_scenario(p, quick=True)

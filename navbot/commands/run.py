@@ -37,6 +37,11 @@ def register(sub) -> None:
     )
     p.add_argument("--retries", type=_workers, default=1, help="re-runs of a failed task")
     p.add_argument("--no-progress", action="store_true", help="no progress line on stderr")
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="with --out: keep the runs already finished there, run only the others",
+    )
     p.set_defaults(func=run)
 
 
@@ -45,6 +50,8 @@ def run(args) -> int:
     from navbot.experiments.runner import run_scenario
     from navbot.experiments.scenario import load_scenario
 
+    if args.resume and args.out is None:
+        raise ValueError("--resume needs --out DIR (the run folder to complete)")
     scenario = load_scenario(args.scenario, quick=args.quick, seeds=args.seeds)
     if args.address is not None:
         import os
@@ -60,6 +67,7 @@ def run(args) -> int:
         workers=args.workers,
         retries=args.retries,
         show_progress=not args.no_progress,
+        resume=args.resume,
     )
     print(
         f"{scenario.name}{' (quick)' if scenario.quick else ''}: {len(summary['runs'])} runs "

@@ -20,6 +20,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import io
+import json
 import math
 import platform
 import shutil
@@ -704,6 +705,31 @@ def evaluate_check(
     return {"check": check.describe(), "value": lhs, "bound": rhs, "ok": bool(ok)}
 
 
+def _resumable(run_dir: Path, scenario: Scenario, tasks: list[tuple[str, dict]]) -> list[dict]:
+    """Finished runs of an earlier attempt in ``run_dir`` that match a task of this one."""
+    path = run_dir / "summary.json"
+    if not path.exists():
+        return []
+    try:
+        prev = json.loads(path.read_text())
+    except json.JSONDecodeError:
+        return []
+    by_id = dict(tasks)
+    prev_spec = prev.get("scenario", {}).get("spec", {})
+    same_setup = {k: v for k, v in prev_spec.items() if k != "seeds"} == {
+        k: v for k, v in scenario.spec.items() if k != "seeds"
+    }
+    kept = []
+    for rec in prev.get("runs", []):
+        task = by_id.get(rec.get("task"))
+        if task is None or not rec.get("ok") or not (run_dir / rec.get("csv", "")).is_file():
+            continue
+        if rec.get("task_spec", task) != task or ("task_spec" not in rec and not same_setup):
+            continue
+        kept.append(rec)
+    return kept
+
+
 def run_scenario(
     scenario: Scenario,
     out: str | Path | None = None,
@@ -713,8 +739,13 @@ def run_scenario(
     show_progress: bool = True,
     stream=None,
     make_plots: bool = True,
+    resume: bool = False,
 ) -> tuple[Path, dict]:
-    """Run every task of ``scenario``; write the run folder; return (folder, summary)."""
+    """Run every task of ``scenario``; write the run folder; return (folder, summary).
+
+    With ``resume``, runs already finished in ``out`` (same task, CSV on disk) are kept and
+    only the others run, so a long experiment can be completed in pieces.
+    """
     from navbot.experiments.backends import make_backend
     from navbot.experiments.scenario import get_kind
 
@@ -724,6 +755,9 @@ def run_scenario(
     (run_dir / "curves").mkdir(parents=True, exist_ok=True)
     shutil.copyfile(scenario.path, run_dir / "scenario.toml")
     tasks = kind.tasks(scenario)
+    kept = _resumable(run_dir, scenario, tasks) if resume else []
+    kept_ids = {r["task"] for r in kept}
+    tasks = [(tid, t) for tid, t in tasks if tid not in kept_ids]
     t0 = time.perf_counter()
     summary = {
         "scenario": scenario.to_dict(),
@@ -733,7 +767,8 @@ def run_scenario(
         "started": datetime.now().isoformat(timespec="seconds"),
         "backend": {"name": backend, "workers": workers, "retries": retries},
         "status": "running",
-        "runs": [],
+        "runs": list(kept),
+        "resumed_runs": sorted(kept_ids),
     }
     atomic_write_json(run_dir / "summary.json", summary)
     fractions = {tid: 0.0 for tid, _ in tasks}
@@ -759,6 +794,7 @@ def run_scenario(
                 "seed": res.task.get("seed"),
                 "ok": res.ok,
                 "attempts": res.attempts,
+                "task_spec": res.task,
             }
             if res.ok:
                 rows = res.value.pop("rows", None)
