@@ -100,6 +100,9 @@ def test_resume_keeps_finished_runs(tmp_path):
     a, _ = run_scenario(sc, out=tmp_path / "a", **kw)
     before = csv_bytes(a)
     (a / "curves" / "coarse-seed0.csv").unlink()
+    _, p = run_scenario(sc, out=tmp_path / "a", report_only=True, **kw)
+    assert p["status"] == "partial" and p["missing_runs"] == ["coarse-seed0"]
+    assert list(p["metrics"]) == ["tabular"]
     _, s = run_scenario(sc, out=tmp_path / "a", resume=True, **kw)
     assert s["resumed_runs"] == ["tabular-seed0"]
     assert csv_bytes(a) == before and len(s["runs"]) == 2 and s["status"] == "done"

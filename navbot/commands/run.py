@@ -42,6 +42,11 @@ def register(sub) -> None:
         action="store_true",
         help="with --out: keep the runs already finished there, run only the others",
     )
+    p.add_argument(
+        "--report-only",
+        action="store_true",
+        help="with --out: run nothing; metrics, plots and claims from the runs on disk",
+    )
     p.set_defaults(func=run)
 
 
@@ -50,8 +55,8 @@ def run(args) -> int:
     from navbot.experiments.runner import run_scenario
     from navbot.experiments.scenario import load_scenario
 
-    if args.resume and args.out is None:
-        raise ValueError("--resume needs --out DIR (the run folder to complete)")
+    if (args.resume or args.report_only) and args.out is None:
+        raise ValueError("--resume / --report-only need --out DIR (an existing run folder)")
     scenario = load_scenario(args.scenario, quick=args.quick, seeds=args.seeds)
     if args.address is not None:
         import os
@@ -68,6 +73,7 @@ def run(args) -> int:
         retries=args.retries,
         show_progress=not args.no_progress,
         resume=args.resume,
+        report_only=args.report_only,
     )
     print(
         f"{scenario.name}{' (quick)' if scenario.quick else ''}: {len(summary['runs'])} runs "
@@ -91,7 +97,12 @@ def run(args) -> int:
             f"  optimum {refs['optimum']['mean_at_a0']:.2f}, velocity heuristic "
             f"{refs['heuristic']['mean_at_a0']:.2f} (at A0)"
         )
-    failed = [e for e in summary["expect"] if not e["ok"]]
+    if summary.get("missing_runs"):
+        print(
+            f"  partial: {len(summary['missing_runs'])} run(s) not on disk: "
+            f"{', '.join(summary['missing_runs'])}"
+        )
+    failed = [e for e in summary["expect"] if e["ok"] is False]
     for e in summary["expect"]:
         print(
             f"  expect {e['check']}: {e['value']} vs {e['bound']} -> "

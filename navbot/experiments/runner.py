@@ -679,6 +679,14 @@ def evaluate_check(
 ) -> dict:
     """Evaluate one bound on a run's results; None values rank as +inf (never reached)."""
     lhs = metric_value(results, check.label, check.metric)
+    if check.label not in results.get("metrics", {}):
+        return {
+            "check": check.describe(),
+            "value": None,
+            "bound": None,
+            "ok": None,
+            "why": f"no finished run of {check.label!r}",
+        }
     if check.ref_label is None:
         rhs = check.bound
     else:
@@ -694,6 +702,14 @@ def evaluate_check(
                 "bound": None,
                 "ok": None,
                 "why": f"no run of scenario {check.ref_scenario!r} found",
+            }
+        if check.ref_label not in src.get("metrics", {}):
+            return {
+                "check": check.describe(),
+                "value": lhs,
+                "bound": None,
+                "ok": None,
+                "why": f"no finished run of {check.ref_label!r}",
             }
         ref = metric_value(src, check.ref_label, check.metric)
         rhs = None if ref is None else ref * check.factor
@@ -740,12 +756,16 @@ def run_scenario(
     stream=None,
     make_plots: bool = True,
     resume: bool = False,
+    report_only: bool = False,
 ) -> tuple[Path, dict]:
     """Run every task of ``scenario``; write the run folder; return (folder, summary).
 
     With ``resume``, runs already finished in ``out`` (same task, CSV on disk) are kept and
-    only the others run, so a long experiment can be completed in pieces.
+    only the others run, so a long experiment can be completed in pieces. ``report_only``
+    (implies ``resume``) runs nothing: metrics, plots and claims from the runs on disk; the
+    status is then "partial" if some runs are missing.
     """
+    resume = resume or report_only
     from navbot.experiments.backends import make_backend
     from navbot.experiments.scenario import get_kind
 
@@ -758,6 +778,9 @@ def run_scenario(
     kept = _resumable(run_dir, scenario, tasks) if resume else []
     kept_ids = {r["task"] for r in kept}
     tasks = [(tid, t) for tid, t in tasks if tid not in kept_ids]
+    missing = [tid for tid, _ in tasks] if report_only else []
+    if report_only:
+        tasks = []
     t0 = time.perf_counter()
     summary = {
         "scenario": scenario.to_dict(),
@@ -829,7 +852,8 @@ def run_scenario(
         for c in scenario.claims
     ]
     failures = [r for r in summary["runs"] if not r["ok"]]
-    summary["status"] = "failed" if failures else "done"
+    summary["status"] = "failed" if failures else "partial" if missing else "done"
+    summary["missing_runs"] = missing
     summary["finished"] = datetime.now().isoformat(timespec="seconds")
     atomic_write_json(run_dir / "summary.json", summary)
     return run_dir, summary
