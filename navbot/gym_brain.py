@@ -487,7 +487,10 @@ def train_gym(
     make_kwargs = dict(make_kwargs or {})
     cpu0 = time.process_time()
     env_seed, brain_seed, eval_seed = _seeds(seed)
-    env = gym.make(env_id, **make_kwargs)
+    try:
+        env = gym.make(env_id, **make_kwargs)
+    except gym.error.Error as exc:  # unknown id, missing extra...: a clear error, not a trace
+        raise ValueError(f"cannot make Gymnasium env {env_id!r}: {exc}") from exc
     threshold = env.spec.reward_threshold if env.spec is not None else None
     if isinstance(obs_bounds, str):
         if obs_bounds != "auto":

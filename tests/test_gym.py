@@ -227,6 +227,8 @@ def test_cli_writes_curve_and_reports_threshold(tmp_path, capsys):
     assert summary["solved_at"] is None
     assert main(["gym", "CartPole-v1", "--steps", "10", "--set", "learner=tabular"]) == 2
     assert "obs_bounds" in capsys.readouterr().err
+    assert main(["gym", "NoSuchEnv-v0", "--steps", "10"]) == 2
+    assert "cannot make Gymnasium env 'NoSuchEnv-v0'" in capsys.readouterr().err
 
 
 def test_stable_from_is_the_start_of_the_last_solved_stretch():
