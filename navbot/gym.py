@@ -11,7 +11,7 @@ Registered ids (``ENV_IDS``; an id is registered when its world exists in
 ``navbot.worlds``): ``navbot/MountainCar-v0`` and ``navbot/MountainCarContinuous-v0``
 (the analytic car, navbot's protocol: uniform random starts, -1 a step, 200 steps),
 ``navbot/HillCar-v0`` and ``navbot/HillCarContinuous-v0`` (the pymunk hill),
-``navbot/Arena-v0`` (one arena bot; an episode is one goal).
+``navbot/Arena-v0`` (one arena bot; an episode is one goal; its pygame view).
 
 Conventions bent to Gymnasium's:
 - observations are float32 (the worlds compute in float64; float32 rounding is monotone,
@@ -230,7 +230,7 @@ def _build_classes() -> dict[str, type]:
         NavBrain itself needs no episodes: a game can drive ``navbot.worlds.arena`` directly.
         """
 
-        metadata: dict[str, Any] = {"render_modes": [], "render_fps": 15}
+        metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": 15}
 
         def __init__(self, render_mode: str | None = None, **config):
             from navbot.worlds import make_world
@@ -242,6 +242,25 @@ def _build_classes() -> dict[str, type]:
             self.observation_space = box(self.world.observation_space)
             self.action_space = box(self.world.action_space)
             self.render_mode = render_mode
+            self._view = None  # the arena's pygame view (navbot.render), made on first render
+
+        def _draw(self):
+            if self._view is None:
+                from navbot.render.arena_view import ArenaView
+
+                self._view = ArenaView(
+                    self.world, render_mode=self.render_mode, fps=self.metadata["render_fps"]
+                )
+            frame = self._view.render()
+            return None if self.render_mode == "human" else frame
+
+        def render(self):
+            return None if self.render_mode is None else self._draw()
+
+        def close(self):
+            if self._view is not None:
+                self._view.close()
+                self._view = None
 
         def _obs(self, obs) -> np.ndarray:
             o = np.asarray(obs, dtype=np.float32).reshape(self.observation_space.shape)
@@ -252,12 +271,21 @@ def _build_classes() -> dict[str, type]:
             if options:
                 raise ValueError(f"unknown reset option(s) {sorted(options)}; expected none")
             obs = self.world.reset(seed=int(self.np_random.integers(2**31)))
+            if self._view is not None:
+                for trail in self._view.trails:
+                    trail.clear()
+            if self.render_mode == "human":
+                self._draw()
             return self._obs(obs[0]), {"time": float(self.world.time)}
 
         def step(self, action):
             a = np.asarray(action, dtype=np.float64).reshape(1, 2)
             obs, rewards, term, trunc, info = self.world.step(a)
             out = {"time": float(self.world.time), "events": list(info["events"])}
+            if self._view is not None:
+                self._view.track()
+            if self.render_mode == "human":
+                self._draw()
             if trunc[0]:
                 # the observation of the old goal; obs already shows the next goal
                 return self._obs(info["final_obs"][0]), float(rewards[0]), False, True, out

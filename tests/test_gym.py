@@ -44,8 +44,7 @@ def test_registered_ids_cover_the_mountain_cars():
     for eid in ids:
         spec = gym.spec(eid)
         assert spec.max_episode_steps == ngym.ENV_IDS[eid][3]
-        if eid != "navbot/Arena-v0":  # the arena has no renderer (yet)
-            assert gym.make(eid).metadata["render_modes"]
+        assert "rgb_array" in gym.make(eid).metadata["render_modes"]
 
 
 def test_module_id_form_and_reset_state_and_dtypes():
@@ -292,7 +291,7 @@ def test_hill_and_arena_envs_when_their_worlds_exist():
         assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
         env.close()
     if "navbot/Arena-v0" in ids:
-        env = gym.make("navbot/Arena-v0", max_episode_steps=400)
+        env = gym.make("navbot/Arena-v0", max_episode_steps=400, render_mode="rgb_array")
         o1 = env.reset(seed=5)[0]
         assert np.array_equal(o1, env.reset(seed=5)[0])
         done, steps = False, 0
@@ -301,4 +300,6 @@ def test_hill_and_arena_envs_when_their_worlds_exist():
             done, steps = term or trunc, steps + 1
         assert steps < 400 or trunc
         assert isinstance(info["time"], float)
+        frame = env.render()
+        assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
         env.close()
