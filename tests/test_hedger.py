@@ -189,8 +189,11 @@ def test_continuous_actions_search_the_box():
 
 
 def test_mountain_car_small_budget_beats_random():
+    # the optimistic variant learns something within a test-sized budget; the pessimistic
+    # default needs ~20000 steps on Mountain-Car, then does better (see the issue notes)
     world = MountainCar()
-    h = make_learner("hedger", world.observation_space, world.action_space, {}, 0)
+    cfg = {"alpha": 0.5, "q_default": 0.0}
+    h = make_learner("hedger", world.observation_space, world.action_space, cfg, 0)
     curve = train_run(world, h, 3000, 3000, 0, eval_grid=10, eval_cap=250)
     rng = np.random.default_rng(0)
     rand = evaluate_policy(world, lambda s: rng.integers(0, 3, len(s)), n_grid=10, cap=250)

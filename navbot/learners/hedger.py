@@ -24,8 +24,12 @@ against the paper) -- each one is a config field:
 - LWR: Gaussian weights ``exp(-(d / bandwidth)^2)``, a local linear model centred at the
   query, weights normalised to sum 1, ridge ``ridge`` on the slopes only (not the
   intercept, so it does not shrink the prediction towards 0).
-- Default value: ``q_default = 0``, optimistic under -1 rewards (like the tabular
-  learner's initial Q), so unexplored state-actions attract the greedy policy.
+- Default value: ``q_default = -100``, the pessimistic bound ``-1 / (1 - gamma)`` under
+  -1 rewards, so the greedy policy trusts the regression wherever it has one and explores
+  through ``epsilon``. With the optimistic ``q_default = 0`` (and ``alpha = 0.5``) the
+  greedy policy keeps steering into "don't know" state-actions: on Mountain-Car it
+  plateaued near 150 steps, against about 60 for the default (docs/notes/
+  issue-4-baselines.md). ``alpha = 1`` stores the full one-step target.
 - Bounds: when ``gamma < 1`` predictions are clipped to
   ``[min(0, r_min) / (1 - gamma), max(0, r_max) / (1 - gamma)]`` from the rewards seen, so
   an extrapolating regression cannot run away (Smart uses reward bounds of this kind; the
@@ -75,9 +79,9 @@ class HedgerConfig:
     """Gaussian LWR bandwidth h in normalized joint units"""
     ridge: float = 1e-3
     """ridge regularisation of the LWR slopes (weights normalised to sum 1)"""
-    q_default: float = 0.0
-    """value predicted outside the IVH or with too few points (0 is optimistic)"""
-    alpha: float = 0.5
+    q_default: float = -100.0
+    """value predicted outside the IVH or with too few points (-100 = -1 / (1 - gamma))"""
+    alpha: float = 1.0
     """Q-learning step size, also the neighbour update rate"""
     gamma: float = 0.99
     """discount factor"""
