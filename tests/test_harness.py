@@ -106,6 +106,11 @@ def test_resume_keeps_finished_runs(tmp_path):
     _, s = run_scenario(sc, out=tmp_path / "a", resume=True, **kw)
     assert s["resumed_runs"] == ["tabular-seed0"]
     assert csv_bytes(a) == before and len(s["runs"]) == 2 and s["status"] == "done"
+    # CSVs without their records (another seed count, a stopped run) are picked up too
+    sc3 = load_scenario(write(tmp_path, TINY.replace("seeds = 2", "seeds = 1"), "z.toml"), seeds=2)
+    _, s3 = run_scenario(sc3, out=tmp_path / "a", report_only=True, **kw)
+    assert sorted(s3["resumed_runs"]) == ["coarse-seed0", "tabular-seed0"]
+    assert s3["missing_runs"] == ["tabular-seed1", "coarse-seed1"]
     # a changed setup is not resumed
     sc2 = load_scenario(
         write(

@@ -19,6 +19,8 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import queue as queue_mod
+import threading
+import time
 import traceback
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator
@@ -85,10 +87,18 @@ class _QueueReporter:
             pass
 
 
-def _init_worker() -> None:
+def _init_worker(parent: int) -> None:
     # One BLAS thread per worker: the pool already uses every core.
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
+
+    # A killed parent would leave the worker running its task: exit when it goes.
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True).start()
 
 
 def _call(fn: TaskFn, task: dict, reporter: _QueueReporter) -> dict:
@@ -137,7 +147,9 @@ class LocalBackend(Backend):
     # -- pool ------------------------------------------------------------------------
     def _new_pool(self) -> ProcessPoolExecutor:
         ctx = mp.get_context("spawn")  # no forked copies of the parent's threads or state
-        return ProcessPoolExecutor(self.workers, mp_context=ctx, initializer=_init_worker)
+        return ProcessPoolExecutor(
+            self.workers, mp_context=ctx, initializer=_init_worker, initargs=(os.getpid(),)
+        )
 
     def _pool_results(self, on_progress) -> Iterator[TaskResult]:
         if self._manager is None:

@@ -743,6 +743,32 @@ def _resumable(run_dir: Path, scenario: Scenario, tasks: list[tuple[str, dict]])
         if rec.get("task_spec", task) != task or ("task_spec" not in rec and not same_setup):
             continue
         kept.append(rec)
+    # a CSV on disk without its record (e.g. the run was stopped before writing it, or it
+    # belonged to a run with fewer seeds): the CSV is the result, if the setup is the same
+    have = {r["task"] for r in kept}
+    for tid, task in tasks:
+        csv_path = run_dir / "curves" / f"{tid}.csv"
+        if tid in have or not same_setup or not csv_path.is_file():
+            continue
+        rows = read_curve_csv(csv_path)
+        kept.append(
+            {
+                "task": tid,
+                "run": task["run"],
+                "label": task["label"],
+                "seed": task["seed"],
+                "ok": True,
+                "attempts": None,
+                "task_spec": task,
+                "csv": f"curves/{tid}.csv",
+                "final_mean_steps": rows[-1]["mean_steps"],
+                "learning_steps": rows[-1]["learning_steps"],
+                "episodes": rows[-1]["episodes"],
+                "wall_seconds": None,
+                "cpu_seconds": None,
+                "recovered_from_csv": True,
+            }
+        )
     return kept
 
 
