@@ -66,3 +66,11 @@ def test_bad_config(cfg, word):
 def test_unknown_learner():
     with pytest.raises(ValueError, match="unknown learner"):
         make_learner("deep-q", MountainCar.observation_space, MountainCar().action_space, {}, 0)
+
+
+def test_table_too_large_is_refused():
+    from navbot.spaces import Box, Discrete
+
+    box = Box(np.zeros(4), np.ones(4))
+    with pytest.raises(ValueError, match="bins=100 over 4 state dimensions"):
+        make_learner("tabular", box, Discrete(2), {}, 0)

@@ -18,6 +18,9 @@ from navbot.spaces import Box, Discrete
 
 __all__ = ["TabularConfig", "TabularQ"]
 
+#: refuse tables larger than this (8 bytes an entry: 400 MB)
+MAX_ENTRIES = 50_000_000
+
 
 @dataclass
 class TabularConfig:
@@ -65,6 +68,13 @@ class TabularQ(Learner):
             n_actions = len(self.action_grid)
         self.n_actions = n_actions
         self.shape = (c.bins,) * observation_space.dim
+        n_cells = c.bins**observation_space.dim
+        if n_cells * n_actions > MAX_ENTRIES:
+            raise ValueError(
+                f"tabular bins={c.bins} over {observation_space.dim} state dimensions makes "
+                f"{n_cells} cells x {n_actions} actions, over the {MAX_ENTRIES} entry limit; "
+                f"lower bins"
+            )
         self.Q = np.full((int(np.prod(self.shape)), n_actions), float(c.q_init))
         self._strides = np.array([c.bins**k for k in reversed(range(observation_space.dim))])
         self.updates = 0
