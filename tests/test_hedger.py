@@ -198,3 +198,14 @@ def test_mountain_car_small_budget_beats_random():
     rng = np.random.default_rng(0)
     rand = evaluate_policy(world, lambda s: rng.integers(0, 3, len(s)), n_grid=10, cap=250)
     assert curve[-1]["mean_steps"] < 0.75 * rand.mean
+
+
+def test_greedy_queries_leave_the_state_unchanged():
+    _, h = small_curve(2, steps=200)
+    before = h.get_state()
+    h.greedy_actions(np.array([[-0.5, 0.0], [0.2, -0.03]]))
+    h.act(np.array([-0.5, 0.0]), explore=False)
+    h.q_values(np.array([[0.0, 0.0]]))
+    after = h.get_state()
+    for k in before:
+        np.testing.assert_array_equal(before[k], after[k])

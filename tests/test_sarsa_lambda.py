@@ -208,3 +208,15 @@ def test_mountain_car_small_budget_beats_random():
     rng = np.random.default_rng(0)
     rand = evaluate_policy(world, lambda s: rng.integers(0, 3, len(s)), n_grid=10, cap=250)
     assert curve[-1]["mean_steps"] < 0.6 * rand.mean
+
+
+def test_greedy_queries_leave_the_state_unchanged():
+    world = MountainCar()
+    sl = make_learner("sarsa-lambda", world.observation_space, world.action_space, {}, 0)
+    train_run(world, sl, 300, 300, 0, eval_grid=2, eval_cap=10)
+    before = sl.get_state()
+    sl.greedy_actions(np.array([[-0.5, 0.0], [0.2, -0.03]]))
+    sl.act(np.array([-0.5, 0.0]), explore=False)
+    after = sl.get_state()
+    for k in before:
+        np.testing.assert_array_equal(before[k], after[k])

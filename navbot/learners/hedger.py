@@ -276,9 +276,7 @@ class Hedger(Learner):
         """
         c = self.config
         m = len(x)
-        self.predictions += m
         if self.index.n == 0:
-            self.defaults += m
             return (
                 np.full(m, float(c.q_default)),
                 np.full((m, c.k), -1, dtype=np.int64),
@@ -308,7 +306,6 @@ class Hedger(Learner):
         beta = np.linalg.solve(A, b)[:, 0, 0]
         lo, hi = self._bounds()
         q = np.where(ok, np.clip(beta, lo, hi), float(c.q_default))
-        self.defaults += int(m - ok.sum())
         idx = np.where(ok[:, None] & valid, idx, -1)
         kappa = np.where(idx >= 0, kappa, 0.0)
         return q, idx, kappa
@@ -383,6 +380,7 @@ class Hedger(Learner):
         x = np.concatenate(
             [self._zs(s[None]), self._za(a if self.candidates is not None else [a])], axis=1
         )
+        self.predictions += 1  # training counters only: greedy queries leave no trace
         target = r
         if self.candidates is None and not terminal:
             # one batched prediction for (s, a) and every (s', a'); each query is independent
@@ -395,6 +393,7 @@ class Hedger(Learner):
             q_t, idx, kappa = self._predict(x)
             if not terminal:
                 target += c.gamma * float(self._q_grid(s2[None])[0].max())
+        self.defaults += int(idx[0, 0] < 0)
         delta = target - float(q_t[0])
         q_new = float(q_t[0]) + c.alpha * delta
         used = idx[0] >= 0
@@ -432,7 +431,7 @@ class Hedger(Learner):
             "items": n,
             "bytes": int(n * (self.dim + 1) * 8),
             "updates": self.updates,
-            "default_fraction": self.defaults / max(self.predictions, 1),
+            "default_fraction": self.defaults / max(self.predictions, 1),  # of Q(s, a) in learn
             "tree_rebuilds": self.index.rebuilds,
         }
 
