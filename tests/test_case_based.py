@@ -302,3 +302,16 @@ def test_mountain_car_small_budget_beats_random():
     assert random_policy.mean > 250
     assert curve[-1]["mean_steps"] < 150, curve[-1]
     assert L.stats()["items"] > 100 and L.stats()["bytes"] > 0
+
+
+def test_alpha_decay_scales_the_step_harmonically():
+    L = filled({"alpha": 0.5, "alpha_decay": 2.0, "update": "direct"}, n=600)
+    s = L.cases.S[10] + 0.001
+    s2 = s + np.array([0.03, -0.02])
+    L.learn(s, 2, -1.0, s2, False)  # update 0: full step
+    # update 1: alpha / (1 + 1 / 2), which a twin without decay reproduces
+    M = filled({"alpha": 0.5 / 1.5, "update": "direct"}, n=600)
+    M.cases.Q[: M.cases.n] = L.cases.Q[: L.cases.n]
+    L.learn(s, 1, -1.0, s2, False)
+    M.learn(s, 1, -1.0, s2, False)
+    np.testing.assert_allclose(L.cases.Q[: L.cases.n], M.cases.Q[: M.cases.n], rtol=1e-12)
