@@ -35,10 +35,11 @@ Choices where the original is open (each one is a config field):
   ``Q(s2, a')`` and remembers ``a'``; the next ``act(s2)`` returns that same ``a'``.
 - Box actions: the action grid is ``action_bins`` values per dimension; the greedy action
   is the best grid action (the interpolated Q between grid points is not searched).
-- Retrieval: the activated cases are the ``max_active`` nearest within ``tau_s``; the
-  neighbour index (``GrowingIndex``) is shared with HEDGER, whose module is ours too. The
-  Gaussian kernel code is a few lines duplicated from the simplified learner's idea rather
-  than imported, so this baseline stays self-contained.
+- Retrieval: the activated cases are the ``max_active`` nearest within ``tau_s``, found
+  with HEDGER's ``GrowingIndex`` (same owner). The Gaussian kernels duplicate a few lines
+  of ``navbot.learners.casebase`` instead of importing them, so this baseline stays
+  self-contained. The state weights of ``s2`` are cached for the next step's ``s`` (valid
+  until a case is added).
 - Traces are dense arrays over all cases: the case base of Mountain-Car holds ~10^3 cases,
   so updating them all each step is cheaper than tracking a sparse trace set.
 """
