@@ -303,7 +303,9 @@ class CurveKind:
                         "eval_episodes": _dense_episodes(spec, schedule, lt),
                     }
                     out.append((f"{run}-seed{seed}", task))
-        return out
+        # seed-major order: a run stopped early has every learner for its first seeds
+        order = {seed: i for i, seed in enumerate(spec["seeds"])}
+        return sorted(out, key=lambda t: order[t[1]["seed"]])
 
     # -- one run (in a worker) -----------------------------------------------------------
     def execute(self, task: dict, report: Callable[[float], None]) -> dict:
