@@ -20,14 +20,16 @@ Control step
     0.1 s = ``SUBSTEPS`` (5) pymunk steps of 0.02 s. The engine force is re-aimed along the
     tangent at every sub-step (pymunk resets forces after each step). The state is read
     back after the last sub-step and clipped to the box (the speed clip acts as a governor,
-    as Mountain-Car's velocity clip does; reaching it needs an engine-assisted dive).
+    as Mountain-Car's velocity clip does). If the wheel has left the ground, the next step
+    puts it back on the track at the same ``x``: the state stays ``(x, v)``.
 Calibration
-    With ``ENGINE_FORCE`` = 1800 N (0.18 m g), full throttle from rest in the valley stalls
-    at about x = -3.3 m, well short of the goal (and of the left rim), so the car must rock
-    back and forth, as in Mountain-Car. The natural rocking period in the valley is about
-    7 s = 70 control steps (Mountain-Car: 72). The minimum-time policy, solved by value
-    iteration on the physics (``navbot optimum hill``), needs a comparable number of steps
-    to Mountain-Car's 49 mean from the 2500 evaluation starts (see docs/notes/issue-5.md).
+    ``ENGINE_FORCE`` = 0.18 m g = 1766 N, 0.4 of the pull of the steepest slope (Mountain-
+    Car's 0.001 / 0.0025). Full throttle from rest in the valley reaches at most x = -3.30 m,
+    far short of the goal, so the car must rock back and forth, as in Mountain-Car. The
+    coasting period in the valley is 68.7 control steps (Mountain-Car: 72.5). The
+    minimum-time policy (``navbot optimum hill --grid 401``, value iteration on the
+    physics) takes 58.59 steps on average from the 2500 evaluation starts (Mountain-Car:
+    49.2); the velocity heuristic 63.29. ``navbot bench hill`` prints these figures.
 Determinism and batching
     A control step is a pure function of ``(state, action)``: the wheel is placed on the
     track at ``x`` (touching it, moving along the tangent at speed ``v``, spinning at
