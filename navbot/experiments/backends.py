@@ -73,21 +73,26 @@ class Backend(ABC):
         self.close()
 
 
-class _QueueReporter:
-    """Picklable ``report(fraction)`` that forwards to the parent through a queue."""
+_PROGRESS_QUEUE = None  # set in each pool worker by _init_worker
 
-    def __init__(self, q, task_id: str):
-        self.q = q
+
+class _QueueReporter:
+    """``report(fraction)`` inside a pool worker: forwards to the parent through the queue
+    the worker was started with."""
+
+    def __init__(self, task_id: str):
         self.task_id = task_id
 
     def __call__(self, fraction: float) -> None:
         try:
-            self.q.put_nowait((self.task_id, float(fraction)))
+            _PROGRESS_QUEUE.put_nowait((self.task_id, float(fraction)))
         except Exception:  # progress is best effort; never fail a task over it
             pass
 
 
-def _init_worker(parent: int) -> None:
+def _init_worker(parent: int, q) -> None:
+    global _PROGRESS_QUEUE
+    _PROGRESS_QUEUE = q
     # One BLAS thread per worker: the pool already uses every core.
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
@@ -101,8 +106,8 @@ def _init_worker(parent: int) -> None:
     threading.Thread(target=watch, daemon=True).start()
 
 
-def _call(fn: TaskFn, task: dict, reporter: _QueueReporter) -> dict:
-    return fn(task, reporter)
+def _call(fn: TaskFn, task: dict, task_id: str) -> dict:
+    return fn(task, _QueueReporter(task_id))
 
 
 class LocalBackend(Backend):
@@ -115,7 +120,6 @@ class LocalBackend(Backend):
         self.workers = workers
         self._pending: list[tuple[str, dict]] = []
         self._pool: ProcessPoolExecutor | None = None
-        self._manager = None
         self._queue = None
 
     def submit(self, task_id: str, task: dict) -> None:
@@ -148,20 +152,22 @@ class LocalBackend(Backend):
     def _new_pool(self) -> ProcessPoolExecutor:
         ctx = mp.get_context("spawn")  # no forked copies of the parent's threads or state
         return ProcessPoolExecutor(
-            self.workers, mp_context=ctx, initializer=_init_worker, initargs=(os.getpid(),)
+            self.workers,
+            mp_context=ctx,
+            initializer=_init_worker,
+            initargs=(os.getpid(), self._queue),
         )
 
     def _pool_results(self, on_progress) -> Iterator[TaskResult]:
-        if self._manager is None:
-            self._manager = mp.get_context("spawn").Manager()
-            self._queue = self._manager.Queue()
+        if self._queue is None:  # handed to workers at start-up (no manager process)
+            self._queue = mp.get_context("spawn").Queue()
         self._pool = self._new_pool()
         attempts: dict[str, int] = {}
         running: dict[Future, tuple[str, dict]] = {}
 
         def launch(task_id: str, task: dict) -> None:
             attempts[task_id] = attempts.get(task_id, 0) + 1
-            fut = self._pool.submit(_call, self.fn, task, _QueueReporter(self._queue, task_id))
+            fut = self._pool.submit(_call, self.fn, task, task_id)
             running[fut] = (task_id, task)
 
         for task_id, task in self._pending:
@@ -224,9 +230,9 @@ class LocalBackend(Backend):
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
-        if self._manager is not None:
-            self._manager.shutdown()
-            self._manager = None
+        if self._queue is not None:
+            self._queue.close()
+            self._queue = None
 
 
 #: backend name -> class; each takes ``(fn, workers=..., retries=...)``.
