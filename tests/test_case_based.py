@@ -315,3 +315,25 @@ def test_alpha_decay_scales_the_step_harmonically():
     L.learn(s, 1, -1.0, s2, False)
     M.learn(s, 1, -1.0, s2, False)
     np.testing.assert_allclose(L.cases.Q[: L.cases.n], M.cases.Q[: M.cases.n], rtol=1e-12)
+
+
+def test_capped_learner_evicts_and_keeps_learning():
+    world = make_world("mountain-car")
+    L = learner({"max_cases": 60}, obs=world.observation_space, act=world.action_space)
+    obs, _ = world.reset(seed=2)
+    for _ in range(4000):
+        a = L.act(obs)
+        nxt, r, te, tr, _ = world.step(a)
+        L.learn(obs, a, r, nxt, te)
+        obs = nxt if not (te or tr) else world.reset()[0]
+    st = L.stats()
+    assert st["items"] == 60 and st["capacity"] == 60
+    assert st["evicted"] > 0 and st["inserted"] == 60 + st["evicted"]
+    assert np.all(np.isfinite(L.cases.Q[:60]))
+    # the index still finds exactly the stored cases after evictions
+    for s in L.cases.S[:60:7]:
+        ids, _ = L.cases.neighbours(s)
+        z = (L.cases.S[:60] - L.cases.low) * L.cases.factor
+        zs = (s - L.cases.low) * L.cases.factor
+        expected = np.flatnonzero(np.sum((z - zs) ** 2, axis=1) < L.config.tau_s**2)
+        np.testing.assert_array_equal(ids, expected)
