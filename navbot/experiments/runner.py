@@ -734,9 +734,17 @@ def _resumable(run_dir: Path, scenario: Scenario, tasks: list[tuple[str, dict]])
         return []
     by_id = dict(tasks)
     prev_spec = prev.get("scenario", {}).get("spec", {})
-    same_setup = {k: v for k, v in prev_spec.items() if k != "seeds"} == {
-        k: v for k, v in scenario.spec.items() if k != "seeds"
-    }
+    # seeds may differ; a key added to the spec since (None = its old behaviour) may too
+    cur_spec = scenario.spec
+    same_setup = (
+        bool(prev_spec)
+        and all(
+            prev_spec.get(k) == v
+            for k, v in cur_spec.items()
+            if k != "seeds" and not (k not in prev_spec and v is None)
+        )
+        and not (set(prev_spec) - set(cur_spec))
+    )
     kept = []
     for rec in prev.get("runs", []):
         task = by_id.get(rec.get("task"))
