@@ -80,6 +80,14 @@ def run(args) -> int:
         f"in {summary['wall_seconds']:.1f} s"
     )
     for label, m in summary.get("metrics", {}).items():
+        if "final_mean_steps" not in m:  # other experiment kinds (arena) have other metrics
+            medians = [
+                f"{k} {v['median']:.3g}"
+                for k, v in m.items()
+                if isinstance(v, dict) and isinstance(v.get("median"), int | float)
+            ]
+            print(f"  {label:<24} " + ", ".join(medians[:6]))
+            continue
         f = m["final_mean_steps"]
         line = (
             f"  {label:<24} final greedy mean {f['median']:.1f} steps "
