@@ -180,7 +180,7 @@ steps = 1000
             "x.toml: expect.learner.tabular.final_mean_steps_below: expected a number or",
         ),
         (BASE + '[[claims]]\ntext = "t"\n', "x.toml: claims[0].holds_if: expected at least one"),
-        ('kind = "poem"\n' + BASE, 'x.toml: kind: expected one of ['),
+        ('kind = "poem"\n' + BASE, "x.toml: kind: expected one of ["),
         ("steps = [1\n", "x.toml: not valid TOML"),
     ],
 )
