@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import csv
 import json
+from pathlib import Path
 
-__all__ = ["positive_int", "parse_overrides"]
+__all__ = ["positive_int", "parse_overrides", "write_rows_csv"]
 
 
 def positive_int(text: str) -> int:
@@ -30,3 +32,13 @@ def parse_overrides(items: list[str] | None) -> dict:
         except json.JSONDecodeError:
             out[key.strip()] = text
     return out
+
+
+def write_rows_csv(path: Path, rows: list[dict], fields) -> None:
+    """Write ``rows`` (dicts) as CSV with the columns ``fields``, creating the folder."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(fields))
+        w.writeheader()
+        for row in rows:
+            w.writerow({k: row[k] for k in fields})

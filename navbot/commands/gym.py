@@ -9,14 +9,13 @@ Needs the optional extra: ``pip install navbot[gym]``.
 
 from __future__ import annotations
 
-import csv
 import json
 import re
 import sys
 import time
 from pathlib import Path
 
-from navbot.commands.common import parse_overrides, positive_int
+from navbot.commands.common import parse_overrides, positive_int, write_rows_csv
 
 _BRAIN_KEYS = ("learner", "out_of_box")
 
@@ -84,14 +83,9 @@ def _parse_bounds(text: str | None):
 
 
 def write_curve_csv(path: Path, curve: list[dict]) -> None:
-    from navbot.gym_brain import CURVE_FIELDS
+    from navbot.gym_brain import CURVE_FIELDS as FIELDS
 
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(CURVE_FIELDS))
-        w.writeheader()
-        for row in curve:
-            w.writerow({k: row[k] for k in CURVE_FIELDS})
+    write_rows_csv(path, curve, FIELDS)
 
 
 def solve_summary(solved: list[int | None], budget: int) -> dict:

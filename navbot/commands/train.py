@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import csv
 import sys
 from pathlib import Path
 
-from navbot.commands.common import parse_overrides, positive_int
+from navbot.commands.common import parse_overrides, positive_int, write_rows_csv
 
 
 def register(sub) -> None:
@@ -35,14 +34,9 @@ def register(sub) -> None:
 
 
 def write_curve_csv(path: Path, curve: list[dict]) -> None:
-    from navbot.experiments.loop import CURVE_FIELDS
+    from navbot.experiments.runner import CSV_FIELDS as FIELDS
 
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(CURVE_FIELDS))
-        w.writeheader()
-        for row in curve:
-            w.writerow({k: row[k] for k in CURVE_FIELDS})
+    write_rows_csv(path, curve, FIELDS)
 
 
 def run(args) -> int:

@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from navbot.experiments import metrics as M
+from navbot.experiments.loop import CURVE_FIELDS
 from navbot.experiments.scenario import (
     Check,
     Ctx,
@@ -48,16 +49,7 @@ from navbot.progress import Progress
 __all__ = ["CURVE", "CurveKind", "run_scenario", "CSV_FIELDS", "read_curve_csv", "versions"]
 
 #: the CSV columns: the curve without wall time, so equal seeds give equal bytes
-CSV_FIELDS = (
-    "learning_steps",
-    "episodes",
-    "amplitude",
-    "mean_steps",
-    "median_steps",
-    "max_steps",
-    "success",
-    "items",
-)
+CSV_FIELDS = tuple(f for f in CURVE_FIELDS if f != "wall_seconds")
 _INT_FIELDS = {"learning_steps", "episodes", "max_steps", "items"}
 
 
