@@ -296,7 +296,10 @@ def test_backend_failures_are_per_task_and_retries_bounded(tmp_path, workers):
     assert not results["bad"].ok and results["bad"].attempts == 2
     assert "always fails" in results["bad"].error
     assert results["once"].ok and results["once"].attempts == 2
-    assert "ok" in seen
+    # progress is best effort across processes (queue feeder threads); exact in-process
+    assert set(seen) <= {"ok", "bad", "once"}
+    if workers == 0:
+        assert "ok" in seen
 
 
 def test_backend_registry_and_arguments():

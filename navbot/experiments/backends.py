@@ -209,12 +209,15 @@ class LocalBackend(Backend):
                 for task_id, task in self._pending:
                     launch(task_id, task)
                 self._pending.clear()
-        self._drain(on_progress)
+        self._drain(on_progress, timeout=0.2)  # late reports still in the workers' feeders
 
-    def _drain(self, on_progress) -> None:
+    def _drain(self, on_progress, timeout: float = 0.0) -> None:
         while True:
             try:
-                task_id, f = self._queue.get_nowait()
+                if timeout > 0:
+                    task_id, f = self._queue.get(timeout=timeout)
+                else:
+                    task_id, f = self._queue.get_nowait()
             except (queue_mod.Empty, EOFError, OSError):
                 return
             if on_progress is not None:
