@@ -5,19 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from navbot.commands.common import positive_int
-
-
-def _workers(text: str) -> int:
-    import argparse
-
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
-    return value
+from navbot.commands.common import nonnegative_int, positive_int
 
 
 def register(sub) -> None:
@@ -29,13 +17,16 @@ def register(sub) -> None:
     p.add_argument("--quick", action="store_true", help="the scenario's [quick] budgets")
     p.add_argument("--out", type=Path, default=None, help="run folder (default runs/NAME-TIME)")
     p.add_argument(
-        "--workers", type=_workers, default=2, help="parallel worker processes (0: in-process)"
+        "--workers",
+        type=nonnegative_int,
+        default=2,
+        help="parallel worker processes (0: in-process)",
     )
     p.add_argument("--backend", choices=sorted(BACKENDS), default="local")
     p.add_argument(
         "--address", default=None, help="Ray cluster to join (with --backend ray; else a local Ray)"
     )
-    p.add_argument("--retries", type=_workers, default=1, help="re-runs of a failed task")
+    p.add_argument("--retries", type=nonnegative_int, default=1, help="re-runs of a failed task")
     p.add_argument("--no-progress", action="store_true", help="no progress line on stderr")
     p.add_argument(
         "--resume",

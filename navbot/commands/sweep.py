@@ -5,19 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from navbot.commands.common import positive_int
-
-
-def _nonneg(text: str) -> int:
-    import argparse
-
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
-    return value
+from navbot.commands.common import nonnegative_int, positive_int
 
 
 def register(sub) -> None:
@@ -47,8 +35,10 @@ def register(sub) -> None:
     p.add_argument(
         "--address", default=None, help="Ray cluster to join (with --backend ray; else a local Ray)"
     )
-    p.add_argument("--workers", type=_nonneg, default=2, help="parallel workers (0: in-process)")
-    p.add_argument("--retries", type=_nonneg, default=1, help="re-runs of a failed task")
+    p.add_argument(
+        "--workers", type=nonnegative_int, default=2, help="parallel workers (0: in-process)"
+    )
+    p.add_argument("--retries", type=nonnegative_int, default=1, help="re-runs of a failed task")
     p.add_argument("--top", type=positive_int, default=10, help="ranking rows to print")
     p.add_argument("--no-progress", action="store_true", help="no progress line on stderr")
     p.set_defaults(func=run)
