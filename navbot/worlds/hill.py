@@ -55,6 +55,7 @@ import pymunk
 import pymunk.batch as pb
 
 from navbot.spaces import Box, Discrete, check_array
+from navbot.worlds.car import CarWorld
 
 __all__ = ["HillWorld", "hill_height", "TRACK_SCALE", "GOAL_X"]
 
@@ -273,10 +274,11 @@ class _Lane:
         return cx, vx * tx + vy * ty
 
 
-class HillWorld:
+class HillWorld(CarWorld):
     """Mountain-Car on a pymunk hill; the interface of :class:`navbot.worlds.MountainCar`."""
 
     name = "hill"
+    x_min, goal_x, v_max = X_MIN, GOAL_X, V_MAX
     observation_space = Box(np.array([X_MIN, -V_MAX]), np.array([GOAL_X, V_MAX]), ("x", "v"))
     metadata = {"render_modes": [None, "human", "rgb_array"], "render_fps": 10}
 
@@ -402,40 +404,11 @@ class HillWorld:
         }
 
     # -- the Gymnasium-shaped interface ----------------------------------------------
-    def sample_start(self) -> np.ndarray:
-        """A learning-episode start, uniform over the state box (x < goal)."""
-        x = self.np_random.uniform(X_MIN, GOAL_X)
-        v = self.np_random.uniform(-V_MAX, V_MAX)
-        return np.array([x, v])
-
-    def reset(self, seed: int | None = None, options: dict | None = None):
-        if seed is not None:
-            self.np_random = np.random.default_rng(seed)
-        options = dict(options or {})
-        state = options.pop("state", None)
-        if options:
-            raise ValueError(f"unknown reset option(s) {sorted(options)}; expected 'state'")
-        if state is None:
-            self.state = self.sample_start()
-        else:
-            self.state = self.observation_space.check("reset state", state)
-        self._elapsed = 0
+    def _after_reset(self) -> None:
         self.last_push = 0.0
         self.wheel_angle = 0.0
         if self.render_mode == "human":
             self.render()
-        return self.state.copy(), {"amplitude": self.amplitude}
-
-    def set_state(self, state) -> None:
-        """Place the car at ``(x, v)``; raises if the state is outside the box."""
-        self.state = self.observation_space.check("state", state)
-
-    def check_action(self, action):
-        if self.continuous:
-            return self.action_space.check(
-                "action", np.reshape(action, -1) if np.ndim(action) else [action]
-            )
-        return self.action_space.check("action", action)
 
     def step(self, action):
         action = self.check_action(action)

@@ -24,6 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from navbot.spaces import Box, Discrete, check_array
+from navbot.worlds.car import CarWorld
 
 __all__ = ["MountainCar", "velocity_heuristic"]
 
@@ -34,10 +35,11 @@ FORCE = 0.001
 GRAVITY = 0.0025
 
 
-class MountainCar:
+class MountainCar(CarWorld):
     """The analytic Mountain-Car world, with a single-step and a vectorized interface."""
 
     name = "mountain-car"
+    x_min, goal_x, v_max = X_MIN, GOAL_X, V_MAX
     observation_space = Box(np.array([X_MIN, -V_MAX]), np.array([X_MAX, V_MAX]), ("x", "v"))
 
     def __init__(
@@ -76,37 +78,6 @@ class MountainCar:
         return np.stack([x2, v2], axis=1), x2 >= GOAL_X
 
     # -- the Gymnasium-shaped interface ----------------------------------------------
-    def sample_start(self) -> np.ndarray:
-        """A learning-episode start, uniform over the state box (x < goal)."""
-        x = self.np_random.uniform(X_MIN, GOAL_X)
-        v = self.np_random.uniform(-V_MAX, V_MAX)
-        return np.array([x, v])
-
-    def reset(self, seed: int | None = None, options: dict | None = None):
-        if seed is not None:
-            self.np_random = np.random.default_rng(seed)
-        options = dict(options or {})
-        state = options.pop("state", None)
-        if options:
-            raise ValueError(f"unknown reset option(s) {sorted(options)}; expected 'state'")
-        if state is None:
-            self.state = self.sample_start()
-        else:
-            self.state = self.observation_space.check("reset state", state)
-        self._elapsed = 0
-        return self.state.copy(), {"amplitude": self.amplitude}
-
-    def set_state(self, state) -> None:
-        """Place the car at ``(x, v)``; raises if the state is outside the box."""
-        self.state = self.observation_space.check("state", state)
-
-    def check_action(self, action):
-        if self.continuous:
-            return self.action_space.check(
-                "action", np.reshape(action, -1) if np.ndim(action) else [action]
-            )
-        return self.action_space.check("action", action)
-
     def step(self, action):
         action = self.check_action(action)
         nxt, term = self.batch_step(
