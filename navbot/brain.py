@@ -31,33 +31,29 @@ inside the box), counted in ``stats()["clipped"]``; ``out_of_box="raise"`` refus
 NaN/inf, wrong shapes, bad rewards or flags, and rewards with no pending transition raise
 a ``ValueError`` naming the value, before anything in the brain changes.
 
-``save(path)`` writes one ``.npz`` (no pickle; a JSON header with the format name and
-version, the spaces and the config; the learner's arrays, rng included; the pending
-transitions), atomically. ``NavBrain.load(path)`` continues bit-for-bit. Not thread-safe.
+``save(path)`` writes one ``.npz`` (see ``navbot.persistence``; no pickle; a JSON header
+with the format name and version, the spaces and the config; the learner's arrays, rng
+included; the pending transitions), atomically. ``NavBrain.load(path)`` continues
+bit-for-bit. Not thread-safe.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import os
-import zipfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
-from navbot.io import atomic_write_npz, load_npz
 from navbot.learners import LEARNERS, make_learner
 from navbot.learners.base import config_from_dict
-from navbot.spaces import Box, Discrete, check_array, space_from_dict
+from navbot.persistence import FORMAT, VERSION, load_brain, save_brain
+from navbot.spaces import Box, Discrete, check_array
 
 __all__ = ["BrainConfig", "NavBrain", "as_space", "FORMAT", "VERSION"]
 
-FORMAT = "navbot-brain"
-VERSION = 1
 _OUT_OF_BOX = ("clip", "raise")
 _F64 = np.dtype(np.float64)
 
@@ -524,40 +520,10 @@ class NavBrain:
         """The agents whose last action still awaits its transition."""
         return list(self._pending)
 
-    # -- persistence ------------------------------------------------------------------
+    # -- persistence (navbot.persistence) ------------------------------------------
     def save(self, path: str | os.PathLike) -> None:
         """Write the whole brain to ``path`` (.npz, no pickle), atomically."""
-        ids = list(self._pending)
-        header = {
-            "format": FORMAT,
-            "version": VERSION,
-            "observation_space": self.observation_space.to_dict(),
-            "action_space": self.action_space.to_dict(),
-            "config": {
-                "learner": self.config.learner,
-                "learner_config": dataclasses.asdict(self.learner.config),
-                "out_of_box": self.config.out_of_box,
-            },
-            "seed": self.seed,
-            "counts": dict(self._counts),
-            "agents": ids,
-            "rewarded": [bool(self._pending[a][3]) for a in ids],
-        }
-        d = self.observation_space.dim
-        arrays = {
-            "header": np.frombuffer(json.dumps(header).encode(), dtype=np.uint8),
-            "pending_states": np.array([self._pending[a][0] for a in ids]).reshape(len(ids), d),
-            "pending_rewards": np.array([self._pending[a][2] for a in ids], dtype=np.float64),
-        }
-        if self._discrete:
-            arrays["pending_actions"] = np.array([self._pending[a][1] for a in ids], np.int64)
-        else:
-            k = self.action_space.dim
-            acts = [np.asarray(self._pending[a][1], np.float64) for a in ids]
-            arrays["pending_actions"] = np.array(acts).reshape(len(ids), k)
-        for key, value in self.learner.get_state().items():
-            arrays[f"learner.{key}"] = np.asarray(value)
-        atomic_write_npz(path, **arrays)
+        save_brain(self, path)
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> NavBrain:
@@ -565,62 +531,7 @@ class NavBrain:
 
         A missing file raises the usual OSError. Nothing in the file is executed.
         """
-        path = Path(path)
-        with open(path, "rb") as f:
-            magic = f.read(4)
-        if magic != b"PK\x03\x04":
-            raise ValueError(f"{path}: not a navbot brain file (not an .npz archive)")
-        try:
-            arrays = load_npz(path)
-        except (zipfile.BadZipFile, NotImplementedError, RuntimeError) as exc:
-            raise ValueError(f"{path}: not a readable navbot brain file ({exc})") from exc
-        try:
-            header = json.loads(bytes(np.asarray(arrays["header"], dtype=np.uint8)).decode())
-        except (KeyError, TypeError, ValueError, UnicodeDecodeError) as exc:
-            raise ValueError(f"{path}: not a navbot brain file (no readable header)") from exc
-        if not isinstance(header, dict) or header.get("format") != FORMAT:
-            raise ValueError(f"{path}: not a navbot brain file (format is not {FORMAT!r})")
-        if header.get("version") != VERSION:
-            raise ValueError(
-                f"{path}: navbot brain format version {header.get('version')!r} is not "
-                f"supported (this navbot reads version {VERSION})"
-            )
-        try:
-            return cls._from_saved(header, arrays)
-        except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
-            raise ValueError(f"{path}: corrupt navbot brain file: {exc}") from exc
-
-    @classmethod
-    def _from_saved(cls, header: dict, arrays: dict) -> NavBrain:
-        brain = cls(
-            space_from_dict(header["observation_space"]),
-            space_from_dict(header["action_space"]),
-            config=header["config"],
-            seed=header["seed"],
-        )
-        prefix = "learner."
-        learner_state = {k[len(prefix) :]: v for k, v in arrays.items() if k.startswith(prefix)}
-        brain.learner.set_state(learner_state)
-        counts = header["counts"]
-        if set(counts) != set(brain._counts):
-            raise ValueError(f"counters {sorted(counts)} do not match {sorted(brain._counts)}")
-        brain._counts = {k: int(v) for k, v in counts.items()}
-        ids = [_check_agent_id(a) for a in header["agents"]]
-        rewarded = [bool(x) for x in header["rewarded"]]
-        S = np.asarray(arrays["pending_states"], dtype=np.float64)
-        A = arrays["pending_actions"]
-        R = np.asarray(arrays["pending_rewards"], dtype=np.float64)
-        m = len(ids)
-        if len(set(ids)) != m or len(rewarded) != m or len(S) != m or len(A) != m or len(R) != m:
-            raise ValueError(f"pending transitions disagree in length ({m} agents)")
-        for i, agent_id in enumerate(ids):
-            s, _ = brain._check_obs(S[i], "saved pending state")
-            if brain._discrete:
-                a = brain.action_space.check("saved pending action", A[i])
-            else:
-                a = np.asarray(A[i], dtype=np.float64).copy()
-            brain._pending[agent_id] = [s, a, float(R[i]), rewarded[i]]
-        return brain
+        return load_brain(path, cls)
 
 
 def _explain_fallback(learner, s: np.ndarray) -> dict:
