@@ -1,27 +1,10 @@
 """The navigation arena: top-down pymunk bots that chase goals which keep changing.
 
-Physics
-    A pymunk space with zero gravity, rebuilt by every ``reset``. Each bot is a dynamic disc
-    tied to a kinematic control body by a PivotJoint and a GearJoint with ``max_bias = 0``
-    (pymunk's ``examples/tank.py``): the joints only cancel the velocity difference, with a
-    bounded force, so setting the control body's velocity is a desired-velocity command, the
-    force bound is the bot's acceleration limit and a zero command is ground friction.
-Action
-    A 2-D desired velocity in ``[-1, 1]^2`` (times ``max_speed``, norm clipped to it),
-    expressed in the bot frame (below). A holonomic disc has no heading to turn, so
-    thrust-and-turn would add a heading state dimension and a turning problem the learner
-    would have to solve first; a desired velocity keeps both the state and the action small.
-Bot frame and perception (8 dims by default, all in a box)
-    The frame's x axis points at the goal (at the route-hint waypoint when ``route_hint``),
-    y to its left. A disc has no heading, so this goal-aligned frame is the only
-    egocentric frame; it makes the goal direction the constant +x (free invariance: the
-    open-space policy is one constant action) and removes one input. Inputs: goal distance
-    ``min(d / distance_scale, 1)``; own velocity ``(v_x, v_y) / max_speed`` in the frame;
-    ``n_rays`` range sensors (``space.segment_query_first``) at angles spread over
-    ``ray_spread_deg`` around +x, each ``clearance / ray_range`` clipped to [0, 1]. Why 8:
-    1 + 2 are the least a goal seeker needs; 5 rays (front, two at +-40 deg, two at +-80)
-    are the fewest that see a pillar ahead and a wall alongside, and the case base's size
-    grows with every input.
+Bodies, frame and senses
+    See ``bodies`` (discs on a kinematic control body: desired-velocity command, bounded
+    force = acceleration limit = ground grip) and ``sensors`` (the goal- or waypoint-aligned
+    frame, range rays). The action is a 2-D desired velocity in ``[-1, 1]^2`` (times
+    ``max_speed``, norm-clipped) in the bot frame: a holonomic disc has no heading to turn.
 Reward (per control step of ``control_every`` physics frames)
     ``progress / (max_speed * dt) - time_cost``: progress is the decrease of the geodesic
     distance to the goal (a grid distance field, bilinear between cells; ``euclidean`` is
@@ -50,140 +33,32 @@ from __future__ import annotations
 import copy
 import math
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict
 
 import numpy as np
 import pymunk
 
-from navbot.planning.astar import FieldSolver, Grid, path_length, smooth_path
 from navbot.spaces import Box, check_array
+from navbot.worlds.arena.bodies import (
+    BOT_TYPE,
+    CAT_BOT,
+    CAT_PLAYER,
+    CAT_WALL,
+    WALL_TYPE,
+    Bot,
+    control_pair,
+    make_disc,
+)
+from navbot.worlds.arena.changes import LayoutChanges
+from navbot.worlds.arena.config import ArenaConfig
+from navbot.worlds.arena.navgrid import NavGrid
+from navbot.worlds.arena.sensors import basis, cast_rays, ray_angles
 from navbot.worlds.arena_layouts import clearance, get_layout
 
-__all__ = ["Arena", "ArenaConfig"]
-
-WALL_TYPE, BOT_TYPE = 1, 2
-CAT_WALL, CAT_BOT, CAT_PLAYER = 0b001, 0b010, 0b100
-_NEIGH = ((-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1))
+__all__ = ["Arena"]
 
 
-@dataclass
-class ArenaConfig:
-    layout: str | dict = "pillars"
-    """layout name (open, pillars, rooms) or a layout dict (see arena_layouts)"""
-    n_bots: int = 1
-    """number of bots in the arena"""
-    physics_hz: int = 60
-    """physics frames per simulated second"""
-    control_every: int = 4
-    """physics frames per control step (decision); 4 at 60 Hz is 15 decisions a second"""
-    bot_radius: float = 0.3
-    """bot disc radius (m)"""
-    max_speed: float = 3.0
-    """bot top speed (m/s)"""
-    max_accel: float = 12.0
-    """bot acceleration limit (m/s^2): the joints' force bound divided by the mass"""
-    n_rays: int = 5
-    """number of range sensors"""
-    ray_spread_deg: float = 160.0
-    """angle covered by the rays, centred on the frame's +x"""
-    ray_range: float = 3.0
-    """sensor range beyond the bot's rim (m)"""
-    distance_scale: float = 4.0
-    """goal distances at or beyond this read 1 (m)"""
-    goal_radius: float = 0.5
-    """a goal is reached when the bot centre comes this close (m)"""
-    goal_min_dist: float = 4.0
-    """random goals appear at least this far from the bot (m)"""
-    timeout_factor: float = 3.0
-    """a goal moves after this many times its lower bound"""
-    goal_mode: str = "random"
-    """random: a new random goal on reach/timeout; follow: goals track the player"""
-    route_hint: bool = False
-    """align the frame with the next waypoint of the grid route instead of the goal"""
-    hint_lookahead: int = 4
-    """how many grid cells ahead along the route the hint waypoint lies"""
-    progress: str = "geodesic"
-    """progress measure for the reward: geodesic (grid distance field) or euclidean"""
-    time_cost: float = 0.0
-    """reward subtracted every control step (0: see the module notes on why)"""
-    reward_goal: float = 1.0
-    """reward on reaching a goal"""
-    reward_collision: float = -1.0
-    """reward per new wall contact"""
-    bot_collisions: bool = False
-    """bots collide with one another (off: a team shares the arena without blocking)"""
-    player: bool = False
-    """add a player body (a moving target for goal_mode = follow)"""
-    player_speed: float = 2.0
-    """the player's top speed (m/s)"""
-    grid_res: float = 0.25
-    """planning-grid cell size (m)"""
-    plan_margin: float = 0.05
-    """extra inflation of the planning grid beyond the bot radius (m)"""
-    spawn: list | None = None
-    """bot start positions [[x, y], ...]; None samples free positions"""
-
-    def __post_init__(self) -> None:
-        def pos_int(name, v):
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ValueError(f"arena {name} must be an integer >= 1, got {v!r}")
-
-        for name in ("n_bots", "physics_hz", "control_every", "n_rays", "hint_lookahead"):
-            pos_int(name, getattr(self, name))
-        for name in (
-            "bot_radius",
-            "max_speed",
-            "max_accel",
-            "ray_range",
-            "distance_scale",
-            "goal_radius",
-            "timeout_factor",
-            "player_speed",
-            "grid_res",
-        ):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not (0 < v < math.inf):
-                raise ValueError(f"arena {name} must be a finite number > 0, got {v!r}")
-        for name in ("goal_min_dist", "plan_margin", "time_cost", "ray_spread_deg"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not (0 <= v < math.inf):
-                raise ValueError(f"arena {name} must be a finite number >= 0, got {v!r}")
-        for name in ("reward_goal", "reward_collision"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-                raise ValueError(f"arena {name} must be a finite number, got {v!r}")
-        if self.goal_mode not in ("random", "follow"):
-            raise ValueError(
-                f"arena goal_mode must be 'random' or 'follow', got {self.goal_mode!r}"
-            )
-        if self.goal_mode == "follow" and not self.player:
-            raise ValueError("arena goal_mode 'follow' needs player = true")
-        if self.progress not in ("geodesic", "euclidean"):
-            raise ValueError(
-                f"arena progress must be 'geodesic' or 'euclidean', got {self.progress!r}"
-            )
-        if self.ray_spread_deg > 360:
-            raise ValueError(f"arena ray_spread_deg must be <= 360, got {self.ray_spread_deg}")
-
-
-@dataclass
-class _Bot:
-    body: pymunk.Body
-    shape: pymunk.Circle
-    control: pymunk.Body
-    goal: np.ndarray
-    goal_t0: int = 0
-    lower_bound: float = math.inf
-    timeout: float = math.inf
-    goal_id: int = -1
-    dist: float = 0.0
-    contacts: int = 0
-    goal_contacts: int = 0
-    idle: bool = False
-    prev_pos: np.ndarray = field(default_factory=lambda: np.zeros(2))
-
-
-class Arena:
+class Arena(LayoutChanges):
     """``n_bots`` bots in one pymunk space; ``step`` takes one action per bot."""
 
     name = "arena"
@@ -204,8 +79,7 @@ class Arena:
         low = np.array([0.0, -1.0, -1.0] + [0.0] * c.n_rays)
         self.observation_space = Box(low, np.ones(d), names)
         self.action_space = Box(-np.ones(2), np.ones(2), ("v_x", "v_y"))
-        half = math.radians(c.ray_spread_deg) / 2
-        self.ray_angles = np.linspace(-half, half, c.n_rays) if c.n_rays > 1 else np.zeros(1)
+        self.ray_angles = ray_angles(c.n_rays, c.ray_spread_deg)
         self.dt = 1.0 / c.physics_hz
         self.control_dt = c.control_every * self.dt
         self.goal_provider: Callable | None = None
@@ -229,7 +103,7 @@ class Arena:
         self.records: list[dict] = []
         self.changes: list[dict] = []
         self._static: dict[str, list] = {}
-        self._fields: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+        self.nav = NavGrid(self.width, self.height, c)
         w, h = self.width, self.height
         edges = [((0, 0), (w, 0)), ((w, 0), (w, h)), ((w, h), (0, h)), ((0, h), (0, 0))]
         segs = [pymunk.Segment(self.space.static_body, a, b, 0.05) for a, b in edges]
@@ -245,7 +119,7 @@ class Arena:
         self.player_body = self._make_player() if c.player else None
         self.player_control = None if self.player_body is None else self._player_control
         spawns = self._spawns()
-        self.bots: list[_Bot] = []
+        self.bots: list[Bot] = []
         self._shape_bot: dict[pymunk.Shape, int] = {}
         for i, p in enumerate(spawns):
             self.bots.append(self._make_bot(i, p))
@@ -272,42 +146,24 @@ class Arena:
             self.space.add(s)
         self._static[name] = shapes
 
-    def _control_pair(self, body: pymunk.Body, accel: float) -> pymunk.Body:
-        control = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
-        control.position = body.position
-        pivot = pymunk.PivotJoint(control, body, (0, 0), (0, 0))
-        pivot.max_bias = 0.0  # velocity correction only: friction, not a spring
-        pivot.max_force = body.mass * accel
-        gear = pymunk.GearJoint(control, body, 0.0, 1.0)
-        gear.max_bias = 0.0
-        gear.max_force = body.moment * 10.0
-        self.space.add(control, pivot, gear)
-        return control
-
-    def _make_bot(self, i: int, pos) -> _Bot:
+    def _make_bot(self, i: int, pos) -> Bot:
         c = self.config
-        body = pymunk.Body(1.0, pymunk.moment_for_circle(1.0, 0.0, c.bot_radius))
-        body.position = tuple(pos)
-        shape = pymunk.Circle(body, c.bot_radius)
-        shape.collision_type = BOT_TYPE
         mask = CAT_WALL | CAT_PLAYER | (CAT_BOT if c.bot_collisions else 0)
-        shape.filter = pymunk.ShapeFilter(categories=CAT_BOT, mask=mask)
-        shape.friction = 0.0
+        body, shape = make_disc(self.space, pos, c.bot_radius, CAT_BOT, mask)
+        shape.collision_type = BOT_TYPE
         shape.elasticity = 0.0
         self.space.add(body, shape)
-        control = self._control_pair(body, c.max_accel)
+        control, pivot = control_pair(self.space, body, c.max_accel)
         self._shape_bot[shape] = i
-        return _Bot(body, shape, control, np.array(pos, dtype=np.float64), prev_pos=np.array(pos))
+        pos = np.array(pos, dtype=np.float64)
+        return Bot(body, shape, control, pos.copy(), prev_pos=np.array(pos), pivot=pivot)
 
     def _make_player(self) -> pymunk.Body:
         c = self.config
-        body = pymunk.Body(1.0, pymunk.moment_for_circle(1.0, 0.0, c.bot_radius))
-        body.position = tuple(self._sample_free(c.bot_radius + 0.2))
-        shape = pymunk.Circle(body, c.bot_radius)
-        shape.filter = pymunk.ShapeFilter(categories=CAT_PLAYER, mask=CAT_WALL | CAT_BOT)
-        shape.friction = 0.0
+        pos = self._sample_free(c.bot_radius + 0.2)
+        body, shape = make_disc(self.space, pos, c.bot_radius, CAT_PLAYER, CAT_WALL | CAT_BOT)
         self.space.add(body, shape)
-        self._player_control = self._control_pair(body, 2 * c.max_accel)
+        self._player_control, _ = control_pair(self.space, body, 2 * c.max_accel)
         return body
 
     def _spawns(self) -> list[np.ndarray]:
@@ -337,119 +193,36 @@ class Arena:
                 return p
         raise ValueError(f"no free position with clearance {min_clearance} m in this layout")
 
-    # -- planning grid --------------------------------------------------------------------
+    # -- planning grid (navgrid.NavGrid) ---------------------------------------------------
+    @property
+    def grid(self):
+        """The inflated occupancy grid (``navbot.planning.astar.Grid``)."""
+        return self.nav.grid
+
+    @property
+    def _labels(self) -> np.ndarray:
+        return self.nav.labels
+
     def _rebuild_grid(self) -> None:
-        c = self.config
-        res = c.grid_res
-        cols, rows = int(round(self.width / res)), int(round(self.height / res))
-        xs = (np.arange(cols) + 0.5) * res
-        ys = (np.arange(rows) + 0.5) * res
-        X, Y = np.meshgrid(xs, ys)
-        cl = clearance(self.layout, np.stack([X.ravel(), Y.ravel()], axis=1)).reshape(rows, cols)
-        self.grid = Grid.from_clearance(cl, c.bot_radius + c.plan_margin, res)
-        self._solver = FieldSolver(self.grid)
-        self._labels = _components(self.grid.blocked)
-        self._fields.clear()
+        self.nav.rebuild(self.layout)
 
     def _free_cell_near(self, xy) -> tuple[int, int]:
-        """The bot's cell, or the nearest free one when it is pressed against a wall."""
-        r, c = self.grid.cell_of(xy)
-        if not self.grid.blocked[r, c]:
-            return r, c
-        rows, cols = self.grid.shape
-        for rad in range(1, 6):
-            best = None
-            for dr in range(-rad, rad + 1):
-                for dc in range(-rad, rad + 1):
-                    rr, cc = r + dr, c + dc
-                    if 0 <= rr < rows and 0 <= cc < cols and not self.grid.blocked[rr, cc]:
-                        d = dr * dr + dc * dc
-                        if best is None or d < best[0]:
-                            best = (d, (rr, cc))
-            if best is not None:
-                return best[1]
-        return r, c
+        return self.nav.free_cell_near(xy)
 
     def _field(self, goal_xy) -> tuple[np.ndarray, np.ndarray]:
-        """(distance in m, hint waypoint flat index) for the goal's cell, cached."""
-        cell = self.grid.cell_of(goal_xy)
-        hit = self._fields.get(cell)
-        if hit is not None:
-            return hit
-        dist = self._solver.field(cell) * self.grid.res
-        rows, cols = dist.shape
-        pad = np.pad(dist, 1, constant_values=np.inf)
-        flat = np.arange(rows * cols).reshape(rows, cols)
-        best = dist.copy()
-        parent = flat.copy()
-        for dr, dc in _NEIGH:
-            nb = pad[1 + dr : 1 + dr + rows, 1 + dc : 1 + dc + cols]
-            better = nb < best - 1e-12
-            best = np.where(better, nb, best)
-            idx = np.clip(flat + dr * cols + dc, 0, rows * cols - 1)
-            parent = np.where(better, idx, parent)
-        step = parent.ravel()
-        hint = step.copy()
-        for _ in range(self.config.hint_lookahead - 1):
-            hint = step[hint]
-        if len(self._fields) > 4096:
-            self._fields.clear()
-        self._fields[cell] = (dist, hint)
-        return dist, hint
+        return self.nav.field(goal_xy)
 
     def geodesic(self, goal_xy, xy) -> float:
-        """Distance field value at ``xy`` for a goal at ``goal_xy``, bilinear between cells."""
-        dist, _ = self._field(goal_xy)
-        res = self.grid.res
-        u = float(xy[0]) / res - 0.5
-        v = float(xy[1]) / res - 0.5
-        c0, r0 = int(math.floor(u)), int(math.floor(v))
-        fu, fv = u - c0, v - r0
-        rows, cols = dist.shape
-        tot = wsum = 0.0
-        for dr, dc, w in ((0, 0, (1 - fu) * (1 - fv)), (0, 1, fu * (1 - fv))):
-            tot, wsum = _acc(dist, r0 + dr, c0 + dc, w, tot, wsum)
-        for dr, dc, w in ((1, 0, (1 - fu) * fv), (1, 1, fu * fv)):
-            tot, wsum = _acc(dist, r0 + dr, c0 + dc, w, tot, wsum)
-        if wsum <= 1e-9:
-            cell = self._free_cell_near(xy)
-            d = dist[cell]
-            return float(d + np.linalg.norm(self.grid.centre(cell) - np.asarray(xy)))
-        return tot / wsum
+        """Grid distance (m) from ``xy`` to a goal at ``goal_xy``, bilinear between cells."""
+        return self.nav.geodesic(goal_xy, xy)
 
     def shortest_path(self, start_xy, goal_xy) -> list[np.ndarray] | None:
-        """A taut shortest route (world points) from the field's descent, or None."""
-        dist, _ = self._field(goal_xy)
-        cell = self._free_cell_near(start_xy)
-        if not math.isfinite(dist[cell]):
-            return None
-        goal_cell = self.grid.cell_of(goal_xy)
-        cells = [cell]
-        rows, cols = dist.shape
-        while cell != goal_cell and len(cells) < rows * cols:
-            r, c = cell
-            nxt = min(
-                (
-                    (dist[r + dr, c + dc], (r + dr, c + dc))
-                    for dr, dc in _NEIGH
-                    if 0 <= r + dr < rows and 0 <= c + dc < cols
-                ),
-                key=lambda t: t[0],
-            )
-            cell = nxt[1]
-            cells.append(cell)
-        pts = [np.asarray(start_xy, dtype=np.float64)]
-        pts += [self.grid.centre(cc) for cc in cells[1:-1]]
-        pts.append(np.asarray(goal_xy, dtype=np.float64))
-        return smooth_path(self.grid, pts)
+        """A taut shortest route (world points), or None when unreachable."""
+        return self.nav.shortest_path(start_xy, goal_xy)
 
     def lower_bound(self, start_xy, goal_xy) -> float:
         """``(shortest-path length - goal_radius) / max_speed`` in seconds (inf: unreachable)."""
-        path = self.shortest_path(start_xy, goal_xy)
-        if path is None:
-            return math.inf
-        c = self.config
-        return max(path_length(path) - c.goal_radius, 0.0) / c.max_speed
+        return self.nav.lower_bound(start_xy, goal_xy, self.config.max_speed)
 
     # -- goals -----------------------------------------------------------------------------
     def check_goal(self, goal_xy) -> np.ndarray:
@@ -558,82 +331,6 @@ class Arena:
             return float(np.linalg.norm(np.asarray(goal) - np.asarray(pos)))
         return self.geodesic(goal, pos)
 
-    # -- changes mid-run -----------------------------------------------------------------
-    def set_door(self, name: str, open_: bool) -> None:
-        """Open or close the door ``name``; the planning grid follows."""
-        door = self._item("doors", name)
-        door["open"] = bool(open_)
-        self._add_static(name, [] if door["open"] else [self._box_shape(door["rect"])])
-        self._after_change({"kind": "door", "name": name, "open": door["open"]})
-
-    def move_obstacle(self, name: str, center) -> None:
-        """Move pillar ``name`` (a circle) or box ``name`` so that its centre is ``center``."""
-        p = check_array("obstacle centre", center, (2,))
-        for key in ("circles", "boxes"):
-            for item in self.layout[key]:
-                if item["name"] != name:
-                    continue
-                if key == "circles":
-                    r = item["radius"]
-                    if not (r <= p[0] <= self.width - r and r <= p[1] <= self.height - r):
-                        raise ValueError(f"pillar {name!r} at {p.tolist()} leaves the arena")
-                    item["center"] = p.tolist()
-                    shapes = [self._circle_shape(item)]
-                else:
-                    x0, y0, x1, y1 = item["rect"]
-                    hw, hh = (x1 - x0) / 2, (y1 - y0) / 2
-                    if not (hw <= p[0] <= self.width - hw and hh <= p[1] <= self.height - hh):
-                        raise ValueError(f"box {name!r} at {p.tolist()} leaves the arena")
-                    item["rect"] = [p[0] - hw, p[1] - hh, p[0] + hw, p[1] + hh]
-                    shapes = [self._box_shape(item["rect"])]
-                self._add_static(name, shapes)
-                self._after_change({"kind": "move", "name": name, "center": p.tolist()})
-                return
-        raise ValueError(f"no obstacle named {name!r}; known: {self._names('circles', 'boxes')}")
-
-    def toggle(self, name: str) -> None:
-        """Demos' key: flip a door, or remove/restore any other obstacle."""
-        if any(d["name"] == name for d in self.layout["doors"]):
-            self.set_door(name, not self._item("doors", name)["open"])
-            return
-        for key in ("circles", "boxes"):
-            for item in self.layout[key]:
-                if item["name"] == name:
-                    hidden = item.get("hidden", False)
-                    item["hidden"] = not hidden
-                    if item["hidden"]:
-                        self._add_static(name, [])
-                    elif key == "circles":
-                        self._add_static(name, [self._circle_shape(item)])
-                    else:
-                        self._add_static(name, [self._box_shape(item["rect"])])
-                    self._after_change({"kind": "toggle", "name": name})
-                    return
-        raise ValueError(f"no obstacle or door named {name!r}")
-
-    def _item(self, key: str, name: str) -> dict:
-        for item in self.layout[key]:
-            if item["name"] == name:
-                return item
-        raise ValueError(f"no {key[:-1]} named {name!r}; known: {self._names(key)}")
-
-    def _names(self, *keys) -> list[str]:
-        return [it["name"] for k in keys for it in self.layout[k]]
-
-    def _after_change(self, event: dict) -> None:
-        self._rebuild_grid()
-        self.changes.append({**event, "time": self.time})
-        self._pending_truncate = set()
-        for i, b in enumerate(self.bots):
-            if b.idle or not math.isfinite(b.timeout):
-                continue
-            cell = self.grid.cell_of(b.goal)
-            start = self._free_cell_near(np.array(b.body.position))
-            if self.grid.blocked[cell] or self._labels[cell] != self._labels[start]:
-                self._pending_truncate.add(i)
-            else:
-                b.dist = self._distance(b.goal, np.array(b.body.position))
-
     # -- stepping ------------------------------------------------------------------------
     def _on_contact(self, arbiter, space, data) -> None:
         for s in arbiter.shapes:
@@ -661,22 +358,10 @@ class Arena:
     def hint_point(self, i: int) -> np.ndarray:
         """The route-hint waypoint: ``hint_lookahead`` cells ahead on the grid route."""
         b = self.bots[i]
-        pos = np.array(b.body.position)
-        if self.grid.blocked[self.grid.cell_of(b.goal)]:
-            return b.goal  # a change just covered the goal; it moves on the next step
-        dist, hint = self._field(b.goal)
-        cell = self._free_cell_near(pos)
-        if not math.isfinite(dist[cell]):
-            return b.goal
-        rows, cols = dist.shape
-        w = int(hint[cell[0] * cols + cell[1]])
-        wr, wc = divmod(w, cols)
-        if (wr, wc) == self.grid.cell_of(b.goal):
-            return b.goal
-        return self.grid.centre((wr, wc))
+        return self.nav.hint_point(b.goal, np.array(b.body.position))
 
     def _velocities_for(self, pos: np.ndarray, acts: np.ndarray) -> np.ndarray:
-        ex, ey = _basis(self._targets(range(len(self.bots))) - pos)
+        ex, ey = basis(self._targets(range(len(self.bots))) - pos)
         v = (acts[:, :1] * ex + acts[:, 1:] * ey) * self.config.max_speed
         n = np.hypot(v[:, 0], v[:, 1])
         scale = np.where(n > self.config.max_speed, self.config.max_speed / np.maximum(n, 1e-12), 1)
@@ -715,7 +400,7 @@ class Arena:
         pos = np.array([b.body.position for b in bots], dtype=np.float64).reshape(-1, 2)
         vel = np.array([b.body.velocity for b in bots], dtype=np.float64).reshape(-1, 2)
         goals = np.array([b.goal for b in bots]).reshape(-1, 2)
-        ex, ey = _basis(self._targets(idx) - pos)
+        ex, ey = basis(self._targets(idx) - pos)
         out = np.empty((len(idx), 3 + c.n_rays))
         out[:, 0] = np.minimum(np.hypot(*(goals - pos).T) / c.distance_scale, 1.0)
         out[:, 1] = np.clip(np.sum(vel * ex, axis=1) / c.max_speed, -1.0, 1.0)
@@ -725,20 +410,9 @@ class Arena:
 
     def _rays_batch(self, pos: np.ndarray, ex: np.ndarray) -> np.ndarray:
         c = self.config
-        reach = c.bot_radius + c.ray_range
-        ca, sa = np.cos(self.ray_angles), np.sin(self.ray_angles)
-        ends_x = pos[:, :1] + reach * (ex[:, :1] * ca - ex[:, 1:] * sa)
-        ends_y = pos[:, 1:] + reach * (ex[:, :1] * sa + ex[:, 1:] * ca)
-        alpha = np.ones(ends_x.shape)
-        query = self.space.segment_query_first
-        flt = self._ray_filter
-        for i, (px, py) in enumerate(pos.tolist()):
-            exs, eys = ends_x[i].tolist(), ends_y[i].tolist()
-            for k in range(len(exs)):
-                hit = query((px, py), (exs[k], eys[k]), 0.0, flt)
-                if hit is not None:
-                    alpha[i, k] = hit.alpha
-        return np.clip((alpha * reach - c.bot_radius) / c.ray_range, 0.0, 1.0)
+        return cast_rays(
+            self.space, self._ray_filter, pos, ex, self.ray_angles, c.bot_radius, c.ray_range
+        )
 
     def rays(self, pos, ex) -> np.ndarray:
         """Range readings in [0, 1] for rays at ``ray_angles`` around unit direction ``ex``."""
@@ -869,50 +543,9 @@ class Arena:
         }
 
 
-def _basis(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Unit x axes along rows of ``d`` (+x where ``d`` is zero) and their left normals."""
-    n = np.hypot(d[:, 0], d[:, 1])
-    ok = n > 1e-9
-    ex = np.where(ok[:, None], d / np.where(ok, n, 1.0)[:, None], [1.0, 0.0])
-    return ex, np.stack([-ex[:, 1], ex[:, 0]], axis=1)
-
-
-def _acc(dist, r, c, w, tot, wsum):
-    rows, cols = dist.shape
-    if 0 <= r < rows and 0 <= c < cols and math.isfinite(dist[r, c]) and w > 0:
-        return tot + w * dist[r, c], wsum + w
-    return tot, wsum
-
-
 def _segment_hits(a, b, p, radius: float) -> bool:
     ax, ay, bx, by, px, py = float(a[0]), float(a[1]), float(b[0]), float(b[1]), p[0], p[1]
     abx, aby = bx - ax, by - ay
     L2 = abx * abx + aby * aby
     t = 0.0 if L2 < 1e-18 else min(max(((px - ax) * abx + (py - ay) * aby) / L2, 0.0), 1.0)
     return math.hypot(px - ax - t * abx, py - ay - t * aby) <= radius
-
-
-def _components(blocked: np.ndarray) -> np.ndarray:
-    """Connected components (8-connected, no corner cutting) of the free cells; -1 blocked."""
-    rows, cols = blocked.shape
-    lab = np.full(blocked.shape, -1, dtype=np.int64)
-    k = 0
-    for r0 in range(rows):
-        for c0 in range(cols):
-            if blocked[r0, c0] or lab[r0, c0] >= 0:
-                continue
-            stack = [(r0, c0)]
-            lab[r0, c0] = k
-            while stack:
-                r, c = stack.pop()
-                for dr, dc in _NEIGH:
-                    rr, cc = r + dr, c + dc
-                    if not (0 <= rr < rows and 0 <= cc < cols) or blocked[rr, cc]:
-                        continue
-                    if dr and dc and (blocked[r + dr, c] or blocked[r, c + dc]):
-                        continue
-                    if lab[rr, cc] < 0:
-                        lab[rr, cc] = k
-                        stack.append((rr, cc))
-            k += 1
-    return lab

@@ -1,0 +1,108 @@
+"""The arena's configuration: one dataclass, every field a one-line doc, checked on build."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+__all__ = ["ArenaConfig"]
+
+
+@dataclass
+class ArenaConfig:
+    layout: str | dict = "pillars"
+    """layout name (open, pillars, rooms) or a layout dict (see arena_layouts)"""
+    n_bots: int = 1
+    """number of bots in the arena"""
+    physics_hz: int = 60
+    """physics frames per simulated second"""
+    control_every: int = 4
+    """physics frames per control step (decision); 4 at 60 Hz is 15 decisions a second"""
+    bot_radius: float = 0.3
+    """bot disc radius (m)"""
+    max_speed: float = 3.0
+    """bot top speed (m/s)"""
+    max_accel: float = 12.0
+    """bot acceleration limit (m/s^2): the joints' force bound divided by the mass"""
+    n_rays: int = 5
+    """number of range sensors"""
+    ray_spread_deg: float = 160.0
+    """angle covered by the rays, centred on the frame's +x"""
+    ray_range: float = 3.0
+    """sensor range beyond the bot's rim (m)"""
+    distance_scale: float = 4.0
+    """goal distances at or beyond this read 1 (m)"""
+    goal_radius: float = 0.5
+    """a goal is reached when the bot centre comes this close (m)"""
+    goal_min_dist: float = 4.0
+    """random goals appear at least this far from the bot (m)"""
+    timeout_factor: float = 3.0
+    """a goal moves after this many times its lower bound"""
+    goal_mode: str = "random"
+    """random: a new random goal on reach/timeout; follow: goals track the player"""
+    route_hint: bool = False
+    """align the frame with the next waypoint of the grid route instead of the goal"""
+    hint_lookahead: int = 4
+    """how many grid cells ahead along the route the hint waypoint lies"""
+    progress: str = "geodesic"
+    """progress measure for the reward: geodesic (grid distance field) or euclidean"""
+    time_cost: float = 0.0
+    """reward subtracted every control step (0: see the module notes on why)"""
+    reward_goal: float = 1.0
+    """reward on reaching a goal"""
+    reward_collision: float = -1.0
+    """reward per new wall contact"""
+    bot_collisions: bool = False
+    """bots collide with one another (off: a team shares the arena without blocking)"""
+    player: bool = False
+    """add a player body (a moving target for goal_mode = follow)"""
+    player_speed: float = 2.0
+    """the player's top speed (m/s)"""
+    grid_res: float = 0.25
+    """planning-grid cell size (m)"""
+    plan_margin: float = 0.05
+    """extra inflation of the planning grid beyond the bot radius (m)"""
+    spawn: list | None = None
+    """bot start positions [[x, y], ...]; None samples free positions"""
+
+    def __post_init__(self) -> None:
+        def pos_int(name, v):
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"arena {name} must be an integer >= 1, got {v!r}")
+
+        for name in ("n_bots", "physics_hz", "control_every", "n_rays", "hint_lookahead"):
+            pos_int(name, getattr(self, name))
+        for name in (
+            "bot_radius",
+            "max_speed",
+            "max_accel",
+            "ray_range",
+            "distance_scale",
+            "goal_radius",
+            "timeout_factor",
+            "player_speed",
+            "grid_res",
+        ):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not (0 < v < math.inf):
+                raise ValueError(f"arena {name} must be a finite number > 0, got {v!r}")
+        for name in ("goal_min_dist", "plan_margin", "time_cost", "ray_spread_deg"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not (0 <= v < math.inf):
+                raise ValueError(f"arena {name} must be a finite number >= 0, got {v!r}")
+        for name in ("reward_goal", "reward_collision"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                raise ValueError(f"arena {name} must be a finite number, got {v!r}")
+        if self.goal_mode not in ("random", "follow"):
+            raise ValueError(
+                f"arena goal_mode must be 'random' or 'follow', got {self.goal_mode!r}"
+            )
+        if self.goal_mode == "follow" and not self.player:
+            raise ValueError("arena goal_mode 'follow' needs player = true")
+        if self.progress not in ("geodesic", "euclidean"):
+            raise ValueError(
+                f"arena progress must be 'geodesic' or 'euclidean', got {self.progress!r}"
+            )
+        if self.ray_spread_deg > 360:
+            raise ValueError(f"arena ray_spread_deg must be <= 360, got {self.ray_spread_deg}")
