@@ -220,6 +220,8 @@ class NavBrain:
         self.learner = make_learner(
             self.config.learner, obs_space, act_space, self.config.learner_config, self.seed
         )
+        # learn(s, a, r, s', False) + act(s') in one call, where the learner has it
+        self._fused = getattr(self.learner, "learn_act", None)
         self._discrete = isinstance(act_space, Discrete)
         self._shape = obs_space.shape
         self._low, self._high = obs_space.low, obs_space.high
@@ -315,10 +317,15 @@ class NavBrain:
             a = learner.act(s, explore)
             return a if self._discrete else np.array(a, dtype=np.float64)
         p = self._pending.get(agent_id)
-        if p is not None:
+        if p is None:
+            a = learner.act(s, explore)
+        elif self._fused is not None:
+            a = self._fused(p[0], p[1], p[2], s, explore)  # one case-base query at s
+            counts["transitions"] += 1
+        else:
             learner.learn(p[0], p[1], p[2], s, False)
             counts["transitions"] += 1
-        a = learner.act(s, explore)
+            a = learner.act(s, explore)
         if p is None:
             self._pending[agent_id] = [s, a, 0.0, False]
         else:

@@ -337,3 +337,38 @@ def test_capped_learner_evicts_and_keeps_learning():
         zs = (s - L.cases.low) * L.cases.factor
         expected = np.flatnonzero(np.sum((z - zs) ** 2, axis=1) < L.config.tau_s**2)
         np.testing.assert_array_equal(ids, expected)
+
+
+@pytest.mark.parametrize("world", ["mountain-car", "mountain-car-continuous"])
+def test_fused_tick_equals_learn_then_act(world):
+    """learn_act = learn + act: same actions, same values, same random draws."""
+    w = make_world(world)
+    cfg = {"epsilon": 0.2, "noise_std": 0.1, "action_bins": 3}
+    A = make_learner("case-based", w.observation_space, w.action_space, cfg, seed=4)
+    B = make_learner("case-based", w.observation_space, w.action_space, cfg, seed=4)
+    obs, _ = w.reset(seed=1)
+    a_a = A.act(obs)
+    a_b = B.act(obs)
+    for _ in range(600):
+        nxt, r, term, trunc, _ = w.step(a_a)
+        if term or trunc:
+            A.learn(obs, a_a, r, nxt, term)
+            B.learn(obs, a_b, r, nxt, term)
+            obs, _ = w.reset()
+            a_a, a_b = A.act(obs), B.act(obs)
+            continue
+        a_a = A.learn_act(obs, a_a, r, nxt)
+        B.learn(obs, a_b, r, nxt, False)
+        a_b = B.act(nxt)
+        np.testing.assert_array_equal(a_a, a_b)
+        obs = nxt
+    n = A.cases.n
+    assert n == B.cases.n and n > 10
+    np.testing.assert_array_equal(A.cases.Q[:n], B.cases.Q[:n])
+    assert A.rng.random() == B.rng.random()
+
+
+def test_fused_tick_rejects_a_nonfinite_next_state():
+    L = filled()
+    with pytest.raises(ValueError, match="next_state must be finite"):
+        L.learn_act(np.full(2, 0.5), 0, -1.0, np.array([0.5, np.nan]))

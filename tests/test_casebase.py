@@ -76,7 +76,7 @@ def test_cap_with_lru_eviction_replaces_least_recently_activated():
     cb.add_cases(np.array([[0.1], [0.5], [0.9]]), np.zeros((3, 3)))
     cb.last[:3] = [5, 2, 7]  # case 1 was activated longest ago
     slots = cb.add_cases(np.array([[0.3]]), np.ones((1, 3)))
-    assert slots.tolist() == [1] and cb.n == 3 and cb.meta[4] == 1
+    assert slots.tolist() == [1] and cb.n == 3 and cb.counters()["evicted"] == 1
     assert cb.neighbours([0.5])[0].tolist() == []
     assert cb.neighbours([0.3])[0].tolist() == [1]
 

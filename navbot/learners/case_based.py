@@ -33,6 +33,14 @@ Actions
     N kernel terms per step), kept only if it beats the grid point. The same retrieval
     gives ``b`` in the bootstrap.
 
+Kernels
+    Three numba kernels do the work, each in one call: ``_learn_step`` (one transition),
+    ``_tick`` (the fused tick: one transition, then the greedy action at s' from the
+    same query of s', which serves both the bootstrap max and the next action) and
+    ``_greedy_batch``. They take named bundles: the case base's ``CaseArrays`` struct and
+    ``CaseParams`` (``navbot.learners.casebase``), the action grid's ``ActionArrays``
+    struct and ``ActionParams``, and the update rule's ``LearnParams``.
+
 Exploration: with probability ``epsilon`` a uniformly random action (a grid index, or a
 point of the box); otherwise the greedy one, plus Gaussian noise of ``noise_std`` (in
 normalized action units, clipped to the box) for Box actions. All draws come from the
@@ -44,9 +52,11 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.experimental import structref
 
 from navbot.learners.base import Learner, rng_from_state_array, rng_state_array
 from navbot.learners.casebase import (
@@ -63,7 +73,7 @@ from navbot.learners.casebase import (
 )
 from navbot.spaces import Box, Discrete, check_array
 
-__all__ = ["CaseBasedConfig", "CaseBasedLearner"]
+__all__ = ["ActionArrays", "ActionParams", "CaseBasedConfig", "CaseBasedLearner", "LearnParams"]
 
 UPDATES = ("direct", "residual", "baird")
 NORMALIZE = ("nlms", "none", "nlms-residual")
@@ -181,57 +191,108 @@ class CaseBasedConfig:
             self.state_weights = [float(x) for x in w]
 
 
-# -- the per-transition kernel --------------------------------------------------------
-# fpar = [tau2, delta2, inv2s2, inv2a2, alpha, gamma, phi, cell, q_default, q_init, decay]
-# ipar = [brute, max_cases, lru, refine, iters, init, normalize]
+# -- the kernels' argument bundles ----------------------------------------------------
+class ActionParams(NamedTuple):
+    """The action grid's constants as the kernels see them."""
+
+    inv2a2: float
+    """1 / (2 sigma_a^2), the action kernel's exponent factor"""
+    refine: bool
+    """refine the best grid action by golden-section search (FRBA; Box actions)"""
+    iters: int
+    """golden-section steps per coordinate and sweep"""
+
+
+class LearnParams(NamedTuple):
+    """The update rule's constants as the kernels see them."""
+
+    alpha: float
+    """step size"""
+    gamma: float
+    """discount factor"""
+    phi: float
+    """residual mix: 0 direct, 1 residual gradient"""
+    q_default: float
+    """Q where no case is active"""
+    q_init: float
+    """new-case value for init "constant\""""
+    alpha_decay: float
+    """harmonic step decay (0: none)"""
+    init: int
+    """index into INITS: 0 paper, 1 interpolate, 2 constant"""
+    normalize: int
+    """index into NORMALIZE_CODES: 0 none, 1 nlms, 2 nlms-residual"""
+
+
+@structref.register
+class ActionArraysType(types.StructRef):
+    def preprocess_fields(self, fields):
+        return tuple((name, types.unliteral(typ)) for name, typ in fields)
+
+
+class ActionArrays(structref.StructRefProxy):
+    """The action grid in one numba struct: ``grid`` (N, k) normalized grid actions,
+    ``U`` (N, N) action-kernel weights ``U[a, j] = u_j(a_a)``, ``spacing`` (k,) grid
+    spacing, ``buf`` (7, max(N, k)) scratch rows: u, u', qbar, Q over the grid, q_new,
+    the best normalized action (the tick's greedy action at s' is left here), trial point.
+    """
+
+
+ACTION_ARRAYS = ("grid", "U", "spacing", "buf")
+structref.define_proxy(ActionArrays, ActionArraysType, list(ACTION_ARRAYS))
+NORMALIZE_CODES = ("none", "nlms", "nlms-residual")
+_BEST = 5  # the buf row holding the best normalized action
+
+
+# -- the per-transition kernels -------------------------------------------------------
 @njit(cache=True)
-def _learn_step(
-    Z, S, Q, last, nxt, head, bmark, stamp, meta, ib,
-    ids, d2, w, ids2, d22, w2,
-    grid, U, spacing, low, factor,
-    s, an, r, s2, terminal, fpar, ipar, buf, z, z2,
-):  # fmt: skip
-    """One learning step; returns ``(delta, code)``, code 1/2 = s/s' not finite."""
-    if not _to_z(s, low, factor, z):
-        return 0.0, 1
-    if not terminal and not _to_z(s2, low, factor, z2):
-        return 0.0, 2
-    tau2 = fpar[0]
-    cell = fpar[7]
-    brute = ipar[0] != 0
+def _learn_step(ca, cp, ag, ap, lp, s, an, r, s2, terminal):
+    """One learning step; returns ``(delta, code, k2)``, code 1/2 = s/s' not finite.
+
+    On return ``ca.ids2[:k2]``/``ca.w2[:k2]`` hold the active set at s' (unless terminal).
+    """
+    if not _to_z(s, ca.low, ca.factor, ca.z):
+        return 0.0, 1, 0
+    if not terminal and not _to_z(s2, ca.low, ca.factor, ca.z2):
+        return 0.0, 2, 0
+    Q = ca.Q
+    ids = ca.ids
+    w = ca.w
+    ids2 = ca.ids2
+    w2 = ca.w2
+    last = ca.last
+    m = ca.meta[0]
     N = Q.shape[1]
+    buf = ag.buf
     u = buf[0]
     u2 = buf[1]
     qb = buf[2]
     qg = buf[3]
     qnew = buf[4]
-    an2 = buf[5]
+    an2 = buf[_BEST]
     trial = buf[6]
-    uu = _action_weights(an, grid, fpar[3], u)
-    meta[1] += 1
-    k = _query(Z, meta[0], head, nxt, bmark, stamp, z, cell, tau2, brute, ib, ids, d2)
+    uu = _action_weights(an, ag.grid, ap.inv2a2, u)
+    m.tick += 1
+    k = _query(ca, cp, ca.z, ids, ca.d2)
     dmin = 1e300
     for p in range(k):
-        if d2[p] < dmin:
-            dmin = d2[p]
-    if k == 0 or dmin >= fpar[1]:
-        mode = ipar[5]
-        if mode == 1 and k > 0:
-            _weights(d2, k, fpar[2], w)
+        if ca.d2[p] < dmin:
+            dmin = ca.d2[p]
+    if k == 0 or dmin >= cp.delta2:
+        if lp.init == 1 and k > 0:
+            _weights(ca.d2, k, cp.inv2s2, w)
             _qbar(Q, ids, w, k, qnew)
-        elif mode == 2:
+        elif lp.init == 2:
             for j in range(N):
-                qnew[j] = fpar[9]
+                qnew[j] = lp.q_init
         else:
             for j in range(N):
                 qnew[j] = r * u[j]
-        slot = _store(Z, S, Q, last, nxt, head, meta, s, z, qnew, cell, brute, ib[3],
-                      ipar[1], ipar[2] != 0)  # fmt: skip
-        if slot >= 0:
-            k = _query(Z, meta[0], head, nxt, bmark, stamp, z, cell, tau2, brute, ib, ids, d2)
-    ww = _weights(d2, k, fpar[2], w)
+        if _store(ca, cp, s, ca.z, qnew) >= 0:
+            k = _query(ca, cp, ca.z, ids, ca.d2)
+    ww = _weights(ca.d2, k, cp.inv2s2, w)
     _qbar(Q, ids, w, k, qb)
-    qsa = fpar[8]
+    qsa = lp.q_default
     if k > 0:
         qsa = 0.0
         for j in range(N):
@@ -241,26 +302,24 @@ def _learn_step(
     ww2 = 0.0
     uu2 = 0.0
     if not terminal:
-        k2 = _query(Z, meta[0], head, nxt, bmark, stamp, z2, cell, tau2, brute, ib, ids2, d22)
+        k2 = _query(ca, cp, ca.z2, ids2, ca.d22)
         if k2 > 0:
-            ww2 = _weights(d22, k2, fpar[2], w2)
+            ww2 = _weights(ca.d22, k2, cp.inv2s2, w2)
             _qbar(Q, ids2, w2, k2, qb)
-            _b, boot = _best_action(
-                qb, grid, U, fpar[3], ipar[3] != 0, spacing, ipar[4], qg, u2, an2, trial
-            )
-            uu2 = _action_weights(an2, grid, fpar[3], u2)
+            _b, boot = _best_action(qb, ag, ap, qg, u2, an2, trial)
+            uu2 = _action_weights(an2, ag.grid, ap.inv2a2, u2)
         else:
-            boot = fpar[8]
-    gamma = fpar[5]
+            boot = lp.q_default
+    gamma = lp.gamma
     delta = r + gamma * boot - qsa
-    c = fpar[6] * gamma
+    c = lp.phi * gamma
     if k2 == 0:
         c = 0.0
     norm = 1.0
     gg = ww * uu
-    if ipar[6] == 1:
+    if lp.normalize == 1:
         norm = gg
-    elif ipar[6] == 2:
+    elif lp.normalize == 2:
         # |g - c g'|^2 with g.g' = (sum over common cases w_i w'_i) (u . u')
         common = 0.0
         p = 0
@@ -281,15 +340,15 @@ def _learn_step(
         if norm < 1e-3 * gg:
             norm = 1e-3 * gg
     if k > 0 and norm > 0.0:
-        step = fpar[4] * delta / norm
-        if fpar[10] > 0.0:
-            step /= 1.0 + meta[2] / fpar[10]
+        step = lp.alpha * delta / norm
+        if lp.alpha_decay > 0.0:
+            step /= 1.0 + m.updates / lp.alpha_decay
         for p in range(k):
             i = ids[p]
             a = step * w[p]
             for j in range(N):
                 Q[i, j] += a * u[j]
-            last[i] = meta[1]
+            last[i] = m.tick
         if c != 0.0:
             step2 = step * c
             for p in range(k2):
@@ -297,38 +356,58 @@ def _learn_step(
                 a = step2 * w2[p]
                 for j in range(N):
                     Q[i, j] -= a * u2[j]
-    meta[2] += 1
-    return delta, 0
+    m.updates += 1
+    return delta, 0, k2
 
 
 @njit(cache=True)
-def _greedy_batch(
-    Z, Q, n, head, nxt, bmark, stamp, ib, ids, d2, w,
-    grid, U, spacing, low, factor, states, fpar, ipar, buf, z, out_idx, out_an, out_q,
-):  # fmt: skip
+def _tick(ca, cp, ag, ap, lp, s, an, r, s2):
+    """The fused tick: learn the non-terminal ``(s, a, r, s')``, then the greedy action at
+    ``s'`` from the same query (the active set at s' does not change during the update,
+    only its values): returns ``(delta, code, grid index)``, the normalized greedy action
+    in ``ag.buf[_BEST]``. Bit-identical to ``_learn_step`` followed by a greedy query.
+    """
+    delta, code, k2 = _learn_step(ca, cp, ag, ap, lp, s, an, r, s2, False)
+    if code != 0:
+        return delta, code, 0
+    buf = ag.buf
+    qb = buf[2]
+    if k2 > 0:
+        _qbar(ca.Q, ca.ids2, ca.w2, k2, qb)
+    else:
+        for j in range(qb.size):
+            qb[j] = lp.q_default
+    b, _v = _best_action(qb, ag, ap, buf[3], buf[1], buf[_BEST], buf[6])
+    return delta, 0, b
+
+
+@njit(cache=True)
+def _greedy_batch(ca, cp, ag, ap, lp, states, out_idx, out_an, out_q):
     """Greedy grid index, normalized action and Q over the grid for each state.
 
     Returns the index of the first non-finite state, or -1.
     """
+    buf = ag.buf
     qb = buf[2]
     qg = buf[3]
     u = buf[1]
-    an = buf[5]
+    an = buf[_BEST]
     trial = buf[6]
-    N = Q.shape[1]
+    z = ca.z
+    N = ca.Q.shape[1]
     for r in range(states.shape[0]):
-        if not _to_z(states[r], low, factor, z):
+        if not _to_z(states[r], ca.low, ca.factor, z):
             return r
-        k = _query(Z, n, head, nxt, bmark, stamp, z, fpar[7], fpar[0], ipar[0] != 0, ib, ids, d2)
+        k = _query(ca, cp, z, ca.ids, ca.d2)
         if k > 0:
-            _weights(d2, k, fpar[2], w)
-            _qbar(Q, ids, w, k, qb)
+            _weights(ca.d2, k, cp.inv2s2, ca.w)
+            _qbar(ca.Q, ca.ids, ca.w, k, qb)
         else:
             for j in range(N):
-                qb[j] = fpar[8]
-        b, _v = _best_action(qb, grid, U, fpar[3], ipar[3] != 0, spacing, ipar[4], qg, u, an, trial)
+                qb[j] = lp.q_default
+        b, _v = _best_action(qb, ag, ap, qg, u, an, trial)
         out_idx[r] = b
-        for t in range(grid.shape[1]):
+        for t in range(ag.grid.shape[1]):
             out_an[r, t] = an[t]
         for j in range(N):
             out_q[r, j] = qg[j]
@@ -338,11 +417,10 @@ def _greedy_batch(
 class _EntryPoint:
     """Call a numba kernel through its compiled entry point once its types are known.
 
-    The dispatcher resolves the type of every argument on every call (about 0.2 us each,
-    here 20-30 arguments); our kernels are always called with the same types (internal
-    arrays, and states validated to writeable C-contiguous float64), so after the first
-    call the compiled entry point is used directly. Falls back to the dispatcher if numba
-    does not expose it.
+    The dispatcher resolves the type of every argument on every call (about 0.2 us each);
+    our kernels are always called with the same types (the bundles, and states validated
+    to writeable C-contiguous float64), so after the first call the compiled entry point
+    is used directly. Falls back to the dispatcher if numba does not expose it.
     """
 
     def __init__(self, dispatcher):
@@ -364,6 +442,7 @@ class _EntryPoint:
 
 
 _learn_fast = _EntryPoint(_learn_step)
+_tick_fast = _EntryPoint(_tick)
 _greedy_fast = _EntryPoint(_greedy_batch)
 
 
@@ -412,21 +491,21 @@ class CaseBasedLearner(Learner):
             max_cases=c.max_cases,
             eviction=c.eviction,
         )
-        cb = self.cases
-        phi = {"direct": 0.0, "residual": 1.0, "baird": c.phi}[c.update]
-        self.fpar = np.array(
-            [c.tau_s**2, c.delta_s**2, cb.inv2s2, inv2a2, c.alpha, c.gamma, phi, cb.cell,
-             c.q_default, c.q_init, c.alpha_decay]
-        )  # fmt: skip
-        self.ipar = np.array(
-            [int(cb.brute), c.max_cases, int(cb.lru), int(c.frba and not self.discrete),
-             c.frba_iters, INITS.index(c.init), {"none": 0, "nlms": 1, "nlms-residual": 2}[
-                 c.normalize]],
-            dtype=np.int64,
-        )  # fmt: skip
+        self.learn_params = LearnParams(
+            alpha=float(c.alpha),
+            gamma=float(c.gamma),
+            phi={"direct": 0.0, "residual": 1.0, "baird": float(c.phi)}[c.update],
+            q_default=float(c.q_default),
+            q_init=float(c.q_init),
+            alpha_decay=float(c.alpha_decay),
+            init=INITS.index(c.init),
+            normalize=NORMALIZE_CODES.index(c.normalize),
+        )
+        self.action_params = ActionParams(
+            inv2a2=inv2a2, refine=bool(c.frba and not self.discrete), iters=int(c.frba_iters)
+        )
         self.buf = np.zeros((7, max(N, self.grid.shape[1])))
-        self.z = np.zeros(d)
-        self.z2 = np.zeros(d)
+        self.actions = ActionArrays(self.grid, self.U, self.spacing, self.buf)
         self._an = np.zeros(self.grid.shape[1])
         self._dshape = (d,)
         self._out1 = (
@@ -488,9 +567,8 @@ class CaseBasedLearner(Learner):
                 np.zeros((m, self.n_actions)),
             )
         bad = _greedy_fast(
-            cb.Z, cb.Q, cb.meta[0], cb.head, cb.nxt, cb.bmark, cb.stamp, cb.ib, cb.ids, cb.d2,
-            cb.w, self.grid, self.U, self.spacing, cb.low, cb.factor, states, self.fpar,
-            self.ipar, self.buf, self.z, out[0], out[1], out[2],
+            cb.arrays, cb.params, self.actions, self.action_params, self.learn_params,
+            states, out[0], out[1], out[2],
         )  # fmt: skip
         if bad >= 0:
             raise ValueError(f"states[{bad}] must be finite, got {states[bad].tolist()}")
@@ -554,17 +632,57 @@ class CaseBasedLearner(Learner):
         cb = self.cases
         if cb.n + 1 > cb.capacity:
             cb.reserve(1)
-        delta, code = _learn_fast(
-            cb.Z, cb.S, cb.Q, cb.last, cb.nxt, cb.head, cb.bmark, cb.stamp, cb.meta, cb.ib,
-            cb.ids, cb.d2, cb.w, cb.ids2, cb.d22, cb.w2,
-            self.grid, self.U, self.spacing, cb.low, cb.factor,
-            s, an, reward, s2, bool(terminal), self.fpar, self.ipar, self.buf, self.z, self.z2,
+        delta, code, _k2 = _learn_fast(
+            cb.arrays, cb.params, self.actions, self.action_params, self.learn_params,
+            s, an, reward, s2, terminal is True or bool(terminal),
         )  # fmt: skip
+        if code:
+            self._raise_nonfinite(code, s, s2)
+        return delta
+
+    @staticmethod
+    def _raise_nonfinite(code: int, s, s2):
         if code == 1:
             raise ValueError(f"state must be finite, got {s.tolist()}")
-        if code == 2:
-            raise ValueError(f"next_state must be finite, got {s2.tolist()}")
-        return delta
+        raise ValueError(f"next_state must be finite, got {s2.tolist()}")
+
+    def learn_act(self, state, action, reward, next_state, explore: bool = True):
+        """``learn(state, action, reward, next_state, False)`` then ``act(next_state,
+        explore)`` in one case-base query at ``next_state`` (the fused tick).
+
+        Same result, same random draws as the two calls; returns the next action.
+        """
+        s = self._vec("state", state)
+        s2 = self._vec("next_state", next_state)
+        an = self._norm_action(action)
+        if type(reward) is not float:
+            reward = float(check_array("reward", reward, ()))
+        elif not math.isfinite(reward):
+            raise ValueError(f"reward must be finite, got {reward!r}")
+        cb = self.cases
+        if cb.n + 1 > cb.capacity:
+            cb.reserve(1)
+        _delta, code, b = _tick_fast(
+            cb.arrays, cb.params, self.actions, self.action_params, self.learn_params,
+            s, an, reward, s2,
+        )  # fmt: skip
+        if code:
+            self._raise_nonfinite(code, s, s2)
+        return self._finish_act(b, self.buf[_BEST], explore)
+
+    def _finish_act(self, idx: int, an: np.ndarray, explore: bool):
+        """The action ``act`` returns given the greedy (idx, an): the same draws, in order."""
+        c = self.config
+        if explore and self.rng.random() < c.epsilon:
+            if self.discrete:
+                return int(self.rng.integers(self.n_actions))
+            return self.a_low + self.rng.random(self.grid.shape[1]) * self.a_span
+        if self.discrete:
+            return int(idx)
+        a = an[: self.grid.shape[1]]
+        if explore and c.noise_std > 0:
+            a = np.clip(a + self.rng.normal(0.0, c.noise_std, a.shape), 0.0, 1.0)
+        return self.a_low + np.clip(a, 0.0, 1.0) * self.a_span
 
     def explain(self, state) -> dict:
         """Why the greedy action at ``state``: the active cases and the interpolation.
@@ -590,13 +708,13 @@ class CaseBasedLearner(Learner):
         }
 
     def stats(self) -> dict:
-        m = self.cases.meta
+        m = self.cases.counters()
         return {
-            "items": int(m[0]),
+            "items": m["n"],
             "bytes": self.cases.nbytes(),
-            "updates": int(m[2]),
-            "inserted": int(m[3]),
-            "evicted": int(m[4]),
+            "updates": m["updates"],
+            "inserted": m["inserted"],
+            "evicted": m["evicted"],
             "capacity": self.cases.capacity,
         }
 

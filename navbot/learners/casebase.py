@@ -39,13 +39,15 @@ The numba kernels (``cache=True``) do the per-transition work in one call each.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.experimental import structref
 
 from navbot.spaces import check_array
 
-__all__ = ["CaseBase", "gaussian_weights"]
+__all__ = ["CaseArrays", "CaseBase", "CaseParams", "META_DTYPE", "gaussian_weights"]
 
 EVICTIONS = ("lru", "none")
 INDEXES = ("grid", "brute")
@@ -55,6 +57,62 @@ def gaussian_weights(d2: np.ndarray, sigma: float) -> np.ndarray:
     """Normalized Gaussian kernel weights for squared distances ``d2`` (reference code)."""
     k = np.exp(-(np.asarray(d2) - np.min(d2)) / (2.0 * sigma * sigma))
     return k / k.sum()
+
+
+# -- the kernels' argument bundles ----------------------------------------------------
+class CaseParams(NamedTuple):
+    """The case base's constants as the kernels see them (built by ``CaseBase.params``)."""
+
+    tau2: float
+    """tau_s^2: a case is active when its squared distance is below this"""
+    delta2: float
+    """Delta_s^2: a new case is stored when no case lies closer than this"""
+    inv2s2: float
+    """1 / (2 sigma_s^2), the state kernel's exponent factor"""
+    cell: float
+    """hash-grid cell side (normalized, weighted units)"""
+    brute: bool
+    """scan every case instead of the hash grid"""
+    max_cases: int
+    """cap on stored cases (0: none)"""
+    lru: bool
+    """when full, replace the least recently activated case (else refuse)"""
+
+
+#: the case base's counters, one record: cases stored, ticks, updates, insertions, evictions
+META_DTYPE = np.dtype(
+    [("n", np.int64), ("tick", np.int64), ("updates", np.int64), ("inserted", np.int64),
+     ("evicted", np.int64)]
+)  # fmt: skip
+
+#: the arrays of ``CaseArrays``, in constructor order
+CASE_ARRAYS = (
+    "Z", "S", "Q", "last", "nxt", "head", "bmark", "stamp", "meta", "ib", "low", "factor",
+    "ids", "d2", "w", "ids2", "d22", "w2", "z", "z2",
+)  # fmt: skip
+
+
+@structref.register
+class CaseArraysType(types.StructRef):
+    def preprocess_fields(self, fields):
+        return tuple((name, types.unliteral(typ)) for name, typ in fields)
+
+
+class CaseArrays(structref.StructRefProxy):
+    """All arrays of a case base in one numba struct: one kernel argument, not twenty.
+
+    Storage (rows ``0..n-1`` used): ``Z`` (cap, d) scaled centres, ``S`` (cap, d) raw
+    centres, ``Q`` (cap, N) values, ``last`` (cap,) tick of last activation, ``nxt`` (cap,)
+    bucket list links. Index: ``head``/``bmark`` (hash-table size,) bucket heads and query
+    stamps, ``stamp`` (1,). ``meta`` (1,) a ``META_DTYPE`` record of counters. Scaling:
+    ``low``/``factor`` (d,), ``z = (s - low) * factor``. Scratch: ``ib`` (4, d) int64,
+    ``ids``/``d2``/``w`` and ``ids2``/``d22``/``w2`` (cap,) the active sets at s and s',
+    ``z``/``z2`` (d,). The struct shares memory with the ``CaseBase`` attributes of the
+    same names; ``CaseBase`` rebuilds it whenever it reallocates one of them.
+    """
+
+
+structref.define_proxy(CaseArrays, CaseArraysType, list(CASE_ARRAYS))
 
 
 # -- numba kernels --------------------------------------------------------------------
@@ -108,14 +166,15 @@ def _sort_by_id(ids, d2s, k):
 
 
 @njit(cache=True)
-def _query(Z, n, head, nxt, bmark, stamp, z, cell, tau2, brute, ib, ids, d2s):
-    """Active cases of ``z``: fills ``ids``/``d2s`` (sorted by id), returns their count.
-
-    ``ib`` is an int64 scratch of shape (4, d): own cell, low, high, current cell.
-    """
+def _query(ca, cp, z, ids, d2s):
+    """Active cases of ``z``: fills ``ids``/``d2s`` (sorted by id), returns their count."""
+    Z = ca.Z
+    n = ca.meta[0].n
+    tau2 = cp.tau2
+    cell = cp.cell
     d = z.size
     k = 0
-    if brute:
+    if cp.brute:
         for i in range(n):
             dd = 0.0
             for t in range(d):
@@ -127,6 +186,11 @@ def _query(Z, n, head, nxt, bmark, stamp, z, cell, tau2, brute, ib, ids, d2s):
                 k += 1
         return k
     tau = math.sqrt(tau2)
+    ib = ca.ib
+    head = ca.head
+    nxt = ca.nxt
+    bmark = ca.bmark
+    stamp = ca.stamp
     own = ib[0]
     lo = ib[1]
     hi = ib[2]
@@ -264,24 +328,29 @@ def _argmax(x):
 
 
 @njit(cache=True)
-def _best_action(qbar, grid, U, inv2a2, refine, spacing, iters, qg, u, an, trial):
+def _best_action(qbar, ag, ap, qg, u, an, trial):
     """Best action at a state with interpolated case values ``qbar``.
 
-    Grid argmax first (N^2 multiply-adds through U). With ``refine`` (continuous actions),
-    coordinate-wise golden-section search on ``Q(s, a) = sum_j u_j(a) qbar_j`` inside one
-    grid spacing of the best grid point (one sweep in 1-D, two above); each evaluation
-    costs N kernel terms, so the refinement costs about ``sweeps * k * (iters + 2) * N`` of
-    them (k = action dimensions).
+    ``ag`` holds the action grid (``grid``, ``U``, ``spacing``), ``ap`` its constants
+    (``inv2a2``, ``refine``, ``iters``). Grid argmax first (N^2 multiply-adds through U).
+    With ``refine`` (continuous actions), coordinate-wise golden-section search on
+    ``Q(s, a) = sum_j u_j(a) qbar_j`` inside one grid spacing of the best grid point (one
+    sweep in 1-D, two above); each evaluation costs N kernel terms, so the refinement costs
+    about ``sweeps * k * (iters + 2) * N`` of them (k = action dimensions).
     The refined point is kept only if it beats the grid point. Writes the normalized
     action into ``an``; returns ``(grid index, value)``.
     """
-    _grid_q(qbar, U, qg)
+    grid = ag.grid
+    spacing = ag.spacing
+    inv2a2 = ap.inv2a2
+    iters = ap.iters
+    _grid_q(qbar, ag.U, qg)
     b = _argmax(qg)
     best = qg[b]
     ka = grid.shape[1]
     for t in range(ka):
         an[t] = grid[b, t]
-    if not refine:
+    if not ap.refine:
         return b, best
     gr = 0.6180339887498949
     for t in range(ka):
@@ -343,43 +412,47 @@ def _unlink(z, i, head, nxt, cell, cur):
 
 
 @njit(cache=True)
-def _rebuild(Z, n, head, nxt, cell, cur):
+def _rebuild(ca, cp):
+    """Relink every stored case into the (cleared) hash table."""
+    head = ca.head
     for b in range(head.size):
         head[b] = -1
-    for i in range(n):
-        _link(Z[i], i, head, nxt, cell, cur)
+    for i in range(ca.meta[0].n):
+        _link(ca.Z[i], i, head, ca.nxt, cp.cell, ca.ib[3])
 
 
 @njit(cache=True)
-def _store(Z, S, Q, last, nxt, head, meta, s, z, qnew, cell, brute, cur, max_cases, lru):
+def _store(ca, cp, s, z, qnew):
     """Store a case at raw state ``s`` (scaled ``z``) with values ``qnew``.
 
-    ``meta`` = [n, tick, updates, inserted, evicted]. Returns the slot, or -1 when the base
-    is full and eviction is off. The caller guarantees capacity when ``n < max_cases``.
+    Returns the slot, or -1 when the base is full and eviction is off. The caller
+    guarantees capacity when ``n < max_cases``.
     """
-    n = meta[0]
-    if max_cases > 0 and n >= max_cases:
-        if not lru:
+    m = ca.meta[0]
+    last = ca.last
+    n = m.n
+    if cp.max_cases > 0 and n >= cp.max_cases:
+        if not cp.lru:
             return -1
         slot = 0
         for i in range(1, n):
             if last[i] < last[slot]:
                 slot = i
-        if not brute:
-            _unlink(Z[slot], slot, head, nxt, cell, cur)
-        meta[4] += 1
+        if not cp.brute:
+            _unlink(ca.Z[slot], slot, ca.head, ca.nxt, cp.cell, ca.ib[3])
+        m.evicted += 1
     else:
         slot = n
-        meta[0] = n + 1
+        m.n = n + 1
     for t in range(z.size):
-        Z[slot, t] = z[t]
-        S[slot, t] = s[t]
+        ca.Z[slot, t] = z[t]
+        ca.S[slot, t] = s[t]
     for j in range(qnew.size):
-        Q[slot, j] = qnew[j]
-    last[slot] = meta[1]
-    if not brute:
-        _link(z, slot, head, nxt, cell, cur)
-    meta[3] += 1
+        ca.Q[slot, j] = qnew[j]
+    last[slot] = m.tick
+    if not cp.brute:
+        _link(z, slot, ca.head, ca.nxt, cp.cell, ca.ib[3])
+    m.inserted += 1
     return slot
 
 
@@ -450,13 +523,29 @@ class CaseBase:
         cap = max(16, int(capacity))
         if max_cases:
             cap = min(cap, max_cases)
-        self._alloc(cap)
-        # meta = [n, tick, updates, inserted, evicted]
-        self.meta = np.zeros(5, dtype=np.int64)
+        self.meta = np.zeros(1, dtype=META_DTYPE)
         self.stamp = np.zeros(1, dtype=np.int64)
         self.ib = np.zeros((4, d), dtype=np.int64)
-        self.zbuf = np.zeros(d)
+        self.z = np.zeros(d)
+        self.z2 = np.zeros(d)
+        self.params = self._params()
+        self._alloc(cap)
         self._rehash()
+
+    def _params(self) -> CaseParams:
+        return CaseParams(
+            tau2=self.tau_s**2,
+            delta2=self.delta_s**2,
+            inv2s2=self.inv2s2,
+            cell=self.cell,
+            brute=self.brute,
+            max_cases=int(self.max_cases),
+            lru=self.lru,
+        )
+
+    def _bundle(self) -> None:
+        """(Re)build ``arrays``, the kernels' view of the current arrays."""
+        self.arrays = CaseArrays(*(getattr(self, name) for name in CASE_ARRAYS))
 
     # -- storage ----------------------------------------------------------------------
     def _alloc(self, cap: int) -> None:
@@ -479,15 +568,36 @@ class CaseBase:
 
     @property
     def n(self) -> int:
-        return int(self.meta[0])
+        return int(self.meta[0]["n"])
+
+    def counters(self) -> dict[str, int]:
+        """The ``META_DTYPE`` counters as ints: n, tick, updates, inserted, evicted."""
+        m = self.meta[0]
+        return {name: int(m[name]) for name in META_DTYPE.names}
 
     def _rehash(self) -> None:
         size = 1 << max(4, int(2 * self.capacity - 1).bit_length())
         self.head = np.full(size, -1, dtype=np.int64)
         self.bmark = np.zeros(size, dtype=np.int64)
         self.stamp[0] = 0
+        self._bundle()
         if not self.brute:
-            _rebuild(self.Z, self.n, self.head, self.nxt, self.cell, self.ib[3])
+            _rebuild(self.arrays, self.params)
+
+    def set_state_weights(self, weights) -> None:
+        """New per-dimension distance weights: rescale every stored case and re-index.
+
+        Only the scaled centres ``Z`` and the index depend on the weights; raw centres
+        ``S`` and values ``Q`` are kept.
+        """
+        w = check_array("state weights", weights, (self.dim,))
+        if np.any(w <= 0):
+            raise ValueError(f"state weights must be > 0, got {w.tolist()}")
+        self.state_weights = w
+        self.factor = np.sqrt(w) / (self.high - self.low)
+        n = self.n
+        self.Z[:n] = self.scale(self.S[:n])
+        self._rehash()
 
     def reserve(self, extra: int = 1) -> None:
         """Grow the arrays (doubling) so ``extra`` more cases fit, up to ``max_cases``."""
@@ -529,21 +639,14 @@ class CaseBase:
         for r in range(states.shape[0]):
             if self.n >= self.capacity:
                 self.reserve(1)
-            slots[r] = _store(
-                self.Z, self.S, self.Q, self.last, self.nxt, self.head, self.meta,
-                states[r], z[r], q[r], self.cell, self.brute, self.ib[3],
-                self.max_cases, self.lru,
-            )  # fmt: skip
+            slots[r] = _store(self.arrays, self.params, states[r], z[r], q[r])
         return slots
 
     def neighbours(self, state) -> tuple[np.ndarray, np.ndarray]:
         """Active cases of one state: ``(ids sorted, distances d^s)``."""
         s = check_array("state", state, (self.dim,))
         z = self.scale(s[None])[0]
-        k = _query(
-            self.Z, self.n, self.head, self.nxt, self.bmark, self.stamp, z, self.cell,
-            self.tau_s**2, self.brute, self.ib, self.ids, self.d2,
-        )  # fmt: skip
+        k = _query(self.arrays, self.params, z, self.ids, self.d2)
         return self.ids[:k].copy(), np.sqrt(self.d2[:k])
 
     def activation(self, state) -> tuple[np.ndarray, np.ndarray]:
@@ -564,7 +667,7 @@ class CaseBase:
             "centres": self.S[:n].copy(),
             "q": self.Q[:n].copy(),
             "last": self.last[:n].copy(),
-            "meta": self.meta.copy(),
+            "meta": self.meta.view(np.int64).copy(),
         }
 
     def set_state(self, state: dict) -> None:
@@ -584,7 +687,7 @@ class CaseBase:
         cap = max(16, n)
         if self.max_cases:
             cap = min(max(cap, min(1024, self.max_cases)), self.max_cases)
-        self.meta = meta.copy()
+        self.meta = meta.copy().view(META_DTYPE)
         self._alloc(cap)
         self.S[:n] = S
         self.Z[:n] = self.scale(S)
