@@ -186,6 +186,7 @@ def test_follow_goal_tracks_the_player():
     assert math.isinf(w.bots[0].timeout)
 
 
+@pytest.mark.slow
 def test_training_is_deterministic_and_beats_random_quickly():
     from navbot.experiments.arena import ArenaRun, train_arena
 

@@ -133,6 +133,7 @@ def test_failing_tasks_are_retried_then_reported_and_the_others_kept(tmp_path):
     assert {t for t, _ in seen} == set(names)
 
 
+@pytest.mark.slow
 def test_sweep_on_ray_matches_local(tmp_path):
     p = tmp_path / "tiny.toml"
     p.write_text(TINY)

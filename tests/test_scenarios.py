@@ -19,6 +19,7 @@ def test_scenarios_are_shipped():
     assert {"fig2", "fig3a-reversal", "fig3b-drift", "fig3b-drift-fast"} <= names
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("path", SCENARIOS, ids=[p.stem for p in SCENARIOS])
 def test_scenario_quick(path, tmp_path, tmp_path_factory, monkeypatch):
     monkeypatch.setenv("NAVBOT_CACHE", str(tmp_path_factory.getbasetemp() / "navbot-cache"))

@@ -169,6 +169,7 @@ config = { bins = 10 }
 """
 
 
+@pytest.mark.slow
 def test_sweep_ranks_the_known_better_configuration_first(tmp_path, capsys):
     # with a step size of 0.001 the Q-table barely moves from its initial values in 30k
     # steps; 0.5 learns (final greedy mean 90 vs 114 steps here)
@@ -196,6 +197,7 @@ def test_sweep_ranks_the_known_better_configuration_first(tmp_path, capsys):
     assert not (out / "heatmap.png").exists()  # 1-D grid: no heat map
 
 
+@pytest.mark.slow
 def test_two_key_grid_writes_table_heatmap_and_is_deterministic(tmp_path):
     sc, st = load_sweep(write(tmp_path, TINY), seeds=1)
     grid = parse_grid("alpha=0.2,0.5;epsilon=0,1")

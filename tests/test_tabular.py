@@ -22,6 +22,7 @@ def test_q_learning_update_by_hand():
     assert q.Q[q.cells(s[None])[0], 0] == pytest.approx(-0.5)
 
 
+@pytest.mark.slow
 def test_same_seed_same_curve():
     curves = []
     for _ in range(2):
@@ -34,6 +35,7 @@ def test_same_seed_same_curve():
     assert [r["mean_steps"] for r in other] != [r["mean_steps"] for r in curves[0]]
 
 
+@pytest.mark.slow
 def test_learns_better_than_it_starts():
     w, q = _learner(seed=0, bins=20)
     curve = train_run(w, q, 40000, 40000, seed=0)
