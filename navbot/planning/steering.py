@@ -10,7 +10,13 @@ or the bot strays), string-pulls the cell path (``smooth_path``) and steers alon
   (moving obstacles and doors the plan does not know about yet).
 
 It drives the same bodies through the same action interface as a learner
-(``world.velocity_to_action``), so their metrics compare directly.
+(``world.velocity_to_action``; a car turns the desired velocity into throttle and steer
+with ``car_controls``), so their metrics compare directly.
+
+Gains: ``speed`` (the fraction of top speed it asks for) and ``corner_slow`` (how much it
+brakes before a path corner) matter on ice; ``heading_gain`` and ``throttle_gain`` steer a
+car. The defaults were tuned once on plain ground (``pillars``) and stay fixed, as a
+shipped game keeps them; ``navbot.planning.tuning`` re-tunes them per surface.
 """
 
 from __future__ import annotations
@@ -22,7 +28,13 @@ import numpy as np
 
 from navbot.planning.astar import astar, line_of_sight, smooth_path
 
-__all__ = ["SteeringConfig", "AStarSteering", "straight_line_actions"]
+__all__ = [
+    "AStarSteering",
+    "SteeringConfig",
+    "car_controls",
+    "chase_actions",
+    "straight_line_actions",
+]
 
 
 @dataclass
@@ -35,9 +47,29 @@ class SteeringConfig:
     """strength of the push, in units of max speed at zero clearance"""
     replan_dist: float = 1.5
     """replan when the bot is farther than this from its path (m)"""
+    speed: float = 1.0
+    """fraction of the top speed it asks for"""
+    corner_slow: float = 0.0
+    """before a path corner of angle a, slow to (1 - corner_slow * a / pi) of that speed"""
+    corner_decel: float = 6.0
+    """the deceleration (m/s^2) it plans its corner braking with"""
+    heading_gain: float = 2.0
+    """car: steer = heading_gain * heading error (rad), clipped"""
+    throttle_gain: float = 1.0
+    """car: throttle = throttle_gain * speed error (m/s), clipped"""
 
     def __post_init__(self) -> None:
-        for name in ("arrive_radius", "avoid_range", "avoid_gain", "replan_dist"):
+        for name in (
+            "arrive_radius",
+            "avoid_range",
+            "avoid_gain",
+            "replan_dist",
+            "speed",
+            "corner_slow",
+            "corner_decel",
+            "heading_gain",
+            "throttle_gain",
+        ):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not (0 <= v < math.inf):
                 raise ValueError(f"steering {name} must be a finite number >= 0, got {v!r}")
@@ -45,7 +77,44 @@ class SteeringConfig:
 
 def straight_line_actions(world) -> np.ndarray:
     """Full speed straight at the goal (or hint): the zero-knowledge reference policy."""
+    if world.config.body == "car":
+        return chase_actions(world)
     return np.tile([1.0, 0.0], (len(world.bots), 1))
+
+
+def chase_actions(world, heading_gain: float = 2.0) -> np.ndarray:
+    """Waypoint chasing, no learning: full speed at ``world.target_point`` (the hint
+    waypoint with ``route_hint``); a car steers at it with full throttle."""
+    out = np.zeros((len(world.bots), 2))
+    for i, b in enumerate(world.bots):
+        if b.idle:
+            continue
+        if world.config.body != "car":
+            out[i] = (1.0, 0.0)  # the disc's frame already points at the target
+            continue
+        d = world.target_point(i) - np.array(b.body.position)
+        out[i] = car_controls(world, i, d / max(float(np.hypot(*d)), 1e-9) * 1e3, heading_gain)
+    return out
+
+
+def car_controls(world, i: int, v_world, heading_gain: float = 2.0, throttle_gain: float = 1.0):
+    """(throttle, steer) that turn car ``i`` toward world velocity ``v_world`` and match
+    its speed (capped at twice the top speed); it slows, but keeps rolling, while facing
+    away (it cannot turn on the spot) and never reverses."""
+    b = world.bots[i]
+    v = np.asarray(v_world, dtype=np.float64)
+    speed = min(float(np.hypot(*v)), world.config.max_speed * 2)
+    ang = b.body.angle
+    fx, fy = math.cos(ang), math.sin(ang)
+    err = math.atan2(fx * v[1] - fy * v[0], fx * v[0] + fy * v[1])
+    steer = max(-1.0, min(1.0, heading_gain * err))
+    vx, vy = b.body.velocity
+    v_long = vx * fx + vy * fy
+    want = speed * max(math.cos(err), 0.35)  # keep rolling: a car turns only when moving
+    throttle = max(-1.0, min(1.0, throttle_gain * (want - v_long)))
+    if want > 0 and throttle < 0 and v_long < 0.5:
+        throttle = 0.0  # never reverse to slow down
+    return np.array([throttle, steer])
 
 
 class AStarSteering:
@@ -103,15 +172,23 @@ class AStarSteering:
             dist = float(np.hypot(*d))
             if dist < 1e-9:
                 continue
-            speed = vmax
+            speed = vmax * c.speed
             to_goal = float(np.hypot(*(b.goal - pos)))
             if c.arrive_radius > 0 and k == len(path) - 1 and to_goal < c.arrive_radius:
                 speed = vmax * to_goal / c.arrive_radius
             ex = d / dist
+            if c.corner_slow > 0 and k < len(path) - 1:
+                nxt = path[k + 1] - path[k]
+                turn = math.acos(max(-1.0, min(1.0, float(ex @ nxt) / max(np.hypot(*nxt), 1e-9))))
+                v_c = speed * max(1.0 - c.corner_slow * turn / math.pi, 0.0)
+                speed = min(speed, math.sqrt(v_c * v_c + 2 * c.corner_decel * dist))
             v = ex * speed
             if c.avoid_gain > 0 and c.avoid_range > 0:
                 v = v + self._avoid(pos, ex) * vmax
-            out[i] = w.velocity_to_action(i, v)
+            if w.config.body == "car":
+                out[i] = car_controls(w, i, v, c.heading_gain, c.throttle_gain)
+            else:
+                out[i] = w.velocity_to_action(i, v)
         return out
 
     def _avoid(self, pos: np.ndarray, ex: np.ndarray) -> np.ndarray:

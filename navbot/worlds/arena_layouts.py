@@ -1,11 +1,15 @@
-"""Arena layouts as plain data: walls (boxes), pillars (circles) and doors, in metres.
+"""Arena layouts as plain data: walls (boxes), pillars (circles), doors and terrain, in metres.
 
 A layout is a dict, as a scenario file would give it::
 
     {"name": "rooms", "size": [16, 12],
      "boxes":   [{"name": "w1", "rect": [x0, y0, x1, y1]}, ...],
      "circles": [{"name": "p1", "center": [x, y], "radius": r}, ...],
-     "doors":   [{"name": "d1", "rect": [x0, y0, x1, y1], "open": true}, ...]}
+     "doors":   [{"name": "d1", "rect": [x0, y0, x1, y1], "open": true}, ...],
+     "terrain": {...}}   # optional: surfaces, hills, currents (see arena.terrain)
+
+Named layouts: ``open``, ``pillars``, ``rooms`` (four rooms, four doors), ``ice`` (pillars on
+ice), ``slopes`` (four hills and a pit, four pillars), ``currents`` (pillars, two conveyor belts).
 
 The arena's outer boundary is always a wall. A closed door is a wall box; an open one is
 nothing. A box or circle with ``"hidden": true`` is absent until toggled (an obstacle that
@@ -61,10 +65,44 @@ def _rooms() -> dict:
     return {"name": "rooms", "size": [W, H], "boxes": boxes, "circles": [], "doors": doors}
 
 
+def _ice() -> dict:
+    return {**_pillars(), "name": "ice", "terrain": {"surface": "ice"}}
+
+
+def _slopes() -> dict:
+    # Cosine hills and a pit between four pillars. The ground pushes with up to 18.5 m/s^2
+    # on the steep ones (more than the bot's 12 m/s^2 grip): those are climbed only at full
+    # speed in a straight line, and a bot that turns on their flank slides back down.
+    steep = [([4.5, 3.5], 2.4), ([11.5, 8.5], 2.4), ([8.0, 6.0], -2.4)]
+    gentle = [([11.5, 3.5], 1.5), ([4.5, 8.5], 1.5)]
+    hills = [
+        {"name": f"hill{k}", "center": c, "radius": 2.0, "height": h}
+        for k, (c, h) in enumerate(steep + gentle)
+    ]
+    circles = [
+        {"name": f"p{k}", "center": c, "radius": 0.6}
+        for k, c in enumerate(([8.0, 2.0], [8.0, 10.0], [1.8, 6.0], [14.2, 6.0]), start=1)
+    ]
+    terrain = {"surface": "ground", "hills": hills}
+    return {"name": "slopes", "size": [W, H], "boxes": [], "circles": circles, "doors": [],
+            "terrain": terrain}  # fmt: skip
+
+
+def _currents() -> dict:
+    belts = [
+        {"name": "belt_west", "rect": [3.0, 0.0, 5.0, 12.0], "velocity": [0.0, 1.5]},
+        {"name": "belt_east", "rect": [11.0, 0.0, 13.0, 12.0], "velocity": [0.0, -1.5]},
+    ]
+    return {**_pillars(), "name": "currents", "terrain": {"currents": belts}}
+
+
 LAYOUTS = {
     "open": lambda: {"name": "open", "size": [W, H], "boxes": [], "circles": [], "doors": []},
     "pillars": _pillars,
     "rooms": _rooms,
+    "ice": _ice,
+    "slopes": _slopes,
+    "currents": _currents,
 }
 
 
@@ -91,7 +129,7 @@ def _numbers(where: str, value, n: int) -> list[float]:
 
 def check_layout(layout: dict) -> dict:
     """Validate a layout dict (unknown keys, shapes outside the arena, duplicate names)."""
-    allowed = {"name", "size", "boxes", "circles", "doors"}
+    allowed = {"name", "size", "boxes", "circles", "doors", "terrain"}
     unknown = sorted(set(layout) - allowed)
     if unknown:
         raise ValueError(
@@ -103,6 +141,10 @@ def check_layout(layout: dict) -> dict:
     if w <= 1 or h <= 1:
         raise ValueError(f"layout size must exceed 1 x 1 m, got {w} x {h}")
     out["size"] = [w, h]
+    if "terrain" in out:
+        from navbot.worlds.arena.terrain import check_terrain
+
+        out["terrain"] = check_terrain(out["terrain"], (w, h))
     names: set[str] = set()
     for key, fields in (("boxes", {"name", "rect", "hidden"}), ("doors", {"name", "rect", "open"})):
         items = out.setdefault(key, [])

@@ -1,8 +1,10 @@
-"""Changes mid-run: doors open and close, obstacles move, appear and vanish.
+"""Changes mid-run: doors open and close, obstacles move, appear and vanish; the ground
+turns to ice, an engine weakens, a current reverses.
 
-Each change edits the arena's layout copy and its static shapes, then rebuilds the
+Each layout change edits the arena's layout copy and its static shapes, then rebuilds the
 planning grid and the distance fields; goals that became unreachable move (``truncated``
-at the next step). ``Arena`` mixes these methods in.
+at the next step). Terrain changes edit the layout's ``terrain`` table, which a fresh
+arena built from ``world.layout`` (an evaluation) inherits. ``Arena`` mixes these in.
 """
 
 from __future__ import annotations
@@ -93,3 +95,48 @@ class LayoutChanges:
                 self._pending_truncate.add(i)
             else:
                 b.dist = self._distance(b.goal, np.array(b.body.position))
+
+    # -- terrain changes -------------------------------------------------------------------
+    def _terrain_edit(self) -> dict:
+        self.layout["terrain"] = self.terrain.spec
+        return self.terrain.spec
+
+    def set_surface(self, surface: str, patch: str | None = None) -> None:
+        """Turn the whole ground (or terrain patch ``patch``) into ``surface`` (e.g. ice)."""
+        from navbot.worlds.arena.terrain import SURFACES
+
+        if surface not in SURFACES:
+            raise ValueError(f"surface must be one of {sorted(SURFACES)}, got {surface!r}")
+        spec = self._terrain_edit()
+        if patch is None:
+            spec["surface"] = surface
+            for p in spec["patches"]:
+                p["surface"] = surface
+        else:
+            self.terrain.item("patches", patch)["surface"] = surface
+        self.terrain.refresh()
+        self.changes.append(
+            {"kind": "surface", "surface": surface, "name": patch, "time": self.time}
+        )
+
+    def set_engine(self, factor: float) -> None:
+        """Scale every bot's engine (acceleration and top speed) to ``factor`` of nominal."""
+        if isinstance(factor, bool) or not isinstance(factor, int | float):
+            raise ValueError(f"engine factor must be a number in (0, 10], got {factor!r}")
+        if not 0 < factor <= 10:
+            raise ValueError(f"engine factor must be in (0, 10], got {factor}")
+        self._terrain_edit()["engine"] = float(factor)
+        self.terrain.refresh()
+        self.changes.append({"kind": "engine", "factor": float(factor), "time": self.time})
+
+    def set_current(self, name: str, velocity=None) -> None:
+        """Set current ``name``'s ground velocity (m/s); ``None`` reverses it."""
+        self._terrain_edit()
+        item = self.terrain.item("currents", name)
+        if velocity is None:
+            v = [-item["velocity"][0], -item["velocity"][1]]
+        else:
+            v = check_array("current velocity", velocity, (2,)).tolist()
+        item["velocity"] = [float(v[0]), float(v[1])]
+        self.terrain.refresh()
+        self.changes.append({"kind": "current", "name": name, "velocity": v, "time": self.time})

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
-__all__ = ["ArenaConfig"]
+__all__ = ["ArenaConfig", "TERRAIN_CHANNELS"]
+
+TERRAIN_CHANNELS = {"grip": 1, "slope": 2, "ahead": 1, "current": 2}
 
 
 @dataclass
@@ -64,12 +66,40 @@ class ArenaConfig:
     """extra inflation of the planning grid beyond the bot radius (m)"""
     spawn: list | None = None
     """bot start positions [[x, y], ...]; None samples free positions"""
+    body: str = "disc"
+    """disc: holonomic, action = desired velocity; car: heading, action = (throttle, steer)"""
+    terrain_obs: list = field(default_factory=list)
+    """extra inputs: grip, slope (2: ground push), ahead (height rise 1 m ahead), current (2)"""
+    car_engine: float = 6.0
+    """car: engine acceleration at full throttle (m/s^2)"""
+    car_brake: float = 12.0
+    """car: braking deceleration at full reverse throttle while rolling forward (m/s^2)"""
+    car_turn_rate: float = 3.0
+    """car: turn rate at full steer (rad/s), reached from turn_speed up"""
+    car_turn_speed: float = 1.0
+    """car: below this speed (m/s) the turn rate falls in proportion (no turning on the spot)"""
+    car_reverse: float = 1.0
+    """car: top reverse speed (m/s)"""
+    car_rolling: float = 1.0
+    """car: rolling deceleration with zero throttle (m/s^2)"""
 
     def __post_init__(self) -> None:
         def pos_int(name, v):
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"arena {name} must be an integer >= 1, got {v!r}")
 
+        if self.body not in ("disc", "car"):
+            raise ValueError(f"arena body must be 'disc' or 'car', got {self.body!r}")
+        if not isinstance(self.terrain_obs, list | tuple) or not all(
+            ch in TERRAIN_CHANNELS for ch in self.terrain_obs
+        ):
+            raise ValueError(
+                f"arena terrain_obs must be a list of {list(TERRAIN_CHANNELS)}, "
+                f"got {self.terrain_obs!r}"
+            )
+        if len(set(self.terrain_obs)) != len(self.terrain_obs):
+            raise ValueError(f"arena terrain_obs lists a channel twice: {self.terrain_obs}")
+        self.terrain_obs = list(self.terrain_obs)
         for name in ("n_bots", "physics_hz", "control_every", "n_rays", "hint_lookahead"):
             pos_int(name, getattr(self, name))
         for name in (
@@ -82,6 +112,12 @@ class ArenaConfig:
             "timeout_factor",
             "player_speed",
             "grid_res",
+            "car_engine",
+            "car_brake",
+            "car_turn_rate",
+            "car_turn_speed",
+            "car_reverse",
+            "car_rolling",
         ):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not (0 < v < math.inf):

@@ -19,7 +19,11 @@ import math
 import numpy as np
 import pymunk
 
-__all__ = ["basis", "cast_rays", "ray_angles"]
+from navbot.worlds.arena.terrain import GRAVITY
+
+__all__ = ["basis", "cast_rays", "frame_axes", "observation_names", "observe", "ray_angles"]
+
+AHEAD = 1.0  # m: where the "ahead" input reads the height rise
 
 
 def basis(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -59,3 +63,69 @@ def cast_rays(
             if hit is not None:
                 alpha[i, k] = hit.alpha
     return np.clip((alpha * reach - bot_radius) / ray_range, 0.0, 1.0)
+
+
+def frame_axes(world, idx: list[int]) -> tuple[np.ndarray, np.ndarray]:
+    """The frames of bots ``idx``: waypoint-aligned for discs, heading-aligned for cars."""
+    if world.config.body == "car":
+        ang = np.array([world.bots[i].body.angle for i in idx], dtype=np.float64)
+        ex = np.stack([np.cos(ang), np.sin(ang)], axis=1).reshape(-1, 2)
+        return ex, np.stack([-ex[:, 1], ex[:, 0]], axis=1)
+    pos = np.array([world.bots[i].body.position for i in idx], dtype=np.float64).reshape(-1, 2)
+    return basis(world._targets(idx) - pos)
+
+
+def observation_names(config) -> tuple[tuple[str, ...], np.ndarray]:
+    """Input names and lower bounds (upper bounds are all 1) for an arena config."""
+    if config.body == "car":
+        names = ["goal_dist", "bearing", "v_fwd", "v_side"]
+        low = [0.0, -1.0, -1.0, -1.0]
+    else:
+        names, low = ["goal_dist", "v_x", "v_y"], [0.0, -1.0, -1.0]
+    names += [f"ray{k}" for k in range(config.n_rays)]
+    low += [0.0] * config.n_rays
+    for ch in config.terrain_obs:
+        if ch in ("grip", "ahead"):
+            names.append(ch)
+            low.append(0.0 if ch == "grip" else -1.0)
+        else:
+            names += [f"{ch}_x", f"{ch}_y"]
+            low += [-1.0, -1.0]
+    return tuple(names), np.array(low)
+
+
+def observe(world, idx: list[int]) -> np.ndarray:
+    """Observations of bots ``idx`` (see the module notes and ``observation_names``)."""
+    c = world.config
+    bots = [world.bots[i] for i in idx]
+    pos = np.array([b.body.position for b in bots], dtype=np.float64).reshape(-1, 2)
+    vel = np.array([b.body.velocity for b in bots], dtype=np.float64).reshape(-1, 2)
+    goals = np.array([b.goal for b in bots]).reshape(-1, 2)
+    ex, ey = frame_axes(world, idx)
+    k = 4 if c.body == "car" else 3
+    out = np.empty((len(idx), world.observation_space.dim))
+    out[:, 0] = np.minimum(np.hypot(*(goals - pos).T) / c.distance_scale, 1.0)
+    if c.body == "car":
+        d = world._targets(idx) - pos
+        out[:, 1] = np.arctan2(np.sum(d * ey, axis=1), np.sum(d * ex, axis=1)) / np.pi
+    out[:, k - 2] = np.clip(np.sum(vel * ex, axis=1) / c.max_speed, -1.0, 1.0)
+    out[:, k - 1] = np.clip(np.sum(vel * ey, axis=1) / c.max_speed, -1.0, 1.0)
+    out[:, k : k + c.n_rays] = world._rays_batch(pos, ex)
+    j = k + c.n_rays
+    t = world.terrain
+    for ch in c.terrain_obs:
+        if ch == "grip":
+            out[:, j] = np.clip(t.surface_at(pos)[0], 0.0, 1.0)
+        elif ch == "ahead":
+            rise = t.height(pos + AHEAD * ex) - t.height(pos)
+            out[:, j] = np.clip(rise / (2 * AHEAD), -1.0, 1.0)
+        else:
+            if ch == "slope":
+                v, scale = t.slope_accel(pos), 2 * GRAVITY
+            else:
+                v, scale = t.current_at(pos), c.max_speed
+            out[:, j] = np.clip(np.sum(v * ex, axis=1) / scale, -1.0, 1.0)
+            out[:, j + 1] = np.clip(np.sum(v * ey, axis=1) / scale, -1.0, 1.0)
+            j += 1
+        j += 1
+    return out

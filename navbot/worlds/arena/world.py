@@ -47,12 +47,21 @@ from navbot.worlds.arena.bodies import (
     WALL_TYPE,
     Bot,
     control_pair,
+    drive_cars,
+    drive_discs,
     make_disc,
 )
 from navbot.worlds.arena.changes import LayoutChanges
 from navbot.worlds.arena.config import ArenaConfig
 from navbot.worlds.arena.navgrid import NavGrid
-from navbot.worlds.arena.sensors import basis, cast_rays, ray_angles
+from navbot.worlds.arena.sensors import (
+    basis,
+    cast_rays,
+    observation_names,
+    observe,
+    ray_angles,
+)
+from navbot.worlds.arena.terrain import Terrain
 from navbot.worlds.arena_layouts import clearance, get_layout
 
 __all__ = ["Arena"]
@@ -74,11 +83,10 @@ class Arena(LayoutChanges):
         self._layout0 = get_layout(c.layout)
         self.layout = self._layout0
         self.width, self.height = self.layout["size"]
-        d = 3 + c.n_rays
-        names = ("goal_dist", "v_x", "v_y") + tuple(f"ray{k}" for k in range(c.n_rays))
-        low = np.array([0.0, -1.0, -1.0] + [0.0] * c.n_rays)
-        self.observation_space = Box(low, np.ones(d), names)
-        self.action_space = Box(-np.ones(2), np.ones(2), ("v_x", "v_y"))
+        names, low = observation_names(c)
+        self.observation_space = Box(low, np.ones(len(low)), names)
+        act_names = ("throttle", "steer") if c.body == "car" else ("v_x", "v_y")
+        self.action_space = Box(-np.ones(2), np.ones(2), act_names)
         self.ray_angles = ray_angles(c.n_rays, c.ray_spread_deg)
         self.dt = 1.0 / c.physics_hz
         self.control_dt = c.control_every * self.dt
@@ -104,6 +112,7 @@ class Arena(LayoutChanges):
         self.changes: list[dict] = []
         self._static: dict[str, list] = {}
         self.nav = NavGrid(self.width, self.height, c)
+        self.terrain = Terrain(self.layout.get("terrain"))
         w, h = self.width, self.height
         edges = [((0, 0), (w, 0)), ((w, 0), (w, h)), ((w, h), (0, h)), ((0, h), (0, 0))]
         segs = [pymunk.Segment(self.space.static_body, a, b, 0.05) for a, b in edges]
@@ -123,6 +132,10 @@ class Arena(LayoutChanges):
         self._shape_bot: dict[pymunk.Shape, int] = {}
         for i, p in enumerate(spawns):
             self.bots.append(self._make_bot(i, p))
+        if c.body == "car":  # parked facing a random way
+            for b in self.bots:
+                b.body.angle = float(self.rng.uniform(-math.pi, math.pi))
+                b.control.angle = b.body.angle
         for i in range(c.n_bots):
             self._new_goal(i)
         return self.observe()
@@ -153,17 +166,19 @@ class Arena(LayoutChanges):
         shape.collision_type = BOT_TYPE
         shape.elasticity = 0.0
         self.space.add(body, shape)
-        control, pivot = control_pair(self.space, body, c.max_accel)
+        control, pivot, gear = control_pair(self.space, body, c.max_accel)
+        if c.body == "car":
+            gear.max_force = body.moment * 60.0  # the heading follows the steering closely
         self._shape_bot[shape] = i
         pos = np.array(pos, dtype=np.float64)
-        return Bot(body, shape, control, pos.copy(), prev_pos=np.array(pos), pivot=pivot)
+        return Bot(body, shape, control, pos.copy(), prev_pos=pos.copy(), pivot=pivot, gear=gear)
 
     def _make_player(self) -> pymunk.Body:
         c = self.config
         pos = self._sample_free(c.bot_radius + 0.2)
         body, shape = make_disc(self.space, pos, c.bot_radius, CAT_PLAYER, CAT_WALL | CAT_BOT)
         self.space.add(body, shape)
-        self._player_control, _ = control_pair(self.space, body, 2 * c.max_accel)
+        self._player_control, _, _ = control_pair(self.space, body, 2 * c.max_accel)
         return body
 
     def _spawns(self) -> list[np.ndarray]:
@@ -274,6 +289,10 @@ class Arena(LayoutChanges):
         b.prev_pos = p.copy()
         self.space.reindex_shapes_for_body(b.body)
         self.set_goal(i, goal_xy)
+        if self.config.body == "car":  # parked facing along the route
+            d = self.nav.hint_point(b.goal, p) - p
+            b.body.angle = b.control.angle = math.atan2(d[1], d[0])
+            b.body.angular_velocity = b.control.angular_velocity = 0.0
 
     def _bot_index(self, i) -> int:
         if (
@@ -344,8 +363,12 @@ class Arena(LayoutChanges):
         return self.frame * self.dt
 
     def frame_basis(self, i: int) -> tuple[np.ndarray, np.ndarray]:
-        """The bot frame's unit axes (x toward the goal or hint waypoint, y to its left)."""
+        """The bot frame's unit axes: x toward the goal or hint waypoint (a car: along its
+        heading), y to its left."""
         b = self.bots[i]
+        if self.config.body == "car":
+            ex = np.array([math.cos(b.body.angle), math.sin(b.body.angle)])
+            return ex, np.array([-ex[1], ex[0]])
         pos = np.array(b.body.position)
         target = b.goal
         if self.config.route_hint and not b.idle:
@@ -354,6 +377,10 @@ class Arena(LayoutChanges):
         n = float(np.hypot(d[0], d[1]))
         ex = d / n if n > 1e-9 else np.array([1.0, 0.0])
         return ex, np.array([-ex[1], ex[0]])
+
+    def target_point(self, i: int) -> np.ndarray:
+        """What bot ``i`` steers for: the hint waypoint with ``route_hint``, else its goal."""
+        return self._targets([i])[0]
 
     def hint_point(self, i: int) -> np.ndarray:
         """The route-hint waypoint: ``hint_lookahead`` cells ahead on the grid route."""
@@ -367,8 +394,13 @@ class Arena(LayoutChanges):
         scale = np.where(n > self.config.max_speed, self.config.max_speed / np.maximum(n, 1e-12), 1)
         return v * scale[:, None]
 
+    def _disc_only(self, what: str) -> None:
+        if self.config.body != "disc":
+            raise ValueError(f"{what} needs body = 'disc' (a car's action is throttle, steer)")
+
     def action_to_velocity(self, i: int, action) -> np.ndarray:
         """World-frame desired velocity (m/s) for bot ``i``'s action."""
+        self._disc_only("action_to_velocity")
         ex, ey = self.frame_basis(i)
         a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
         v = (a[0] * ex + a[1] * ey) * self.config.max_speed
@@ -379,6 +411,7 @@ class Arena(LayoutChanges):
 
     def velocity_to_action(self, i: int, v_world) -> np.ndarray:
         """The action that asks bot ``i`` for world velocity ``v_world`` (the inverse map)."""
+        self._disc_only("velocity_to_action")
         ex, ey = self.frame_basis(i)
         v = np.asarray(v_world, dtype=np.float64) / self.config.max_speed
         return np.clip(np.array([v @ ex, v @ ey]), -1.0, 1.0)
@@ -393,20 +426,8 @@ class Arena(LayoutChanges):
         ).reshape(-1, 2)
 
     def observe(self, idx: list[int] | None = None) -> np.ndarray:
-        """Observations of all bots (or of bots ``idx``), shape ``(n, 3 + n_rays)``."""
-        c = self.config
-        idx = list(range(len(self.bots))) if idx is None else list(idx)
-        bots = [self.bots[i] for i in idx]
-        pos = np.array([b.body.position for b in bots], dtype=np.float64).reshape(-1, 2)
-        vel = np.array([b.body.velocity for b in bots], dtype=np.float64).reshape(-1, 2)
-        goals = np.array([b.goal for b in bots]).reshape(-1, 2)
-        ex, ey = basis(self._targets(idx) - pos)
-        out = np.empty((len(idx), 3 + c.n_rays))
-        out[:, 0] = np.minimum(np.hypot(*(goals - pos).T) / c.distance_scale, 1.0)
-        out[:, 1] = np.clip(np.sum(vel * ex, axis=1) / c.max_speed, -1.0, 1.0)
-        out[:, 2] = np.clip(np.sum(vel * ey, axis=1) / c.max_speed, -1.0, 1.0)
-        out[:, 3:] = self._rays_batch(pos, ex)
-        return out
+        """Observations of all bots (or of bots ``idx``), shape ``(n, observation dim)``."""
+        return observe(self, list(range(len(self.bots))) if idx is None else list(idx))
 
     def _rays_batch(self, pos: np.ndarray, ex: np.ndarray) -> np.ndarray:
         c = self.config
@@ -435,12 +456,17 @@ class Arena(LayoutChanges):
         if acts.shape != (n, 2):
             raise ValueError(f"actions must have shape ({n}, 2), got {acts.shape}")
         prev = self.positions()
-        cmd = self._velocities_for(prev, np.clip(acts, -1.0, 1.0))
+        acts = np.clip(acts, -1.0, 1.0)
+        cmd = self._velocities_for(prev, acts) if c.body == "disc" else acts
+        plain = c.body == "disc" and self.terrain.flat
         for i, b in enumerate(self.bots):
             b.prev_pos = prev[i]
             b.contacts = 0
-            b.control.velocity = (0.0, 0.0) if b.idle else (float(cmd[i, 0]), float(cmd[i, 1]))
+            if plain:
+                b.control.velocity = (0.0, 0.0) if b.idle else (float(cmd[i, 0]), float(cmd[i, 1]))
         for _ in range(c.control_every):
+            if not plain:  # terrain and cars act every frame
+                (drive_discs if c.body == "disc" else drive_cars)(self, cmd)
             self.space.step(self.dt)
             self.frame += 1
         rewards = np.zeros(n)
@@ -454,7 +480,7 @@ class Arena(LayoutChanges):
             for b in self.bots:
                 b.goal = goal
         now = self.positions()
-        final_obs = np.zeros((n, 3 + c.n_rays))
+        final_obs = np.zeros((n, self.observation_space.dim))
         for i, b in enumerate(self.bots):
             if b.idle:
                 continue
