@@ -16,6 +16,7 @@ COMMAND_MODULES = [
     "navbot.commands.bench",
     "navbot.commands.gym",
     "navbot.commands.sweep",
+    "navbot.commands.serve",
 ]
 
 

@@ -1,0 +1,48 @@
+"""``navbot serve``: host NavBrains for game engines over a local JSON-lines TCP protocol."""
+
+from __future__ import annotations
+
+import os
+
+from navbot.commands.common import nonnegative_int, positive_int
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "serve",
+        help="serve NavBrains to any game engine (JSON lines over TCP; see docs/readme/serve.md)",
+    )
+    p.add_argument("--host", default="127.0.0.1", help="bind address; off loopback needs a token")
+    p.add_argument("--port", type=nonnegative_int, default=7878, help="TCP port (0: any free)")
+    p.add_argument(
+        "--token",
+        default=None,
+        help="shared secret each hello must carry (default: $NAVBOT_TOKEN if set)",
+    )
+    p.add_argument("--dir", default=None, help="folder to save brains in and restart from")
+    p.add_argument(
+        "--autosave", type=float, default=60.0, help="seconds between autosaves (0: off)"
+    )
+    p.add_argument("--max-message-bytes", type=positive_int, default=1 << 20)
+    p.add_argument("--max-rate", type=float, default=50_000.0, help="requests/s per connection")
+    p.add_argument("--burst", type=positive_int, default=50_000, help="token bucket size")
+    p.add_argument("--max-brains", type=positive_int, default=64)
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from navbot.serve import ServeConfig
+    from navbot.serve import run as serve
+
+    config = ServeConfig(
+        host=args.host,
+        port=args.port,
+        token=args.token or os.environ.get("NAVBOT_TOKEN") or None,
+        store=args.dir,
+        autosave=args.autosave,
+        max_message_bytes=args.max_message_bytes,
+        max_rate=args.max_rate,
+        burst=args.burst,
+        max_brains=args.max_brains,
+    )
+    return serve(config, log=lambda text: print(text, flush=True))

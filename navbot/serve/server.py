@@ -1,0 +1,732 @@
+"""The asyncio server behind ``navbot serve``: named NavBrains shared by many connections.
+
+One event-loop thread owns every brain, and every request is handled to the end before
+the next one, so a brain never sees two calls at once (NavBrain is not thread-safe) and
+replies leave in request order (clients may pipeline). Each connection's agent ids are
+namespaced: agent ``3`` of connection 7 is the brain's agent ``"7/i3"``, so two game
+instances never share a pending transition. When a connection drops (or sends
+``close``), its agents' pending transitions are dropped as truncations without
+``final_obs`` (NavBrain counts them in ``dropped``) and counted in ``abandoned``.
+
+Limits: a line longer than ``max_message_bytes`` is refused and skipped up to its newline;
+requests beyond ``max_rate`` a second (token bucket of ``burst``) are refused with
+``rate_limited``; both leave the connection usable. A refused request changes no brain.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import dataclasses
+import hmac
+import ipaddress
+import sys
+import time
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from navbot.brain import NavBrain
+from navbot.serve import protocol as P
+from navbot.serve.protocol import ProtocolError
+
+__all__ = ["ServeConfig", "Server", "is_loopback"]
+
+
+@dataclass
+class ServeConfig:
+    host: str = "127.0.0.1"
+    """address to bind; anything but loopback requires a token"""
+    port: int = 7878
+    """TCP port; 0 picks a free one (printed at start)"""
+    token: str | None = None
+    """shared secret every hello must carry; required off loopback"""
+    store: str | None = None
+    """folder of saved brains (<name>.npz); None: no saving, no restart"""
+    autosave: float = 60.0
+    """seconds between autosaves of changed brains (0: only on save and on shutdown)"""
+    max_message_bytes: int = 1 << 20
+    """longest accepted request line, in bytes"""
+    max_rate: float = 50_000.0
+    """requests per second per connection (token bucket refill rate)"""
+    burst: int = 50_000
+    """requests a connection may send at once above max_rate"""
+    max_brains: int = 64
+    """live brains at most"""
+    max_agents: int = 100_000
+    """distinct agent ids per connection and brain"""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.port, int) or not 0 <= self.port <= 65535:
+            raise ValueError(f"serve port must be an integer in 0..65535, got {self.port!r}")
+        for name in ("autosave", "max_rate"):
+            v = getattr(self, name)
+            if not isinstance(v, int | float) or not np.isfinite(v) or v < 0:
+                raise ValueError(f"serve {name} must be a finite number >= 0, got {v!r}")
+        if self.max_rate <= 0:
+            raise ValueError(f"serve max_rate must be > 0, got {self.max_rate!r}")
+        for name in ("max_message_bytes", "burst", "max_brains", "max_agents"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"serve {name} must be an integer >= 1, got {v!r}")
+        if self.token is not None and (not isinstance(self.token, str) or len(self.token) < 8):
+            raise ValueError("serve token must be a string of at least 8 characters")
+        if not is_loopback(self.host) and not self.token:
+            raise ValueError(
+                f"serve host {self.host!r} is not a loopback address: a token is required "
+                "(--token or NAVBOT_TOKEN), or bind 127.0.0.1"
+            )
+
+
+def is_loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+class _Hosted:
+    """A live brain: who uses it, whether it changed since the last save."""
+
+    def __init__(self, name: str, brain: NavBrain, source: str):
+        self.name, self.brain, self.source = name, brain, source
+        self.dirty = source == "new"
+        self.connections: set[int] = set()
+        self.abandoned = 0
+        self.saves = 0
+
+
+_ACT = frozenset({"op", "id", "brain", "obs", "agent", "explore", "learn"})
+_REWARD = frozenset({"op", "id", "brain", "r", "agent", "terminal", "truncated", "final_obs"})
+_ACT_BATCH = frozenset({"op", "id", "brain", "obs", "agents", "explore", "learn"})
+_REWARD_BATCH = frozenset(
+    {"op", "id", "brain", "rewards", "agents", "terminal", "truncated", "final_obs"}
+)
+_CREATE = frozenset(
+    {"op", "id", "name", "observation_space", "action_space", "config", "preset", "seed"}
+)
+_NAME_ONLY = frozenset({"op", "id", "name"})
+_BRAIN_ONLY = frozenset({"op", "id", "brain"})
+_EXPLAIN = frozenset({"op", "id", "brain", "obs"})
+_PLAN = frozenset({"op", "id", "brain", "args"})
+_HELLO = frozenset({"op", "id", "v", "token", "client"})
+
+
+class _Conn(asyncio.Protocol):
+    """One client connection: line framing, limits, and its namespaced agents."""
+
+    def __init__(self, server: Server):
+        self.server = server
+        self.cid = server._next_cid()
+        self.buf = bytearray()
+        self.skipping = False  # inside an over-long line: drop bytes up to its newline
+        self.greeted = False
+        self.brains: dict[str, _Hosted] = {}
+        self.current: _Hosted | None = None
+        self.keys: dict[str, set] = {}  # brain name -> namespaced agent ids used
+        self.tokens = float(server.config.burst)
+        self.last = time.monotonic()
+        self.requests = 0
+        self.errors = 0
+        self.transport = None
+        self.closed = False
+
+    # -- asyncio callbacks --------------------------------------------------------------
+    def connection_made(self, transport) -> None:
+        self.transport = transport
+        sock = transport.get_extra_info("socket")
+        if sock is not None:
+            import socket
+
+            try:
+                sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            except OSError:
+                pass
+        self.server._conns[self.cid] = self
+
+    def connection_lost(self, exc) -> None:
+        self.closed = True
+        self.server._conns.pop(self.cid, None)
+        for hosted in list(self.brains.values()):
+            self.server._detach(self, hosted)
+
+    def pause_writing(self) -> None:  # the client does not read: stop reading from it
+        self.transport.pause_reading()
+
+    def resume_writing(self) -> None:
+        self.transport.resume_reading()
+
+    def data_received(self, data: bytes) -> None:
+        out = []
+        buf = self.buf
+        cap = self.server.config.max_message_bytes
+        start = 0
+        while True:
+            nl = data.find(b"\n", start)
+            if nl < 0:
+                break
+            if self.skipping:
+                self.skipping = False
+                buf.clear()
+            elif buf:
+                buf += data[start:nl]
+                line = bytes(buf)
+                buf.clear()
+                out.append(self._line(line, cap))
+            else:
+                out.append(self._line(data[start:nl], cap))
+            start = nl + 1
+            if self.closed:
+                break
+        if not self.closed and start < len(data):
+            if not self.skipping:
+                buf += data[start:]
+                if len(buf) > cap:
+                    buf.clear()
+                    self.skipping = True
+                    out.append(self._error(None, "too_large", f"line longer than {cap} bytes"))
+        if out:
+            self.transport.write(b"".join(out))
+        if self.closed:
+            self.transport.close()
+
+    # -- one request --------------------------------------------------------------------
+    def _line(self, line: bytes, cap: int) -> bytes:
+        self.requests += 1
+        self.server.requests += 1
+        if len(line) > cap:
+            return self._error(None, "too_large", f"line of {len(line)} bytes > {cap}")
+        now = time.monotonic()
+        rate = self.server.config.max_rate
+        self.tokens = min(self.server.config.burst, self.tokens + (now - self.last) * rate)
+        self.last = now
+        if self.tokens < 1.0:
+            return self._error(
+                None, "rate_limited", f"more than {rate:g} requests/s; retry in {1 / rate:.6f}s"
+            )
+        self.tokens -= 1.0
+        if line.endswith(b"\r"):
+            line = line[:-1]
+        if not line.strip():
+            return self._error(None, "malformed", "empty line")
+        msg = None
+        try:
+            msg = P.decode_request(line)
+            reply = self.server._handle(self, msg)
+        except ProtocolError as exc:
+            rid = msg.get("id") if msg is not None else None
+            if exc.code in ("version", "unauthorized"):
+                self.closed = True  # refused: the reply goes out, then the connection closes
+            return self._error(rid, exc.code, exc.message)
+        except Exception as exc:  # a bug: say so, keep serving
+            self.server.internal_errors += 1
+            traceback.print_exc(file=sys.stderr)
+            rid = msg.get("id") if isinstance(msg, dict) else None
+            return self._error(rid, "internal", f"{type(exc).__name__}: {exc}"[:300])
+        rid = msg.get("id")
+        if rid is not None:
+            reply["id"] = _scalar_id(rid)
+        try:
+            return P.encode(reply)
+        except (TypeError, ValueError) as exc:  # non-finite numbers in a reply
+            self.server.internal_errors += 1
+            return self._error(rid, "internal", f"reply not encodable: {exc}"[:300])
+
+    def _error(self, rid, code: str, message: str) -> bytes:
+        self.errors += 1
+        self.server.errors += 1
+        reply = {"ok": False, "error": code, "message": message}
+        if rid is not None:
+            reply["id"] = _scalar_id(rid)
+        return P.encode(reply)
+
+
+def _scalar_id(rid):
+    if (
+        rid is None
+        or isinstance(rid, bool | int | str)
+        or (isinstance(rid, float) and np.isfinite(rid))
+    ):
+        return rid
+    return str(rid)[:64]
+
+
+class Server:
+    """Hosts named NavBrains for many connections; see the module docstring."""
+
+    def __init__(self, config: ServeConfig | None = None, log=None):
+        self.config = config if config is not None else ServeConfig()
+        self.log = log or (lambda text: print(text, file=sys.stderr, flush=True))
+        self.brains: dict[str, _Hosted] = {}
+        self._conns: dict[int, _Conn] = {}
+        self._cid = 0
+        self.requests = 0
+        self.errors = 0
+        self.internal_errors = 0
+        self.connections_total = 0
+        self._server = None
+        self._autosave_task = None
+        self.port = None
+        if self.config.store is not None:
+            Path(self.config.store).mkdir(parents=True, exist_ok=True)
+        self._handlers = {
+            "hello": self._hello,
+            "create": self._create,
+            "load": self._load,
+            "act": self._act,
+            "reward": self._reward,
+            "act_batch": self._act_batch,
+            "reward_batch": self._reward_batch,
+            "plan": self._plan,
+            "explain": self._explain,
+            "stats": self._stats,
+            "save": self._save,
+            "close": self._close,
+        }
+
+    # -- lifecycle ----------------------------------------------------------------------
+    async def start(self) -> None:
+        loop = asyncio.get_running_loop()
+        self._server = await loop.create_server(
+            lambda: _Conn(self), self.config.host, self.config.port, reuse_address=True
+        )
+        self.port = self._server.sockets[0].getsockname()[1]
+        if self.config.store is not None and self.config.autosave > 0:
+            self._autosave_task = asyncio.ensure_future(self._autosave_loop())
+
+    async def stop(self) -> int:
+        """Stop listening, save every changed brain, close the connections."""
+        if self._autosave_task is not None:
+            self._autosave_task.cancel()
+        if self._server is not None:
+            self._server.close()
+        saved = self.save_all()
+        for conn in list(self._conns.values()):
+            conn.transport.close()
+        await asyncio.sleep(0)
+        return saved
+
+    async def _autosave_loop(self) -> None:
+        while True:
+            await asyncio.sleep(self.config.autosave)
+            try:
+                self.save_all()
+            except OSError as exc:  # a full disk must not kill the server; retry next time
+                self.log(f"navbot serve: autosave failed: {exc}")
+
+    def save_all(self) -> int:
+        """Save every brain changed since its last save; returns how many were written."""
+        if self.config.store is None:
+            return 0
+        n = 0
+        for hosted in self.brains.values():
+            if hosted.dirty:
+                self._write(hosted)
+                n += 1
+        return n
+
+    def _path(self, name: str) -> Path:
+        return Path(self.config.store) / f"{name}.npz"
+
+    def _write(self, hosted: _Hosted) -> Path:
+        path = self._path(hosted.name)
+        hosted.brain.save(path)  # atomic: a kill mid-save keeps the previous file
+        hosted.dirty = False
+        hosted.saves += 1
+        return path
+
+    def _next_cid(self) -> int:
+        self._cid += 1
+        self.connections_total += 1
+        return self._cid
+
+    # -- dispatch -----------------------------------------------------------------------
+    def _handle(self, conn: _Conn, msg: dict) -> dict:
+        op = msg["op"]
+        if not conn.greeted and op != "hello":
+            code = "unauthorized" if self.config.token else "hello_required"
+            if code == "unauthorized":
+                raise ProtocolError(code, "the first request must be hello with the token")
+            raise ProtocolError(code, f"send hello (v {P.PROTOCOL_VERSION}) before {op!r:.40}")
+        handler = self._handlers.get(op)
+        if handler is None:
+            raise ProtocolError("unknown_op", f"unknown op {op!r:.40}; the ops are {list(P.OPS)}")
+        return handler(conn, msg)
+
+    def _hosted(self, conn: _Conn, msg: dict) -> _Hosted:
+        name = msg.get("brain")
+        if name is None:
+            if conn.current is None:
+                raise ProtocolError("no_brain", "no brain open on this connection: create or load")
+            return conn.current
+        hosted = conn.brains.get(name) if isinstance(name, str) else None
+        if hosted is None:
+            raise ProtocolError("no_brain", f"brain {name!r:.80} is not open on this connection")
+        return hosted
+
+    def _key(self, conn: _Conn, hosted: _Hosted, agent, learn: bool):
+        """The namespaced brain agent id; refuses a new agent beyond max_agents."""
+        key = f"{conn.cid}/i{agent}" if agent.__class__ is int else f"{conn.cid}/s{agent}"
+        if learn and len(conn.keys[hosted.name]) >= self.config.max_agents:
+            if key not in conn.keys[hosted.name]:
+                raise ProtocolError(
+                    "limit", f"more than {self.config.max_agents} agents on one connection"
+                )
+        return key
+
+    # -- ops ----------------------------------------------------------------------------
+    def _hello(self, conn: _Conn, msg: dict) -> dict:
+        P.check_fields(msg, _HELLO, ("v",))
+        P.check_version(msg["v"])
+        token = self.config.token
+        if token:
+            given = msg.get("token")
+            if not isinstance(given, str) or not hmac.compare_digest(
+                given.encode(), token.encode()
+            ):
+                raise ProtocolError("unauthorized", "hello: missing or wrong token")
+        conn.greeted = True
+        c = self.config
+        return {
+            "ok": True,
+            "v": P.PROTOCOL_VERSION,
+            "server": "navbot serve",
+            "connection": conn.cid,
+            "limits": {
+                "max_message_bytes": c.max_message_bytes,
+                "max_rate": c.max_rate,
+                "burst": c.burst,
+                "max_agents": c.max_agents,
+            },
+        }
+
+    def _attach(self, conn: _Conn, hosted: _Hosted) -> None:
+        conn.brains[hosted.name] = hosted
+        conn.keys.setdefault(hosted.name, set())
+        conn.current = hosted
+        hosted.connections.add(conn.cid)
+
+    def _detach(self, conn: _Conn, hosted: _Hosted) -> int:
+        """Drop this connection's pending transitions on ``hosted``; returns how many."""
+        keys = conn.keys.pop(hosted.name, set())
+        conn.brains.pop(hosted.name, None)
+        if conn.current is hosted:
+            conn.current = None
+        hosted.connections.discard(conn.cid)
+        pending = set(hosted.brain.pending_agents())
+        n = 0
+        for key in keys:
+            if key in pending:
+                # a truncation without final_obs: the transition is dropped, never learned
+                hosted.brain.reward(0.0, truncated=True, agent_id=key)
+                n += 1
+        if n:
+            hosted.abandoned += n
+            hosted.dirty = True
+        return n
+
+    def _host(self, name: str, brain: NavBrain, source: str) -> _Hosted:
+        if len(self.brains) >= self.config.max_brains:
+            raise ProtocolError("limit", f"the server holds {self.config.max_brains} brains")
+        hosted = _Hosted(name, brain, source)
+        if source == "saved":  # pending transitions of connections from before the restart
+            for key in brain.pending_agents():
+                brain.reward(0.0, truncated=True, agent_id=key)
+                hosted.abandoned += 1
+        self.brains[name] = hosted
+        return hosted
+
+    def _load_saved(self, name: str) -> NavBrain | None:
+        if self.config.store is None:
+            return None
+        path = self._path(name)
+        if not path.exists():
+            return None
+        try:
+            return NavBrain.load(path)
+        except (OSError, ValueError) as exc:
+            raise ProtocolError("bad_value", f"saved brain {name!r}: {exc}") from None
+
+    def _create(self, conn: _Conn, msg: dict) -> dict:
+        P.check_fields(msg, _CREATE, ("name", "observation_space", "action_space"))
+        name = P.brain_name(msg["name"])
+        config = P.optional_dict(msg.get("config"), "config")
+        preset = msg.get("preset")
+        seed = msg.get("seed", 0)
+        if seed.__class__ is not int or seed < 0:
+            raise ProtocolError("bad_request", f"seed must be an integer >= 0, got {seed!r:.40}")
+        for field in ("observation_space", "action_space"):
+            if not isinstance(msg[field], dict):
+                raise ProtocolError("bad_request", f"{field} must be an object like {{'n': 3}}")
+        if preset is not None:
+            config = _preset_config(preset, config)
+        try:  # build it first: validates spaces and config; used when the name is new
+            fresh = NavBrain(msg["observation_space"], msg["action_space"], config or None, seed)
+        except ValueError as exc:
+            raise ProtocolError("bad_value", f"create {name}: {exc}") from None
+        hosted = self.brains.get(name)
+        source = "live"
+        if hosted is None:
+            saved = self._load_saved(name)
+            if saved is not None:
+                _check_same(name, saved, fresh, bool(config))
+                hosted = self._host(name, saved, "saved")
+                source = "saved"
+            else:
+                hosted = self._host(name, fresh, "new")
+                source = "new"
+        else:
+            _check_same(name, hosted.brain, fresh, bool(config))
+        self._attach(conn, hosted)
+        return {"ok": True, "brain": name, "source": source, **_spaces(hosted.brain)}
+
+    def _load(self, conn: _Conn, msg: dict) -> dict:
+        P.check_fields(msg, _NAME_ONLY, ("name",))
+        name = P.brain_name(msg["name"])
+        hosted = self.brains.get(name)
+        source = "live"
+        if hosted is None:
+            brain = self._load_saved(name)
+            if brain is None:
+                where = f"in {self.config.store}" if self.config.store else "(no --dir)"
+                raise ProtocolError("no_brain", f"no live or saved brain {name!r} {where}")
+            hosted = self._host(name, brain, "saved")
+            source = "saved"
+        self._attach(conn, hosted)
+        return {"ok": True, "brain": name, "source": source, **_spaces(hosted.brain)}
+
+    def _act(self, conn: _Conn, msg: dict) -> dict:
+        if not _ACT.issuperset(msg):
+            P.check_fields(msg, _ACT)
+        hosted = self._hosted(conn, msg) if "brain" in msg else conn.current
+        if hosted is None:
+            hosted = self._hosted(conn, msg)
+        if "obs" not in msg:
+            raise ProtocolError("bad_request", "act: missing field 'obs'")
+        obs = P.vector(msg["obs"], "obs")
+        explore = msg.get("explore", True)
+        if explore is not True:
+            explore = P.flag(explore, "explore")
+        learn = msg.get("learn")
+        if learn is not None:
+            learn = P.flag(learn, "learn")
+        agent = P.agent(msg.get("agent", 0))
+        learning = explore if learn is None else learn
+        key = self._key(conn, hosted, agent, learning)
+        try:
+            a = hosted.brain.act(obs, explore=explore, agent_id=key, learn=learn)
+        except ValueError as exc:
+            raise ProtocolError("bad_value", f"act: {exc}") from None
+        if learning:
+            conn.keys[hosted.name].add(key)
+            hosted.dirty = True
+        return {"ok": True, "action": a if a.__class__ is int else np.asarray(a).tolist()}
+
+    def _reward(self, conn: _Conn, msg: dict) -> dict:
+        if not _REWARD.issuperset(msg):
+            P.check_fields(msg, _REWARD)
+        hosted = self._hosted(conn, msg) if "brain" in msg else conn.current
+        if hosted is None:
+            hosted = self._hosted(conn, msg)
+        if "r" not in msg:
+            raise ProtocolError("bad_request", "reward: missing field 'r'")
+        r = P.number(msg["r"], "r")
+        terminal = P.flag(msg.get("terminal", False), "terminal")
+        truncated = P.flag(msg.get("truncated", False), "truncated")
+        final = msg.get("final_obs")
+        if final is not None:
+            final = P.vector(final, "final_obs")
+        key = self._key(conn, hosted, P.agent(msg.get("agent", 0)), False)
+        try:
+            hosted.brain.reward(
+                float(r), terminal=terminal, truncated=truncated, agent_id=key, final_obs=final
+            )
+        except ValueError as exc:
+            raise ProtocolError("bad_value", f"reward: {exc}") from None
+        hosted.dirty = True
+        return {"ok": True}
+
+    def _act_batch(self, conn: _Conn, msg: dict) -> dict:
+        P.check_fields(msg, _ACT_BATCH, ("obs",))
+        hosted = self._hosted(conn, msg)
+        obs = P.matrix(msg["obs"], "obs")
+        n = len(obs)
+        explore = P.flag(msg.get("explore", True), "explore")
+        learn = msg.get("learn")
+        if learn is not None:
+            learn = P.flag(learn, "learn")
+        learning = explore if learn is None else learn
+        ids = P.agents(msg["agents"], n) if "agents" in msg else list(range(n))
+        keys = self._keys(conn, hosted, ids, learning)
+        try:
+            A = hosted.brain.act_batch(obs, agent_ids=keys, explore=explore, learn=learn)
+        except ValueError as exc:
+            raise ProtocolError("bad_value", f"act_batch: {exc}") from None
+        if learning:
+            self._record(conn, hosted, keys)
+            hosted.dirty = True
+        return {"ok": True, "actions": A.tolist()}
+
+    def _keys(self, conn: _Conn, hosted: _Hosted, ids: list, learn: bool) -> list:
+        cid = conn.cid
+        keys = [f"{cid}/i{a}" if a.__class__ is int else f"{cid}/s{a}" for a in ids]
+        if learn:
+            known = conn.keys[hosted.name]
+            new = sum(1 for k in keys if k not in known)
+            if new and len(known) + new > self.config.max_agents:
+                raise ProtocolError(
+                    "limit", f"more than {self.config.max_agents} agents on one connection"
+                )
+        return keys
+
+    def _record(self, conn: _Conn, hosted: _Hosted, keys: list) -> None:
+        conn.keys[hosted.name].update(keys)
+
+    def _reward_batch(self, conn: _Conn, msg: dict) -> dict:
+        P.check_fields(msg, _REWARD_BATCH, ("rewards",))
+        hosted = self._hosted(conn, msg)
+        rewards = P.vector(msg["rewards"], "rewards")
+        n = len(rewards)
+        terminal = P.flags(msg.get("terminal", False), n, "terminal")
+        truncated = P.flags(msg.get("truncated", False), n, "truncated")
+        final = msg.get("final_obs")
+        if final is not None:
+            final = P.matrix(final, "final_obs")
+        ids = P.agents(msg["agents"], n) if "agents" in msg else list(range(n))
+        keys = self._keys(conn, hosted, ids, False)
+        try:
+            hosted.brain.reward_batch(
+                rewards, terminal=terminal, truncated=truncated, agent_ids=keys, final_obs=final
+            )
+        except ValueError as exc:
+            raise ProtocolError("bad_value", f"reward_batch: {exc}") from None
+        hosted.dirty = True
+        return {"ok": True}
+
+    def _plan(self, conn: _Conn, msg: dict) -> dict:
+        P.check_fields(msg, _PLAN)
+        hosted = self._hosted(conn, msg)
+        plan = getattr(hosted.brain, "plan", None)
+        if plan is None:
+            raise ProtocolError(
+                "unsupported", "this navbot's NavBrain has no plan(); nothing was changed"
+            )
+        args = P.optional_dict(msg.get("args"), "args")
+        try:
+            result = plan(**args)
+        except TypeError as exc:
+            raise ProtocolError("bad_request", f"plan: {exc}") from None
+        except ValueError as exc:
+            raise ProtocolError("bad_value", f"plan: {exc}") from None
+        return {"ok": True, "plan": P.jsonable(_plain(result))}
+
+    def _explain(self, conn: _Conn, msg: dict) -> dict:
+        P.check_fields(msg, _EXPLAIN, ("obs",))
+        hosted = self._hosted(conn, msg)
+        obs = P.vector(msg["obs"], "obs")
+        try:
+            out = hosted.brain.explain(obs)
+        except ValueError as exc:
+            raise ProtocolError("bad_value", f"explain: {exc}") from None
+        return {"ok": True, "explain": P.jsonable(out)}
+
+    def _stats(self, conn: _Conn, msg: dict) -> dict:
+        P.check_fields(msg, _BRAIN_ONLY)
+        reply = {
+            "ok": True,
+            "server": {
+                "brains": sorted(self.brains),
+                "connections": len(self._conns),
+                "connections_total": self.connections_total,
+                "requests": self.requests,
+                "errors": self.errors,
+                "internal_errors": self.internal_errors,
+            },
+            "connection": {
+                "id": conn.cid,
+                "requests": conn.requests,
+                "errors": conn.errors,
+                "brains": sorted(conn.brains),
+            },
+        }
+        if conn.current is not None or "brain" in msg:
+            hosted = self._hosted(conn, msg)
+            st = P.jsonable(hosted.brain.stats())
+            st["abandoned"] = hosted.abandoned
+            st["connections"] = len(hosted.connections)
+            st["saves"] = hosted.saves
+            st["name"] = hosted.name
+            reply["brain"] = st
+            reply["connection"]["agents"] = len(conn.keys.get(hosted.name, ()))
+        return reply
+
+    def _save(self, conn: _Conn, msg: dict) -> dict:
+        P.check_fields(msg, _BRAIN_ONLY)
+        hosted = self._hosted(conn, msg)
+        if self.config.store is None:
+            raise ProtocolError("no_store", "the server was started without --dir")
+        try:
+            path = self._write(hosted)
+        except OSError as exc:
+            raise ProtocolError("internal", f"save failed: {exc}") from None
+        return {"ok": True, "path": str(path)}
+
+    def _close(self, conn: _Conn, msg: dict) -> dict:
+        P.check_fields(msg, _BRAIN_ONLY)
+        hosted = self._hosted(conn, msg)
+        n = self._detach(conn, hosted)
+        return {"ok": True, "abandoned": n}
+
+
+def _spaces(brain: NavBrain) -> dict:
+    return {
+        "observation_space": brain.observation_space.to_dict(),
+        "action_space": brain.action_space.to_dict(),
+    }
+
+
+def _check_same(name: str, brain: NavBrain, fresh: NavBrain, check_config: bool) -> None:
+    """An existing brain may be shared only by a create with the same spaces (and config)."""
+    if _spaces(brain) != _spaces(fresh):
+        raise ProtocolError("exists", f"brain {name!r} exists with other spaces: {_spaces(brain)}")
+    if check_config and (
+        brain.config.learner != fresh.config.learner
+        or dataclasses.asdict(brain.learner.config) != dataclasses.asdict(fresh.learner.config)
+        or brain.config.out_of_box != fresh.config.out_of_box
+    ):
+        raise ProtocolError(
+            "exists",
+            f"brain {name!r} exists with another config: {brain.config.learner} "
+            f"{dataclasses.asdict(brain.learner.config)}",
+        )
+
+
+def _preset_config(preset, config: dict) -> dict:
+    """A config from a named preset (navbot.presets, when this navbot has one)."""
+    if not isinstance(preset, str):
+        raise ProtocolError("bad_request", f"preset must be a string, got {preset!r:.40}")
+    try:
+        from navbot import presets  # noqa: F401  (issue 11)
+    except ImportError:
+        raise ProtocolError("unsupported", "this navbot has no presets") from None
+    getter = getattr(presets, "preset_config", None) or getattr(presets, "get_preset", None)
+    if getter is None:
+        raise ProtocolError("unsupported", "this navbot's presets module has no lookup")
+    try:
+        base = getter(preset)
+    except (KeyError, ValueError) as exc:
+        raise ProtocolError("bad_value", f"preset {preset!r}: {exc}") from None
+    if dataclasses.is_dataclass(base):
+        base = dataclasses.asdict(base)
+    merged = dict(base)
+    merged.update(config)
+    return merged
+
+
+def _plain(result):
+    if dataclasses.is_dataclass(result) and not isinstance(result, type):
+        return dataclasses.asdict(result)
+    return result
