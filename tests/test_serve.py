@@ -137,10 +137,8 @@ def test_dropped_client_pending_transitions_are_dropped_and_counted(served):
     before = a.stats()["brain"]
     assert before["pending"] == 4
     b.close()  # the socket drops without a word
-    for _ in range(200):
-        st = a.stats()["brain"]
-        if st["connections"] == 1:
-            break
+    deadline = time.monotonic() + 30
+    while (st := a.stats()["brain"])["connections"] != 1 and time.monotonic() < deadline:
         time.sleep(0.01)
     assert st["abandoned"] == 3 and st["pending"] == 1
     assert st["dropped"] == before["dropped"] + 3 and st["transitions"] == before["transitions"]
@@ -263,9 +261,8 @@ def test_autosave_kill_and_sigterm_restart_from_last_save(tmp_path):
             c.act([-0.5 + 0.01 * t, 0.0])
             c.reward(-1.0)
         saves0 = c.stats()["brain"]["saves"]
-        for _ in range(300):  # wait for an autosave after the last tick
-            if c.stats()["brain"]["saves"] > saves0:
-                break
+        deadline = time.monotonic() + 30  # wait for an autosave after the last tick
+        while c.stats()["brain"]["saves"] <= saves0 and time.monotonic() < deadline:
             time.sleep(0.02)
         saved = c.stats()["brain"]
         q_saved = c.explain([-0.3, 0.0])["q"]
