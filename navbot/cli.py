@@ -7,6 +7,8 @@ import argparse
 import importlib
 import sys
 
+from navbot.extras import MissingExtra
+
 __all__ = ["main", "build_parser"]
 
 COMMAND_MODULES = [
@@ -36,7 +38,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except ValueError as exc:
+    except (ValueError, MissingExtra) as exc:
         print(f"navbot {args.command}: error: {exc}", file=sys.stderr)
         return 2
 

@@ -20,7 +20,9 @@ def plot_curves(
     logy: bool = False,
 ) -> Path:
     """Median and min-max spread of ``y`` against ``x`` for each learner's seed curves."""
-    import matplotlib
+    from navbot.extras import require
+
+    matplotlib = require("matplotlib", "plots")
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

@@ -43,6 +43,7 @@ from navbot.experiments.scenario import (
     check_config,
     execute_task,
 )
+from navbot.extras import require
 from navbot.io import atomic_write_bytes, atomic_write_json
 from navbot.progress import Progress
 
@@ -516,7 +517,7 @@ def _on_grid(runs: list[list[dict]], xs: np.ndarray, y: str = "mean_steps") -> n
 def plot_run(scenario: Scenario, run_dir: Path, curves: dict, refs: dict) -> list[str]:
     """``curves.png`` (median and min-max over seeds vs learning steps, optimum, heuristic);
     ``recovery.png`` for reversals (greedy steps vs episodes after each reversal)."""
-    import matplotlib
+    matplotlib = require("matplotlib", "plots")
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -799,6 +800,8 @@ def run_scenario(
 
     stream = stream or sys.stderr
     kind = get_kind(scenario.kind)
+    if make_plots:  # fail before the runs, not after them
+        require("matplotlib", "the run's plots")
     run_dir = Path(out) if out is not None else default_run_dir(scenario)
     (run_dir / "curves").mkdir(parents=True, exist_ok=True)
     shutil.copyfile(scenario.path, run_dir / "scenario.toml")

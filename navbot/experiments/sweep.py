@@ -288,8 +288,10 @@ def run_sweep(
     learner of ``scenario``; write the sweep folder; return (folder, summary)."""
     from navbot.experiments.backends import make_backend
     from navbot.experiments.runner import curve_csv_bytes, versions
+    from navbot.extras import require
     from navbot.learners import LEARNERS
 
+    require("matplotlib", "the sweep's heatmap")  # fail before the runs, not after them
     stream = stream or sys.stderr
     settings = settings or SweepSettings()
     if scenario.kind != "curve":
@@ -529,7 +531,9 @@ def plot_heatmap(
     level: float,
 ) -> None:
     """The metric's median over seeds on the 2-D grid (rows: first key), best cell framed."""
-    import matplotlib
+    from navbot.extras import require
+
+    matplotlib = require("matplotlib", "plots")
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

@@ -7,7 +7,10 @@ directly: importing this package does not import pygame.
 
 import os
 
+from navbot.extras import require
+
 # Before any submodule imports pygame: no greeting on stdout.
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+require("pygame", "rendering")
 
 __all__: list[str] = []

@@ -51,11 +51,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pymunk
-import pymunk.batch as pb
 
+from navbot.extras import require
 from navbot.spaces import Box, Discrete, check_array
 from navbot.worlds.car import CarWorld
+
+pymunk = require("pymunk", "the hill world")
+pb = require("pymunk.batch", "the hill world")
 
 __all__ = ["HillWorld", "hill_height", "TRACK_SCALE", "GOAL_X"]
 

@@ -5,7 +5,11 @@
 ``world`` (the Arena: building, goals, changes and the step).
 """
 
-from navbot.worlds.arena.config import ArenaConfig
-from navbot.worlds.arena.world import Arena
+from navbot.extras import require
+
+require("pymunk", "the arena")  # before any submodule imports it
+
+from navbot.worlds.arena.config import ArenaConfig  # noqa: E402
+from navbot.worlds.arena.world import Arena  # noqa: E402
 
 __all__ = ["Arena", "ArenaConfig"]
