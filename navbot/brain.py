@@ -21,9 +21,11 @@ A game has no episodes. Each tick a bot asks ``action = brain.act(obs)`` and lat
   exploratory action without recording it.
 
 Many bots share one brain: every call takes ``agent_id`` (an int or a str; default 0) and
-each agent keeps its own pending transition. ``act_batch`` / ``reward_batch`` serve N bots
-in one call: ``act_batch`` first completes every listed agent's pending transition (in
-the order given), then picks all N actions from the updated learner.
+each agent keeps its own pending transition, and its own episode memory in a learner that
+keeps one (eligibility traces: ``Learner.agent_memory``, see ``select_agent``).
+``act_batch`` / ``reward_batch`` serve N bots in one call: ``act_batch`` first completes
+every listed agent's pending transition (in the order given), then picks all N actions
+from the updated learner.
 
 Observations outside the observation box are clipped into it by default (games overshoot
 their nominal bounds; the case base's range-normalized distances are only meaningful
@@ -223,6 +225,8 @@ class NavBrain:
         # learn(s, a, r, s', False) + act(s') in one call, where the learner has it
         self._fused = getattr(self.learner, "learn_act", None)
         self._discrete = isinstance(act_space, Discrete)
+        # trace learners: select the agent's memory before each learn/act/end_episode
+        self._per_agent = bool(getattr(self.learner, "agent_memory", False))
         self._shape = obs_space.shape
         self._low, self._high = obs_space.low, obs_space.high
         self._lowl, self._highl = obs_space.low.tolist(), obs_space.high.tolist()
@@ -312,6 +316,8 @@ class NavBrain:
         if clipped:
             counts["clipped"] += 1
         learner = self.learner
+        if self._per_agent:
+            learner.select_agent(agent_id)
         if not learn:
             counts["queries"] += 1
             a = learner.act(s, explore)
@@ -377,6 +383,8 @@ class NavBrain:
     def _end(self, agent_id, p: list, r: float, terminal: bool, final) -> None:
         del self._pending[agent_id]
         counts = self._counts
+        if self._per_agent:
+            self.learner.select_agent(agent_id)
         if terminal:
             # next_state is unused at a terminal transition; the state itself keeps shapes valid
             self.learner.learn(p[0], p[1], p[2] + r, p[0], True)
@@ -389,8 +397,7 @@ class NavBrain:
             else:
                 self.learner.learn(p[0], p[1], p[2] + r, final, False)
                 counts["transitions"] += 1
-        # the navbot learners are one-step (no traces); a trace learner would need them per agent
-        self.learner.end_episode()
+        self.learner.end_episode()  # this agent's only, in an agent_memory learner
 
     # -- many bots --------------------------------------------------------------------
     def act_batch(self, obs, agent_ids=None, explore: bool = True, learn: bool | None = None):
@@ -411,11 +418,19 @@ class NavBrain:
             for agent_id, s2 in zip(ids, X):
                 p = pending.get(agent_id)
                 if p is not None:
+                    if self._per_agent:
+                        learner.select_agent(agent_id)
                     learn_one(p[0], p[1], p[2], s2, False)
                     done += 1
             counts["transitions"] += done
         if not explore:
             A = np.asarray(learner.greedy_actions(X))
+        elif self._per_agent:  # each agent's pending on-policy action lives in its memory
+            A = []
+            for agent_id, x in zip(ids, X):
+                learner.select_agent(agent_id)
+                A.append(learner.act(x, True))
+            A = np.array(A)
         elif hasattr(learner, "act_batch"):
             A = np.asarray(learner.act_batch(X, explore=True))
         else:

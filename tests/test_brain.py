@@ -20,6 +20,7 @@ TAB = {"learner": "tabular", "learner_config": {"bins": 10, "epsilon": 0.3, "alp
 LEARNER_CONFIGS = {"tabular": TAB["learner_config"]}
 if "case-based" in LEARNERS:
     LEARNER_CONFIGS["case-based"] = {}
+LEARNER_CONFIGS["tile-coding"] = {"epsilon": 0.1}
 
 
 def brain_for(name="tabular", seed=0, **extra):

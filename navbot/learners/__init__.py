@@ -11,6 +11,7 @@ from navbot.learners.case_based import CaseBasedConfig, CaseBasedLearner
 from navbot.learners.hedger import Hedger, HedgerConfig
 from navbot.learners.sarsa_lambda import SarsaLambda, SarsaLambdaConfig
 from navbot.learners.tabular import TabularConfig, TabularQ
+from navbot.learners.tile_coding import TileCodingConfig, TileCodingSarsa
 
 __all__ = ["Learner", "LEARNERS", "make_learner"]
 
@@ -19,6 +20,7 @@ LEARNERS: dict[str, tuple[type, type]] = {
     "case-based": (CaseBasedLearner, CaseBasedConfig),
     "hedger": (Hedger, HedgerConfig),
     "sarsa-lambda": (SarsaLambda, SarsaLambdaConfig),
+    "tile-coding": (TileCodingSarsa, TileCodingConfig),
 }
 
 

@@ -8,6 +8,13 @@ Actions are in the action space's own format: an ``int`` index for ``Discrete``,
 array of shape ``(k,)`` for ``Box``. ``greedy_actions`` returns ``(n,)`` int64 or
 ``(n, k)`` float64.
 
+Episode memory: a learner whose ``learn`` keeps state between the transitions of one
+episode (eligibility traces, Sarsa's pending next action) sets ``agent_memory = True``
+and implements ``select_agent(agent_id)``, which makes that agent's memory current;
+``end_episode`` then clears the current agent's memory only. NavBrain, which serves many
+agents, selects the agent before each of its ``learn``/``act``/``end_episode`` calls.
+One-step learners ignore agents.
+
 Persistence: ``get_state()`` returns a flat ``dict[str, np.ndarray]`` of plain dtypes
 (rng state included), ``set_state(d)`` restores it exactly, so a restored learner continues
 bit-for-bit. ``config`` is a dataclass whose fields are JSON-serializable.
@@ -32,6 +39,8 @@ class Learner(ABC):
 
     #: registry name, e.g. "tabular", "case-based"
     name: str = "learner"
+    #: True if learn() keeps per-episode memory that must be one per agent (see above)
+    agent_memory: bool = False
 
     def __init__(self, observation_space: Box, action_space: Box | Discrete, config, seed: int):
         if not isinstance(observation_space, Box):
@@ -60,6 +69,9 @@ class Learner(ABC):
 
     def end_episode(self) -> None:
         """Continuity breaks here (terminal or truncated): clear traces, if any."""
+
+    def select_agent(self, agent_id: int | str) -> None:
+        """Make ``agent_id``'s episode memory current (``agent_memory`` learners only)."""
 
     @abstractmethod
     def greedy_actions(self, states: np.ndarray) -> np.ndarray:
