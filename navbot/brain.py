@@ -52,9 +52,13 @@ import numpy as np
 from navbot.learners import LEARNERS, make_learner
 from navbot.learners.base import config_from_dict
 from navbot.persistence import FORMAT, VERSION, load_brain, save_brain
-from navbot.spaces import Box, Discrete, check_array
+from navbot.spaces import Box, Discrete, check_array, real_array
 
-__all__ = ["BrainConfig", "NavBrain", "as_space", "FORMAT", "VERSION"]
+__all__ = ["BrainConfig", "NavBrain", "as_space", "FORMAT", "VERSION", "REWARD_LIMIT"]
+
+#: rewards, and an agent's reward summed between two acts, stay within +-REWARD_LIMIT:
+#: far beyond any game's scale, far below where the learners' arithmetic would overflow
+REWARD_LIMIT = 1e100
 
 _OUT_OF_BOX = ("clip", "raise")
 _F64 = np.dtype(np.float64)
@@ -144,10 +148,13 @@ def as_space(desc, what: str = "space") -> Box | Discrete:
     """A navbot space from a Box/Discrete, a plain dict, or a Gymnasium-like space object.
 
     Dicts: ``{"low": [...], "high": [...], "names": [...]}`` (a box) or
-    ``{"n": 3, "values": [...]}`` (discrete actions 0..n-1); ``"kind"`` may be given.
+    ``{"n": 3, "values": [...]}`` (discrete actions 0..n-1); ``"kind"`` may be given. A
+    bare int ``n`` means ``{"n": n}``.
     """
     if isinstance(desc, Box | Discrete):
         return desc
+    if isinstance(desc, int | np.integer) and not isinstance(desc, bool | np.bool_):
+        desc = {"n": int(desc)}  # a bare action count
     try:
         if isinstance(desc, Mapping):
             d = dict(desc)
@@ -187,6 +194,8 @@ def _check_agent_id(agent_id):
         return int(agent_id)
     if isinstance(agent_id, bool) or not isinstance(agent_id, int | str):
         raise ValueError(f"agent_id must be an int or a str, got {agent_id!r}")
+    if isinstance(agent_id, str) and len(agent_id) > 1000:
+        raise ValueError(f"agent_id strings are at most 1000 characters, got {len(agent_id)}")
     return agent_id
 
 
@@ -199,10 +208,22 @@ def _check_flag(name: str, value) -> bool:
 def _check_reward(r) -> float:
     if isinstance(r, bool) or not isinstance(r, int | float | np.integer | np.floating):
         raise ValueError(f"reward must be a real number, got {r!r}")
-    r = float(r)
+    try:
+        r = float(r)
+    except OverflowError as exc:
+        raise ValueError(f"reward {str(r)[:20]}... is too large for a float") from exc
     if not math.isfinite(r):
         raise ValueError(f"reward must be finite, got {r!r}")
     return r
+
+
+def _check_sum(agent_id, total: float, r: float) -> None:
+    """Refuse a reward that would push the agent's summed reward out of range."""
+    if not -REWARD_LIMIT <= total <= REWARD_LIMIT:
+        raise ValueError(
+            f"reward {r!r} for agent {agent_id!r} would make its summed reward {total!r}, "
+            f"beyond +-{REWARD_LIMIT:g}; nothing was added"
+        )
 
 
 class NavBrain:
@@ -213,8 +234,12 @@ class NavBrain:
         if not isinstance(obs_space, Box):
             raise ValueError(f"observation_space must be a box of reals, got {obs_space!r}")
         act_space = as_space(action_space, "action_space")
-        if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
-            raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+        if (
+            isinstance(seed, bool)
+            or not isinstance(seed, int | np.integer)
+            or not 0 <= seed < 2**63
+        ):
+            raise ValueError(f"seed must be an integer in [0, 2**63), got {seed!r}")
         self.config = _brain_config(config)
         self.observation_space = obs_space
         self.action_space = act_space
@@ -250,10 +275,7 @@ class NavBrain:
         if obs.__class__ is np.ndarray and obs.dtype is _F64:
             x = obs.copy()  # the fast path; the caller may reuse its array
         else:
-            try:
-                x = np.array(obs, dtype=np.float64)
-            except (TypeError, ValueError) as exc:
-                raise ValueError(f"{name} must be numeric, got {obs!r}") from exc
+            x = np.array(real_array(name, obs), dtype=np.float64)
         if x.shape != self._shape:
             raise ValueError(f"{name} must have shape {self._shape}, got shape {x.shape}")
         if self._inside(x):
@@ -261,10 +283,7 @@ class NavBrain:
         return self._out_of_box(name, x[None])[0][0], True
 
     def _check_obs_batch(self, obs, name: str = "observations") -> tuple[np.ndarray, int]:
-        try:
-            X = np.array(obs, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"{name} must be numeric, got {obs!r}") from exc
+        X = np.array(real_array(name, obs), dtype=np.float64)
         if X.ndim != 2 or X.shape[1:] != self._shape:
             raise ValueError(f"{name} must have shape (n, {self._shape[0]}), got {X.shape}")
         inside = np.all((X >= self._low) & (X <= self._high), axis=1)
@@ -366,6 +385,9 @@ class NavBrain:
                 f"reward for agent {agent_id!r} before any act: there is no pending "
                 "transition (the last one ended, or act was a pure query)"
             )
+        total = p[2] + r
+        if not -REWARD_LIMIT <= total <= REWARD_LIMIT:
+            _check_sum(agent_id, total, r)
         final = None
         clipped = 0
         if final_obs is not None:
@@ -375,13 +397,13 @@ class NavBrain:
         if clipped:
             self._counts["clipped"] += 1
         if not (terminal or truncated):
-            p[2] += r
+            p[2] = total
             p[3] = True
             return
         self._end(agent_id, p, r, terminal, final)
 
     def _end(self, agent_id, p: list, r: float, terminal: bool, final) -> None:
-        del self._pending[agent_id]
+        # learn first: should the learner raise, the pending transition is kept
         counts = self._counts
         if self._per_agent:
             self.learner.select_agent(agent_id)
@@ -391,12 +413,13 @@ class NavBrain:
             counts["transitions"] += 1
             counts["terminals"] += 1
         else:
+            if final is not None:
+                self.learner.learn(p[0], p[1], p[2] + r, final, False)
+                counts["transitions"] += 1
             counts["truncations"] += 1
             if final is None:
                 counts["dropped"] += 1
-            else:
-                self.learner.learn(p[0], p[1], p[2] + r, final, False)
-                counts["transitions"] += 1
+        del self._pending[agent_id]
         self.learner.end_episode()  # this agent's only, in an agent_memory learner
 
     # -- many bots --------------------------------------------------------------------
@@ -467,14 +490,16 @@ class NavBrain:
         missing = [a for a in ids if a not in self._pending]
         if missing:
             raise ValueError(f"reward for agent(s) {missing} before any act: no pending transition")
+        totals = np.array([self._pending[a][2] for a in ids], dtype=np.float64) + R
+        over = ~(np.abs(totals) <= REWARD_LIMIT)
+        if np.any(over):
+            i = int(np.argmax(over))
+            _check_sum(ids[i], float(totals[i]), float(R[i]))
         F = None
         clipped = 0
         if final_obs is not None:
             use = trunc & ~term
-            try:
-                F = np.array(final_obs, dtype=np.float64)
-            except (TypeError, ValueError) as exc:
-                raise ValueError(f"final_obs must be numeric, got {final_obs!r}") from exc
+            F = np.array(real_array("final_obs", final_obs), dtype=np.float64)
             if F.shape != (n, *self._shape):
                 raise ValueError(f"final_obs must have shape {(n, *self._shape)}, got {F.shape}")
             if np.any(use):
@@ -487,7 +512,7 @@ class NavBrain:
                 final = F[i] if F is not None and trunc[i] and not term[i] else None
                 self._end(agent_id, p, rs[i], bool(term[i]), final)
             else:
-                p[2] += rs[i]
+                p[2] = float(totals[i])
                 p[3] = True
 
     @staticmethod

@@ -16,18 +16,24 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-import zipfile
 from pathlib import Path
 
 import numpy as np
 
-from navbot.io import atomic_write_npz, load_npz
+from navbot.io import MAX_BYTES, atomic_write_npz, load_npz
 from navbot.spaces import space_from_dict
 
 __all__ = ["FORMAT", "VERSION", "load_brain", "save_brain"]
 
 FORMAT = "navbot-brain"
-VERSION = 1
+VERSION = 2
+#: versions load_brain reads (1 lacks the header's array list)
+READS = (1, 2)
+HEADER_KEYS = (
+    "format", "version", "observation_space", "action_space", "config", "seed", "counts",
+    "agents", "rewarded",
+)  # fmt: skip
+MAX_HEADER = 1 << 20
 
 
 def save_brain(brain, path: str | os.PathLike) -> None:
@@ -51,7 +57,6 @@ def save_brain(brain, path: str | os.PathLike) -> None:
     }
     d = brain.observation_space.dim
     arrays = {
-        "header": np.frombuffer(json.dumps(header).encode(), dtype=np.uint8),
         "pending_states": np.array([pending[a][0] for a in ids]).reshape(len(ids), d),
         "pending_rewards": np.array([pending[a][2] for a in ids], dtype=np.float64),
     }
@@ -63,72 +68,164 @@ def save_brain(brain, path: str | os.PathLike) -> None:
         arrays["pending_actions"] = np.array(acts).reshape(len(ids), k)
     for key, value in brain.learner.get_state().items():
         arrays[f"learner.{key}"] = np.asarray(value)
+    header["arrays"] = {k: [v.dtype.str, list(v.shape)] for k, v in arrays.items()}
+    arrays["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
     atomic_write_npz(path, **arrays)
 
 
-def load_brain(path: str | os.PathLike, cls=None):
+def load_brain(path: str | os.PathLike, cls=None, max_bytes: int = MAX_BYTES):
     """Read a brain written by ``save_brain``; a corrupt or foreign file raises ValueError.
 
-    ``cls`` is the NavBrain class to build (a subclass, say). A missing file raises the
-    usual OSError. Nothing in the file is executed.
+    ``cls`` is the NavBrain class to build (a subclass, say); ``max_bytes`` bounds the file
+    on disk and decompressed. A missing file raises the usual OSError. Nothing in the file
+    is executed, and nothing is built before the header and every array's dtype and shape
+    have been checked.
     """
     if cls is None:
         from navbot.brain import NavBrain as cls
     path = Path(path)
-    with open(path, "rb") as f:
+    with open(path, "rb", opener=_nonblocking) as f:
         magic = f.read(4)
     if magic != b"PK\x03\x04":
         raise ValueError(f"{path}: not a navbot brain file (not an .npz archive)")
+    arrays = load_npz(path, max_bytes=max_bytes)
+    header = _read_header(path, arrays)
     try:
-        arrays = load_npz(path)
-    except (zipfile.BadZipFile, NotImplementedError, RuntimeError) as exc:
-        raise ValueError(f"{path}: not a readable navbot brain file ({exc})") from exc
+        return _from_saved(cls, header, arrays)
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError, ArithmeticError) as exc:
+        raise ValueError(f"{path}: corrupt navbot brain file: {exc}") from exc
+    except RecursionError as exc:
+        raise ValueError(f"{path}: corrupt navbot brain file: nested too deeply") from exc
+
+
+def _nonblocking(path, flags):
+    return os.open(path, flags | getattr(os, "O_NONBLOCK", 0))
+
+
+def _no_constant(name: str):
+    raise ValueError(f"JSON constant {name} is not allowed")
+
+
+def _read_header(path: Path, arrays: dict) -> dict:
+    h = arrays.get("header")
+    if h is None or h.dtype != np.uint8 or h.ndim != 1 or h.size > MAX_HEADER:
+        raise ValueError(f"{path}: not a navbot brain file (no readable header)")
     try:
-        header = json.loads(bytes(np.asarray(arrays["header"], dtype=np.uint8)).decode())
-    except (KeyError, TypeError, ValueError, UnicodeDecodeError) as exc:
+        header = json.loads(bytes(h).decode(), parse_constant=_no_constant)
+    except (ValueError, UnicodeDecodeError, RecursionError) as exc:
         raise ValueError(f"{path}: not a navbot brain file (no readable header)") from exc
     if not isinstance(header, dict) or header.get("format") != FORMAT:
         raise ValueError(f"{path}: not a navbot brain file (format is not {FORMAT!r})")
-    if header.get("version") != VERSION:
+    version = header.get("version")
+    if isinstance(version, bool) or version not in READS:
         raise ValueError(
-            f"{path}: navbot brain format version {header.get('version')!r} is not "
-            f"supported (this navbot reads version {VERSION})"
+            f"{path}: navbot brain format version {version!r} is not supported (this "
+            f"navbot reads versions {list(READS)})"
         )
-    try:
-        return _from_saved(cls, header, arrays)
-    except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
-        raise ValueError(f"{path}: corrupt navbot brain file: {exc}") from exc
+    keys = set(HEADER_KEYS) | ({"arrays"} if version >= 2 else set())
+    if set(header) != keys:
+        raise ValueError(
+            f"{path}: corrupt navbot brain file: header keys {sorted(header)}, expected "
+            f"{sorted(keys)}"
+        )
+    return header
+
+
+def _int(name: str, v, lo: int = 0, hi: int = 2**63 - 1) -> int:
+    if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+        raise ValueError(f"{name} must be an integer in [{lo}, {hi}], got {_short(v)}")
+    return v
+
+
+def _short(v) -> str:
+    text = repr(v)
+    return text if len(text) <= 120 else text[:120] + "..."
+
+
+def _check_arrays(brain, header: dict, arrays: dict) -> dict:
+    """The learner's arrays, after checking every array's dtype and shape."""
+    m = len(header["agents"])
+    d = brain.observation_space.dim
+    a_shape = (m,) if brain._discrete else (m, brain.action_space.dim)
+    expected = {
+        "pending_states": (np.dtype(np.float64), (m, d)),
+        "pending_actions": (np.dtype(np.int64 if brain._discrete else np.float64), a_shape),
+        "pending_rewards": (np.dtype(np.float64), (m,)),
+    }
+    fresh = {f"learner.{k}": np.asarray(v) for k, v in brain.learner.get_state().items()}
+    names = set(arrays) - {"header"}
+    if names != set(expected) | set(fresh):
+        raise ValueError(
+            f"arrays {sorted(names)} do not match the expected {sorted(set(expected) | set(fresh))}"
+        )
+    manifest = header.get("arrays")
+    if manifest is not None:
+        if not isinstance(manifest, dict) or set(manifest) != names:
+            raise ValueError("the header's array list does not match the arrays in the file")
+    for key in sorted(names):
+        arr = arrays[key]
+        if manifest is not None and manifest[key] != [arr.dtype.str, list(arr.shape)]:
+            raise ValueError(
+                f"array {key!r} is {arr.dtype.str} {list(arr.shape)}, the header says "
+                f"{_short(manifest[key])}"
+            )
+        if key in expected:
+            dtype, shape = expected[key]
+            if arr.dtype != dtype or arr.shape != shape:
+                raise ValueError(
+                    f"array {key!r} must be {dtype} of shape {shape}, got {arr.dtype} {arr.shape}"
+                )
+        else:
+            ref = fresh[key]
+            # the leading dimension may grow (cases, points); dtype and the rest may not
+            if arr.dtype != ref.dtype or arr.ndim != ref.ndim or arr.shape[1:] != ref.shape[1:]:
+                raise ValueError(
+                    f"array {key!r} must be {ref.dtype} of shape (*, {list(ref.shape[1:])}) "
+                    f"as this learner saves it, got {arr.dtype} {arr.shape}"
+                )
+        if arr.dtype.kind == "f" and np.isnan(arr).any():
+            raise ValueError(f"array {key!r} holds NaN")
+    prefix = "learner."
+    return {k[len(prefix) :]: v for k, v in arrays.items() if k.startswith(prefix)}
 
 
 def _from_saved(cls, header: dict, arrays: dict):
-    from navbot.brain import _check_agent_id
+    from navbot.brain import REWARD_LIMIT, _check_agent_id
 
+    config = header["config"]
+    if not isinstance(config, dict):
+        raise ValueError(f"config must be a dict, got {_short(config)}")
     brain = cls(
         space_from_dict(header["observation_space"]),
         space_from_dict(header["action_space"]),
-        config=header["config"],
-        seed=header["seed"],
+        config=config,
+        seed=_int("seed", header["seed"]),
     )
-    prefix = "learner."
-    learner_state = {k[len(prefix) :]: v for k, v in arrays.items() if k.startswith(prefix)}
-    brain.learner.set_state(learner_state)
-    counts = header["counts"]
-    if set(counts) != set(brain._counts):
-        raise ValueError(f"counters {sorted(counts)} do not match {sorted(brain._counts)}")
-    brain._counts = {k: int(v) for k, v in counts.items()}
-    ids = [_check_agent_id(a) for a in header["agents"]]
-    rewarded = [bool(x) for x in header["rewarded"]]
-    S = np.asarray(arrays["pending_states"], dtype=np.float64)
-    A = arrays["pending_actions"]
-    R = np.asarray(arrays["pending_rewards"], dtype=np.float64)
+    agents, rewarded, counts = header["agents"], header["rewarded"], header["counts"]
+    if not isinstance(agents, list) or not isinstance(rewarded, list):
+        raise ValueError("agents and rewarded must be lists")
+    if not isinstance(counts, dict) or set(counts) != set(brain._counts):
+        raise ValueError(f"counters {_short(counts)} do not match {sorted(brain._counts)}")
+    counts = {k: _int(f"counter {k!r}", v) for k, v in counts.items()}
+    ids = [_check_agent_id(a) for a in agents]
+    if not all(isinstance(x, bool) for x in rewarded):
+        raise ValueError(f"rewarded flags must be booleans, got {_short(rewarded)}")
     m = len(ids)
-    if len(set(ids)) != m or len(rewarded) != m or len(S) != m or len(A) != m or len(R) != m:
+    if len(set(ids)) != m or len(rewarded) != m:
         raise ValueError(f"pending transitions disagree in length ({m} agents)")
+    learner_state = _check_arrays(brain, header, arrays)
+    S, A, R = (arrays[k] for k in ("pending_states", "pending_actions", "pending_rewards"))
+    if not np.all(np.abs(R) <= REWARD_LIMIT):
+        raise ValueError(f"pending rewards must be finite and within {REWARD_LIMIT:g}")
+    pending = {}
     for i, agent_id in enumerate(ids):
         s, _ = brain._check_obs(S[i], "saved pending state")
         if brain._discrete:
             a = brain.action_space.check("saved pending action", A[i])
         else:
-            a = np.asarray(A[i], dtype=np.float64).copy()
-        brain._pending[agent_id] = [s, a, float(R[i]), rewarded[i]]
+            a = brain.action_space.check("saved pending action", A[i]).copy()
+        pending[agent_id] = [s, a, float(R[i]), rewarded[i]]
+    brain.learner.set_state(learner_state)
+    brain._counts = counts
+    brain._pending = pending
     return brain

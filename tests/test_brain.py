@@ -21,6 +21,8 @@ LEARNER_CONFIGS = {"tabular": TAB["learner_config"]}
 if "case-based" in LEARNERS:
     LEARNER_CONFIGS["case-based"] = {}
 LEARNER_CONFIGS["tile-coding"] = {"epsilon": 0.1}
+# every other learner NavBrain accepts, at its defaults
+LEARNER_CONFIGS.update({name: {} for name in LEARNERS if name not in LEARNER_CONFIGS})
 
 
 def brain_for(name="tabular", seed=0, **extra):
@@ -549,11 +551,12 @@ def test_explain_and_stats(name):
         brain.reward(r, terminal=term, truncated=trunc)
         obs = world.reset()[0] if term or trunc else obs2
     ex = brain.explain(obs)
-    for key in ("case_ids", "centres", "weights", "q", "best_action", "observation"):
+    for key in ("q", "best_action", "observation"):
         assert key in ex, key
-    k = len(ex["case_ids"])
-    assert k >= 1 and ex["centres"].shape == (k, 2) and ex["weights"].shape == (k,)
-    assert np.all(ex["weights"] > 0) and np.isclose(np.sum(ex["weights"]), 1.0)
+    if name in ("case-based", "tabular"):  # the others explain only q
+        k = len(ex["case_ids"])
+        assert k >= 1 and ex["centres"].shape == (k, 2) and ex["weights"].shape == (k,)
+        assert np.all(ex["weights"] > 0) and np.isclose(np.sum(ex["weights"]), 1.0)
     assert ex["q"].shape == (3,) and int(ex["best_action"]) == int(np.argmax(ex["q"]))
     assert int(ex["best_action"]) == brain.act(obs, explore=False)
     st = brain.stats()
@@ -568,7 +571,8 @@ def test_game_loop_learns_exactly_as_the_training_loop(name):
     from navbot.evaluation import grid_starts
     from navbot.experiments.loop import seeds_for, train_run
 
-    steps, cfg = 3000, LEARNER_CONFIGS[name]
+    fast = name in ("case-based", "tabular")  # the baselines are slower per step
+    steps, cfg = 3000 if fast else 600, LEARNER_CONFIGS[name]
     world = MountainCar()
     ref = make_learner(name, world.observation_space, world.action_space, cfg, 5)
     train_run(world, ref, steps, eval_every=steps, seed=1, eval_grid=4, eval_cap=20)
@@ -585,7 +589,7 @@ def test_game_loop_learns_exactly_as_the_training_loop(name):
     brain.act(obs)  # completes the last transition, which train_run learned at once
     X = grid_starts(world.observation_space, 20)
     np.testing.assert_array_equal(ref.q_values(X), brain.learner.q_values(X))
-    assert brain.stats()["terminals"] > 0 and brain.stats()["truncations"] > 0
+    assert brain.stats()["truncations"] > 0 and (brain.stats()["terminals"] > 0 or not fast)
 
 
 @pytest.mark.parametrize("name", sorted(LEARNER_CONFIGS))

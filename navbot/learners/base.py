@@ -110,8 +110,39 @@ def rng_state_array(rng: np.random.Generator) -> np.ndarray:
     return np.frombuffer(json.dumps(rng.bit_generator.state).encode(), dtype=np.uint8).copy()
 
 
+#: the bit generators a saved rng state may name (never looked up by the saved name)
+BIT_GENERATORS = {
+    "PCG64": np.random.PCG64,
+    "PCG64DXSM": np.random.PCG64DXSM,
+    "MT19937": np.random.MT19937,
+    "Philox": np.random.Philox,
+    "SFC64": np.random.SFC64,
+}
+
+
 def rng_from_state_array(arr: np.ndarray) -> np.random.Generator:
-    state = json.loads(bytes(np.asarray(arr, dtype=np.uint8)).decode())
-    bitgen = getattr(np.random, state["bit_generator"])()
-    bitgen.state = state
+    """The generator saved by ``rng_state_array``; a bad state raises ValueError."""
+    arr = np.asarray(arr)
+    if arr.dtype != np.uint8 or arr.ndim != 1 or arr.size > 65536:
+        raise ValueError(
+            f"rng state must be a 1-D uint8 array of JSON, got {arr.dtype} {arr.shape}"
+        )
+    try:
+        state = json.loads(bytes(arr).decode(), parse_constant=_no_constant)
+    except (ValueError, UnicodeDecodeError, RecursionError) as exc:
+        raise ValueError(f"rng state is not readable JSON ({exc})") from exc
+    name = state.get("bit_generator") if isinstance(state, dict) else None
+    if not isinstance(name, str) or name not in BIT_GENERATORS:
+        raise ValueError(
+            f"rng state names bit generator {name!r}; expected one of {sorted(BIT_GENERATORS)}"
+        )
+    bitgen = BIT_GENERATORS[name]()
+    try:
+        bitgen.state = state
+    except (TypeError, ValueError, KeyError, OverflowError, IndexError) as exc:
+        raise ValueError(f"rng state for {name} is invalid ({type(exc).__name__}: {exc})") from exc
     return np.random.Generator(bitgen)
+
+
+def _no_constant(name: str):
+    raise ValueError(f"JSON constant {name} is not allowed")

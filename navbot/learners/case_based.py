@@ -76,6 +76,12 @@ from navbot.spaces import Box, Discrete, check_array
 __all__ = ["ActionArrays", "ActionParams", "CaseBasedConfig", "CaseBasedLearner", "LearnParams"]
 
 UPDATES = ("direct", "residual", "baird")
+#: bounds that keep an accepted config from hanging, overflowing or exhausting memory
+WIDTHS = (1e-6, 1e6)  # tau_s, delta_s, sigma_s, sigma_a, state weights
+MAX_CASES = 10**9
+MAX_GRID = 2048  # grid actions N; the action-kernel table U is N x N
+MAX_FRBA_ITERS = 64
+MAX_QUERY_CELLS = 2**16  # hash-grid cells one query may visit
 NORMALIZE = ("nlms", "none", "nlms-residual")
 INITS = ("paper", "interpolate", "constant")
 
@@ -189,6 +195,34 @@ class CaseBasedConfig:
             ):
                 raise ValueError(f"case-based state_weights must be positive numbers, got {w!r}")
             self.state_weights = [float(x) for x in w]
+        lo, hi = WIDTHS
+        for name in ("tau_s", "delta_s", "sigma_s", "sigma_a"):
+            num(name, lo, hi, lo_open=False)
+        if self.index_cell != 0:
+            num("index_cell", 1e-3, hi, lo_open=False)
+        if self.state_weights is not None and not all(lo <= x <= hi for x in self.state_weights):
+            raise ValueError(f"case-based state_weights must lie in [{lo}, {hi}], got {w!r}")
+        for name, top in (("max_cases", MAX_CASES), ("frba_iters", MAX_FRBA_ITERS)):
+            if getattr(self, name) > top:
+                raise ValueError(f"case-based {name} must be <= {top}, got {getattr(self, name)!r}")
+
+    def check_sizes(self, dim: int, n_grid: int) -> None:
+        """Refuse sizes that would make one query visit too many index cells, or the action
+        grid too large (its kernel table is ``n_grid^2`` floats)."""
+        if n_grid > MAX_GRID:
+            raise ValueError(
+                f"case-based action grid has {n_grid} actions, more than {MAX_GRID}; use fewer "
+                "actions or a smaller action_bins"
+            )
+        if self.index == "grid":
+            f = self.index_cell if self.index_cell > 0 else (1.0 if dim <= 3 else 2.0)
+            per_dim = math.ceil(2.0 / f) + 1  # cells a query box spans per dimension, at most
+            if per_dim**dim > MAX_QUERY_CELLS:
+                raise ValueError(
+                    f"case-based index_cell = {self.index_cell!r} over {dim} state dimensions "
+                    f"lets one query visit up to {per_dim}^{dim} hash-grid cells (limit "
+                    f"{MAX_QUERY_CELLS}); use a larger index_cell, or index='brute'"
+                )
 
 
 # -- the kernels' argument bundles ----------------------------------------------------
@@ -460,6 +494,12 @@ class CaseBasedLearner(Learner):
                 f"case-based state_weights has {len(c.state_weights)} entries, the state "
                 f"space has {d} dimensions"
             )
+        n_grid = (
+            action_space.n
+            if isinstance(action_space, Discrete)
+            else c.action_bins**action_space.dim
+        )
+        c.check_sizes(d, n_grid)
         self.discrete = isinstance(action_space, Discrete)
         if self.discrete:
             n = action_space.n

@@ -66,6 +66,9 @@ from navbot.spaces import Box, Discrete, check_array
 
 __all__ = ["HedgerConfig", "Hedger", "GrowingIndex"]
 
+MAX_K = 1024  # neighbours per prediction
+MAX_CANDIDATES = 4096  # Box action candidates per search stage
+
 
 @dataclass
 class HedgerConfig:
@@ -99,6 +102,8 @@ class HedgerConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"hedger {name} must be an integer >= 1, got {v!r}")
+        if self.k > MAX_K:
+            raise ValueError(f"hedger k must be <= {MAX_K}, got {self.k!r}")
         if self.min_points > self.k:
             raise ValueError(f"hedger min_points ({self.min_points}) must not exceed k ({self.k})")
         if self.action_candidates < 2:
@@ -231,6 +236,11 @@ class Hedger(Learner):
             self.candidates = None
         else:
             self.action_dim = action_space.dim
+            if c.action_candidates**self.action_dim > MAX_CANDIDATES:
+                raise ValueError(
+                    f"hedger action_candidates={c.action_candidates} over {self.action_dim} "
+                    f"action dimensions makes more than {MAX_CANDIDATES} candidates"
+                )
             axes = [np.linspace(0.0, 1.0, c.action_candidates)] * self.action_dim
             self.candidates = np.array(list(itertools.product(*axes)))
         self.dim = observation_space.dim + self.action_dim

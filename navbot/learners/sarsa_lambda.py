@@ -42,11 +42,15 @@ Choices where the original is open (each one is a config field):
   until a case is added).
 - Traces are dense arrays over all cases: the case base of Mountain-Car holds ~10^3 cases,
   so updating them all each step is cheaper than tracking a sparse trace set.
+- Many agents (NavBrain): each agent has its own traces and its own remembered ``a'``;
+  ``select_agent(key)`` makes one agent's current (the case values are shared), and
+  ``end_episode`` clears only the current agent's traces.
 """
 
 from __future__ import annotations
 
 import itertools
+import json
 import math
 from dataclasses import dataclass, field
 
@@ -59,6 +63,8 @@ from navbot.spaces import Box, Discrete, check_array
 __all__ = ["SarsaLambdaConfig", "SarsaLambda"]
 
 TRACE_KINDS = ("replacing", "accumulating")
+MAX_GRID = 2048  # grid actions
+MAX_ACTIVE = 4096
 
 
 @dataclass
@@ -122,10 +128,12 @@ class SarsaLambdaConfig:
             raise ValueError(f"sarsa-lambda epsilon must lie in [0, 1], got {self.epsilon!r}")
         if not (isinstance(self.q_init, int | float) and math.isfinite(self.q_init)):
             raise ValueError(f"sarsa-lambda q_init must be a finite number, got {self.q_init!r}")
-        for name, lo in (("action_bins", 2), ("max_active", 1)):
+        for name, lo, hi in (("action_bins", 2, MAX_GRID), ("max_active", 1, MAX_ACTIVE)):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < lo:
-                raise ValueError(f"sarsa-lambda {name} must be an integer >= {lo}, got {v!r}")
+            if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+                raise ValueError(
+                    f"sarsa-lambda {name} must be an integer in [{lo}, {hi}], got {v!r}"
+                )
         if not isinstance(self.normalized, bool):
             raise ValueError(
                 f"sarsa-lambda normalized must be true or false, got {self.normalized!r}"
@@ -140,6 +148,7 @@ class SarsaLambdaConfig:
 
 class SarsaLambda(Learner):
     name = "sarsa-lambda"
+    agent_memory = True
 
     def __init__(self, observation_space: Box, action_space, config: SarsaLambdaConfig, seed: int):
         super().__init__(observation_space, action_space, config, seed)
@@ -151,6 +160,13 @@ class SarsaLambda(Learner):
                 f"space {d} dimensions"
             )
         self._scale = np.asarray(c.state_weights or [1.0] * d) / observation_space.span
+        n_grid = (
+            action_space.n
+            if isinstance(action_space, Discrete)
+            else c.action_bins**action_space.dim
+        )
+        if n_grid > MAX_GRID:
+            raise ValueError(f"sarsa-lambda action grid has {n_grid} actions, over {MAX_GRID}")
         if isinstance(action_space, Discrete):
             vals = np.asarray(action_space.values or range(action_space.n), dtype=np.float64)
             span = vals.max() - vals.min()
@@ -170,6 +186,10 @@ class SarsaLambda(Learner):
         self.e_q = np.zeros((256, self.n_actions))
         self.e_Q = np.zeros(256)
         self._next: tuple[np.ndarray, object] | None = None
+        # per-agent traces: the current agent's live in e_q/e_Q/_next, the others here
+        self._agent: int | str | None = None
+        self._agents: dict = {}
+        self._clean = True  # the current agent's traces are all zero
         self._wcache: tuple | None = None
         self.updates = 0
 
@@ -321,6 +341,7 @@ class SarsaLambda(Learner):
             q2 = float(self._q_all(*self._weights_one(s2))[0, self._grid_index(a2)])
             target += c.gamma * q2
         delta = target - q_sa
+        self._clean = False
         decay = c.gamma * c.lam
         self.e_q *= decay
         self.e_Q *= decay
@@ -341,9 +362,28 @@ class SarsaLambda(Learner):
         return float(delta)
 
     def end_episode(self) -> None:
+        """Clear the current agent's traces (and its remembered a')."""
         self.e_q[:] = 0.0
         self.e_Q[:] = 0.0
         self._next = None
+        self._clean = True
+
+    def select_agent(self, key) -> None:
+        """Make agent ``key``'s traces and remembered ``a'`` the current ones."""
+        if key == self._agent and type(key) is type(self._agent):
+            return
+        if not self._clean:
+            self._agents[self._agent] = (self.e_q, self.e_Q, self._next)
+        cap = len(self.q)
+        e_q, e_Q, nxt = self._agents.pop(key, (None, None, None))
+        if e_q is None:
+            e_q, e_Q, self._clean = np.zeros((cap, self.n_actions)), np.zeros(cap), True
+        else:
+            self._clean = False
+            if len(e_q) < cap:  # cases were added while another agent was current
+                e_q = np.concatenate([e_q, np.zeros((cap - len(e_q), self.n_actions))])
+                e_Q = np.concatenate([e_Q, np.zeros(cap - len(e_Q))])
+        self.e_q, self.e_Q, self._next, self._agent = e_q, e_Q, nxt, key
 
     def q_values(self, states) -> np.ndarray:
         states = self.observation_space.check_batch("states", states)
@@ -385,14 +425,64 @@ class SarsaLambda(Learner):
                 dtype=np.int64,
             ),
             "rng": rng_state_array(self.rng),
+            **self._agents_state(n),
         }
+
+    def _agents_state(self, n: int) -> dict[str, np.ndarray]:
+        """The other agents' traces, stacked: (A * n, N) and (A * n,), and their a'."""
+        others = list(self._agents)
+        d, ka = self.observation_space.dim, 1 if self.action_grid is None else self.action_space.dim
+        e_q = np.zeros((len(others) * n, self.n_actions))
+        e_Q = np.zeros(len(others) * n)
+        nxt = np.zeros((len(others), 1 + d + ka))
+        for i, key in enumerate(others):
+            tq, tQ, tn = self._agents[key]
+            m = min(n, len(tq))
+            e_q[i * n : i * n + m] = tq[:m]
+            e_Q[i * n : i * n + m] = tQ[:m]
+            if tn is not None:
+                nxt[i] = [1.0, *tn[0], *np.atleast_1d(np.asarray(tn[1], dtype=np.float64))]
+        keys = {"current": self._agent, "others": others, "clean": self._clean}
+        return {
+            "agents": np.frombuffer(json.dumps(keys).encode(), dtype=np.uint8).copy(),
+            "agent_e_q": e_q,
+            "agent_e_Q": e_Q,
+            "agent_next": nxt,
+        }
+
+    def _set_agents_state(self, state, n: int, cap: int) -> None:
+        try:
+            keys = json.loads(bytes(np.asarray(state["agents"], dtype=np.uint8)).decode())
+            current, others, clean = keys["current"], keys["others"], keys["clean"]
+        except (ValueError, UnicodeDecodeError, RecursionError, KeyError, TypeError) as exc:
+            raise ValueError(f"sarsa-lambda agents state is not readable ({exc})") from exc
+        ok_key = lambda k: k is None or (isinstance(k, int | str) and not isinstance(k, bool))  # noqa: E731
+        if not (ok_key(current) and isinstance(others, list) and all(map(ok_key, others))):
+            raise ValueError(f"sarsa-lambda agent keys must be ints or strs, got {keys!r}")
+        if len(set(others)) != len(others) or current in others or not isinstance(clean, bool):
+            raise ValueError(f"sarsa-lambda agent keys are inconsistent: {keys!r}")
+        A = len(others)
+        d, ka = self.observation_space.dim, 1 if self.action_grid is None else self.action_space.dim
+        e_q = check_array("sarsa-lambda agent_e_q", state["agent_e_q"], (A * n, self.n_actions))
+        e_Q = check_array("sarsa-lambda agent_e_Q", state["agent_e_Q"], (A * n,))
+        nxt = check_array("sarsa-lambda agent_next", state["agent_next"], (A, 1 + d + ka))
+        self._agents = {}
+        for i, key in enumerate(others):
+            tq, tQ = np.zeros((cap, self.n_actions)), np.zeros(cap)
+            tq[:n], tQ[:n] = e_q[i * n : (i + 1) * n], e_Q[i * n : (i + 1) * n]
+            tn = None
+            if nxt[i, 0]:
+                s2, a = nxt[i, 1 : 1 + d].copy(), nxt[i, 1 + d :]
+                tn = (s2, self._check_action(int(a[0]) if self.action_grid is None else a.copy()))
+            self._agents[key] = (tq, tQ, tn)
+        self._agent, self._clean = current, clean
 
     def set_state(self, state) -> None:
         keys = {"cases", "q", "Qavg", "e_q", "e_Q", "next_state", "next_action", "counters", "rng"}
         missing = sorted(keys - set(state))
         if missing:
             raise ValueError(f"sarsa-lambda state lacks key(s) {missing}")
-        cases = np.asarray(state["cases"], dtype=np.float64)
+        cases = check_array("sarsa-lambda state 'cases'", state["cases"])
         n = len(cases)
         shapes = {
             "cases": (n, self.observation_space.dim),
@@ -415,7 +505,7 @@ class SarsaLambda(Learner):
         self.index.rebuilds = int(counters[3])
         cap = max(256, 2 * n)
         for name in ("q", "Qavg", "e_q", "e_Q"):
-            arr = np.asarray(state[name], dtype=np.float64)
+            arr = check_array(f"sarsa-lambda state {name!r}", state[name])
             new = np.zeros((cap,) + arr.shape[1:])
             new[:n] = arr
             setattr(self, name, new)
@@ -427,4 +517,8 @@ class SarsaLambda(Learner):
             self._next = (np.asarray(state["next_state"], dtype=np.float64).copy(), a2)
         else:
             self._next = None
+        if "agents" in state:
+            self._set_agents_state(state, n, cap)
+        else:
+            self._agent, self._agents, self._clean = None, {}, not counters[1]
         self.rng = rng_from_state_array(state["rng"])

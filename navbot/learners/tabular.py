@@ -60,6 +60,11 @@ class TabularQ(Learner):
             self.action_grid = None
             n_actions = action_space.n
         else:
+            if c.action_bins**action_space.dim > MAX_ENTRIES:
+                raise ValueError(
+                    f"tabular action_bins={c.action_bins} over {action_space.dim} action "
+                    f"dimensions makes too many actions"
+                )
             axes = [
                 np.linspace(lo, hi, c.action_bins)
                 for lo, hi in zip(action_space.low, action_space.high)
