@@ -41,6 +41,16 @@ def register(sub) -> None:
     p.add_argument("--retries", type=nonnegative_int, default=1, help="re-runs of a failed task")
     p.add_argument("--top", type=positive_int, default=10, help="ranking rows to print")
     p.add_argument("--no-progress", action="store_true", help="no progress line on stderr")
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="with --out: keep the runs already finished there, run only the others",
+    )
+    p.add_argument(
+        "--report-only",
+        action="store_true",
+        help="with --out: run nothing; rank the runs on disk",
+    )
     p.set_defaults(func=run)
 
 
@@ -50,6 +60,8 @@ def run(args) -> int:
 
     from navbot.experiments.sweep import load_sweep, parse_grid, run_sweep
 
+    if (args.resume or args.report_only) and args.out is None:
+        raise ValueError("--resume / --report-only need --out DIR (an existing sweep folder)")
     grid = parse_grid(args.grid)  # syntax errors before anything is loaded
     scenario, settings = load_sweep(args.scenario, quick=args.quick, seeds=args.seeds)
     if args.metric is not None:
@@ -68,6 +80,8 @@ def run(args) -> int:
         workers=args.workers,
         retries=args.retries,
         show_progress=not args.no_progress,
+        resume=args.resume,
+        report_only=args.report_only,
     )
     keys = [k for k, _ in summary["grid"]]
     n_runs = len(summary["runs"])

@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from navbot.experiments.harness import RunKind
 from navbot.learners.base import config_from_dict
 from navbot.worlds.arena import Arena, ArenaConfig
 from navbot.worlds.arena_layouts import clearance
@@ -399,7 +400,7 @@ ARENA_METRICS = {
 }
 
 
-class ArenaKind:
+class ArenaKind(RunKind):
     """``kind = "arena"``: arena runs (learners x seeds), metrics over seeds, a plot."""
 
     metrics = ARENA_METRICS
@@ -506,16 +507,20 @@ class ArenaKind:
             "wall_seconds": time.perf_counter() - t0,
         }
 
-    def finalize(self, scenario, run_dir, records: list[dict], make_plots: bool = True) -> dict:
-        from navbot.experiments import metrics as M
+    def write_result(self, run_dir, task_id: str, task: dict, value: dict) -> dict:
         from navbot.io import atomic_write_bytes
+
+        csv = f"curves/{task_id}.csv"  # the record keeps the rows: the baselines are not in it
+        atomic_write_bytes(run_dir / csv, _csv(value["arena_rows"]))
+        return {"csv": csv, **value}
+
+    def report(self, scenario, run_dir, records: list[dict], make_plots: bool = True) -> dict:
+        from navbot.experiments import metrics as M
 
         per: dict[str, list[dict]] = {}
         for rec in records:
             if not rec.get("ok") or "arena_rows" not in rec:
                 continue
-            rows = rec["arena_rows"]
-            atomic_write_bytes(run_dir / "curves" / f"{rec['task']}.csv", _csv(rows))
             per.setdefault(rec["label"], []).append(rec)
         metrics = {}
         for label in scenario.labels:

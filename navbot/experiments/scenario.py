@@ -33,7 +33,9 @@ import typing
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
+
+from navbot.experiments.harness import RunKind
 
 __all__ = [
     "Scenario",
@@ -235,30 +237,13 @@ def parse_checks(
 
 
 # -- experiment kinds ---------------------------------------------------------------------
-class ExperimentKind(Protocol):
-    """What a kind of experiment provides to the loader and the runner."""
-
-    #: metric names usable in assertions
-    metrics: set[str]
-
-    def parse(self, raw: dict, ctx: Ctx) -> tuple[dict, set[str]]:
-        """Validate the kind's keys of ``raw``; return (spec, learner labels)."""
-
-    def tasks(self, scenario: Scenario) -> list[tuple[str, dict]]:
-        """(task id, plain-data task) for every run of the experiment."""
-
-    def execute(self, task: dict, report: Callable[[float], None]) -> dict:
-        """Run one task (in a worker); return plain data."""
-
-    def finalize(
-        self, scenario: Scenario, run_dir: Path, records: list[dict], make_plots: bool = True
-    ) -> dict:
-        """Compute metrics (and plots) from the run folder; return the summary's results."""
+#: what a kind of experiment provides to the loader and the harness
+ExperimentKind = RunKind
 
 
 #: experiment kind -> "module:attribute" of its ExperimentKind (imported on first use)
 KINDS: dict[str, str] = {
-    "curve": "navbot.experiments.runner:CURVE",
+    "curve": "navbot.experiments.curve:CURVE",
     "arena": "navbot.experiments.arena:ARENA",
 }
 

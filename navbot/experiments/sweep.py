@@ -49,7 +49,6 @@ import numpy as np
 from navbot.experiments import metrics as M
 from navbot.experiments import scenario as S
 from navbot.io import atomic_write_bytes, atomic_write_json
-from navbot.progress import Progress
 
 __all__ = [
     "SWEEP_METRICS",
@@ -283,11 +282,16 @@ def run_sweep(
     retries: int = 1,
     show_progress: bool = True,
     stream=None,
+    resume: bool = False,
+    report_only: bool = False,
 ) -> tuple[Path, dict]:
     """Run every (configuration, seed) of ``grid`` (as ``parse_grid`` returns it) for one
-    learner of ``scenario``; write the sweep folder; return (folder, summary)."""
-    from navbot.experiments.backends import make_backend
-    from navbot.experiments.runner import curve_csv_bytes, versions
+    learner of ``scenario``; write the sweep folder; return (folder, summary).
+
+    ``resume`` keeps the runs of ``out`` whose record in ``runs.jsonl`` is the same task with
+    its CSV on disk; ``report_only`` runs nothing and ranks what is there."""
+    from navbot.experiments.curve import curve_csv_bytes
+    from navbot.experiments.harness import run_tasks, versions
     from navbot.extras import require
     from navbot.learners import LEARNERS
 
@@ -340,43 +344,25 @@ def run_sweep(
     atomic_write_json(run_dir / "summary.json", summary)
 
     t0 = time.perf_counter()
-    records: list[dict] = []  # per-run metric values only; curves live on disk
-    fractions: dict[str, float] = {}
-    progress = Progress(
-        1000 * len(tasks), label=f"sweep {scenario.name}", stream=stream, enabled=show_progress
-    )
-    failed = 0
+    # per-run metric values only; curves live on disk
+    records: list[dict] = _resumed(run_dir, tasks) if resume or report_only else []
+    have = {r["task"] for r in records}
+    todo = [] if report_only else [(tid, t) for tid, t in tasks if tid not in have]
+    summary["resumed_runs"] = sorted(have)
+    summary["missing_runs"] = [tid for tid, _ in tasks if tid not in have] if report_only else []
 
-    def show(force: bool = False) -> None:
-        running = sum(1 for f in fractions.values() if f < 1.0)
-        progress.update(
-            int(1000 * sum(fractions.values())),
-            force=force,
-            runs=f"{len(records)}/{len(tasks)}",
-            running=running,
-            failed=failed,
-        )
+    with open(run_dir / "runs.jsonl", "w") as log:
+        for rec in records:  # what a resumed sweep keeps, first
+            log.write(json.dumps(rec, sort_keys=True) + "\n")
 
-    def on_progress(task_id: str, f: float) -> None:
-        if fractions.get(task_id) == 1.0:  # a late report of a finished task
-            return
-        fractions[task_id] = min(float(f), 0.999)  # 1.0 only once the result is in
-        show()
-
-    with (
-        open(run_dir / "runs.jsonl", "w") as log,
-        make_backend(backend, S.execute_task, workers=workers, retries=retries) as be,
-    ):
-        for tid, task in tasks:
-            be.submit(tid, task)
-        for res in be.results(on_progress=on_progress):
-            fractions[res.task_id] = 1.0
+        def sink(res) -> None:
             rec = {
                 "task": res.task_id,
                 "config": res.task["sweep_config"],
                 "seed": res.task["seed"],
                 "ok": res.ok,
                 "attempts": res.attempts,
+                "task_spec": res.task,
             }
             if res.ok:
                 rows = res.value.pop("rows")
@@ -387,18 +373,22 @@ def run_sweep(
                 rec["wall_seconds"] = res.value.get("wall_seconds")
                 rec["cpu_seconds"] = res.value.get("cpu_seconds")
             else:
-                failed += 1
                 rec["error"] = res.error
-                print(
-                    f"\nsweep {scenario.name}: task {res.task_id} {configs[rec['config']]} "
-                    f"failed after {res.attempts} attempt(s):\n{res.error}",
-                    file=stream,
-                )
             log.write(json.dumps(rec, sort_keys=True) + "\n")
             log.flush()
             records.append(rec)
-            show(force=True)
-    progress.close(runs=f"{len(records)}/{len(tasks)}", running=0, failed=failed)
+
+        run_tasks(
+            todo,
+            sink,
+            label=f"sweep {scenario.name}",
+            backend=backend,
+            workers=workers,
+            retries=retries,
+            show_progress=show_progress,
+            stream=stream,
+            describe=lambda task: f" {configs[task['sweep_config']]}",
+        )
 
     ranking = rank(records, configs, settings.metric)
     records.sort(key=lambda r: (r["config"], r["seed"]))
@@ -412,10 +402,30 @@ def run_sweep(
             run_dir / "heatmap.png", scenario.name, label, axes, ranking, settings.metric, level
         )
         summary["files"].append("heatmap.png")
-    summary["status"] = "failed" if summary["failed"] else "done"
+    missing = summary["missing_runs"]
+    summary["status"] = "failed" if summary["failed"] else "partial" if missing else "done"
     summary["finished"] = datetime.now().isoformat(timespec="seconds")
     atomic_write_json(run_dir / "summary.json", summary)
     return run_dir, summary
+
+
+def _resumed(run_dir: Path, tasks: list[tuple[str, dict]]) -> list[dict]:
+    """Records of ``runs.jsonl`` in ``run_dir`` that are one of ``tasks``, with their CSV."""
+    by_id = dict(tasks)
+    out: dict[str, dict] = {}
+    path = run_dir / "runs.jsonl"
+    lines = path.read_text().splitlines() if path.is_file() else []
+    for line in lines:
+        try:
+            rec = json.loads(line)
+        except json.JSONDecodeError:
+            continue  # a line cut short when the sweep was stopped
+        tid = rec.get("task") if isinstance(rec, dict) else None
+        if tid not in by_id or not rec.get("ok") or rec.get("task_spec") != by_id[tid]:
+            continue
+        if (run_dir / rec.get("csv", "")).is_file():
+            out[tid] = rec
+    return list(out.values())
 
 
 def _default_dir(scenario: S.Scenario, label: str, root: str | Path = "runs") -> Path:

@@ -1,0 +1,63 @@
+"""Scenario assertions ([expect], claims' holds_if) evaluated on a run's results."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+from navbot.experiments.scenario import Check
+
+__all__ = ["evaluate_check", "metric_value"]
+
+
+def metric_value(results: dict, label: str, metric: str) -> float | None:
+    m = results.get("metrics", {}).get(label, {}).get(metric)
+    return None if m is None else m.get("median")
+
+
+def evaluate_check(
+    check: Check, results: dict, other: Callable[[str], dict | None] | None = None
+) -> dict:
+    """Evaluate one bound on a run's results; None values rank as +inf (never reached)."""
+    lhs = metric_value(results, check.label, check.metric)
+    if check.label not in results.get("metrics", {}):
+        return {
+            "check": check.describe(),
+            "value": None,
+            "bound": None,
+            "ok": None,
+            "why": f"no finished run of {check.label!r}",
+        }
+    if check.ref_label is None:
+        rhs = check.bound
+    else:
+        src = (
+            results
+            if check.ref_scenario is None
+            else (other(check.ref_scenario) if other else None)
+        )
+        if src is None:
+            return {
+                "check": check.describe(),
+                "value": lhs,
+                "bound": None,
+                "ok": None,
+                "why": f"no run of scenario {check.ref_scenario!r} found",
+            }
+        if check.ref_label not in src.get("metrics", {}):
+            return {
+                "check": check.describe(),
+                "value": lhs,
+                "bound": None,
+                "ok": None,
+                "why": f"no finished run of {check.ref_label!r}",
+            }
+        ref = metric_value(src, check.ref_label, check.metric)
+        rhs = None if ref is None else ref * check.factor
+    lv = math.inf if lhs is None else lhs
+    rv = math.inf if rhs is None else rhs
+    ok = lv < rv if check.op == "below" else lv > rv
+    if lhs is None and rhs is None:
+        ok = False
+    return {"check": check.describe(), "value": lhs, "bound": rhs, "ok": bool(ok)}
+
