@@ -60,4 +60,3 @@ def evaluate_check(
     if lhs is None and rhs is None:
         ok = False
     return {"check": check.describe(), "value": lhs, "bound": rhs, "ok": bool(ok)}
-

@@ -43,7 +43,6 @@ def read_curve_csv(path: str | Path) -> list[dict]:
         ]
 
 
-
 # -- the "curve" experiment kind ----------------------------------------------------------
 CURVE_KEYS = {
     "world",
@@ -346,7 +345,6 @@ def _dense_episodes(spec: dict, schedule: dict, lt: dict) -> list[int]:
         # two evaluations before the change too: the level before is a median of three
         out.extend(range(cp - 2 * dense["every"], cp + dense["after"] + 1, dense["every"]))
     return sorted(set(out))
-
 
 
 CURVE = CurveKind()

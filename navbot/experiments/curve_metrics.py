@@ -23,7 +23,6 @@ CURVE_METRICS = {
 }
 
 
-
 def _change_points(spec: dict, n_episodes: int) -> list[int]:
     s = spec["schedule"]
     if s["kind"] != "reversal":
@@ -142,4 +141,3 @@ def references(spec: dict) -> dict:
             means.append(float(summary["mean"]))
         out["optimum"] = {"grid": g, "mean": means, "mean_at_a0": float(np.interp(a0, amps, means))}
     return out
-
