@@ -6,7 +6,11 @@
 
 from __future__ import annotations
 
+from navbot.warmup import configure_cache as _configure_cache
+
 __all__ = ["NavBrain"]
+
+_configure_cache()  # before numba is imported: a writable kernel cache for installed copies
 
 
 def __getattr__(name: str):

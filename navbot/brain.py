@@ -37,6 +37,11 @@ a ``ValueError`` naming the value, before anything in the brain changes.
 with the format name and version, the spaces and the config; the learner's arrays, rng
 included; the pending transitions), atomically. ``NavBrain.load(path)`` continues
 bit-for-bit. Not thread-safe.
+
+The first brain of a process starts a background kernel warm-up (``navbot.warmup``):
+until the compiled kernels are ready, the learner runs the same kernels as plain Python
+(bit-identical, slower), so no ``act`` waits for numba. ``warmup="now"`` blocks instead,
+``"off"`` compiles on first use; ``NavBrain.warmup()`` waits until the kernels are ready.
 """
 
 from __future__ import annotations
@@ -229,7 +234,15 @@ def _check_sum(agent_id, total: float, r: float) -> None:
 class NavBrain:
     """A learner behind the per-tick calls of a game loop; see the module docstring."""
 
-    def __init__(self, observation_space, action_space, config=None, seed: int = 0):
+    def __init__(
+        self, observation_space, action_space, config=None, seed: int = 0, warmup="background"
+    ):
+        if warmup not in ("background", "now", "off"):
+            raise ValueError(f"warmup must be 'background', 'now' or 'off', got {warmup!r}")
+        if warmup != "off":  # before the learner: its constructor may call a kernel
+            from navbot.warmup import warmup as start_warmup
+
+            start_warmup(background=warmup == "background")
         obs_space = as_space(observation_space, "observation_space")
         if not isinstance(obs_space, Box):
             raise ValueError(f"observation_space must be a box of reals, got {obs_space!r}")
@@ -566,6 +579,20 @@ class NavBrain:
     def pending_agents(self) -> list:
         """The agents whose last action still awaits its transition."""
         return list(self._pending)
+
+    @staticmethod
+    def warmup(background: bool = False, verbose: bool = False) -> dict:
+        """Compile (or load from the cache) the learners' kernels now; once per process.
+
+        Waits for a warm-up already running in the background (``NavBrain(...)`` starts
+        one unless ``warmup="off"``). See ``navbot.warmup``. Returns its status.
+        """
+        from navbot import warmup as w
+
+        w.warmup(background=background, verbose=verbose)
+        if not background:
+            w.wait_warmup()
+        return w.status()
 
     # -- persistence (navbot.persistence) ------------------------------------------
     def save(self, path: str | os.PathLike) -> None:

@@ -19,6 +19,7 @@ COMMAND_MODULES = [
     "navbot.commands.gym",
     "navbot.commands.sweep",
     "navbot.commands.serve",
+    "navbot.commands.warmup",
 ]
 
 

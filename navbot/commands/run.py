@@ -49,6 +49,10 @@ def run(args) -> int:
     if (args.resume or args.report_only) and args.out is None:
         raise ValueError("--resume / --report-only need --out DIR (an existing run folder)")
     scenario = load_scenario(args.scenario, quick=args.quick, seeds=args.seeds)
+    if not args.report_only:
+        from navbot.warmup import warmup
+
+        warmup(verbose=True)  # once here, so the workers load the kernels instead of compiling
     if args.address is not None:
         import os
 

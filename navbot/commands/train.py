@@ -44,8 +44,10 @@ def run(args) -> int:
     from navbot.learners import make_learner
     from navbot.plots import plot_curves
     from navbot.progress import Progress
+    from navbot.warmup import warmup
     from navbot.worlds import make_world
 
+    warmup(verbose=True)  # says so when it compiles (once), instead of a silent stall
     world = make_world(args.world)
     learner = make_learner(
         args.learner,
