@@ -50,7 +50,7 @@ def test_slope_input_points_downhill_in_the_bot_frame():
     w = bot(
         {"hills": [{"center": [6.0, 4.0], "radius": 2.0, "height": 2.0}]},
         (5.0, 4.0),
-        terrain_obs=["slope", "ahead", "grip"],
+        extra_obs=["slope", "ahead", "grip"],
     )
     w.bots[0].goal = np.array([11.0, 4.0])  # frame +x = world +x = uphill
     names = w.observation_space.names
@@ -120,11 +120,103 @@ def test_bad_terrain_names_the_field(terrain, match):
 
 def test_named_terrain_layouts_build_and_bad_options_are_refused():
     for name in ("ice", "slopes", "currents"):
-        w = Arena({"layout": name, "n_bots": 2, "body": "car", "terrain_obs": ["slope"]})
+        w = Arena({"layout": name, "n_bots": 2, "body": "car", "extra_obs": ["slope"]})
         assert w.observe().shape == (2, 4 + 5 + 2)
         assert not w.terrain.flat
-    with pytest.raises(ValueError, match="terrain_obs"):
-        Arena({"terrain_obs": ["sonar"]})
+    with pytest.raises(ValueError, match="extra_obs"):
+        Arena({"extra_obs": ["sonar"]})
     with pytest.raises(ValueError, match="body"):
         Arena({"body": "tank"})
     assert math.isfinite(w.lower_bound([1.0, 1.0], [15.0, 11.0]))
+
+
+def test_goal_metrics_mean_time_counts_a_miss_at_its_give_up_time():
+    from navbot.experiments.arena import goal_metrics
+
+    recs = [
+        {"time": 2.0, "lower_bound": 1.0, "reached": True, "collisions": 0},
+        {"time": 6.0, "lower_bound": 2.0, "reached": False, "collisions": 1},
+    ]
+    m = goal_metrics(recs)
+    assert m["mean_time"] == pytest.approx(4.0) and m["success"] == 0.5
+    assert m["efficiency"] == pytest.approx(2.0)
+
+
+def test_tune_prefers_success_then_time_and_keeps_the_first_tie():
+    from navbot.planning.tuning import tune
+
+    scores = {1: (0.9, 3.0), 2: (1.0, 5.0), 3: (1.0, 4.0), 4: (1.0, 4.0)}
+    best, m, table = tune(
+        lambda g: {"success": scores[g["k"]][0], "mean_time": scores[g["k"]][1]},
+        [{"k": k} for k in scores],
+    )
+    assert best == {"k": 3} and m["mean_time"] == 4.0 and len(table) == 4
+    with pytest.raises(ValueError, match="empty"):
+        tune(lambda g: {}, [])
+
+
+def test_evaluate_traces_start_at_each_pair_and_the_car_baseline_reaches_goals():
+    from navbot.experiments.arena import eval_pairs, evaluate
+
+    cfg = {"layout": "pillars", "body": "car", "route_hint": True}
+    w = Arena(cfg, seed=0)
+    pairs = eval_pairs(w, 3, seed=1)
+    m = evaluate(cfg, w.layout, pairs, "astar", n_bots=3, trace=True)
+    assert m["goals"] == 3 and m["success"] > 0.5
+    for tr, (s, g) in zip(m["traces"], pairs):
+        assert tr["start"] == s.tolist() and tr["goal"] == g.tolist()
+        end = np.array(tr["path"][-1])
+        assert not tr["reached"] or np.hypot(*(end - g)) < 1.5
+
+
+def test_terrain_change_run_reports_recovery_on_the_same_pairs():
+    from navbot.experiments.arena import ArenaRun, train_arena
+
+    run = ArenaRun(
+        world={"layout": "pillars", "route_hint": True, "extra_obs": ["grip"]},
+        learner_config={"tau_s": 0.6, "delta_s": 0.3, "sigma_s": 0.3, "action_bins": 3},
+        minutes=0.3,
+        eval_every=0.15,
+        eval_goals=3,
+        eval_bots=3,
+        change={"at_minutes": 0.15, "kind": "surface", "surface": "ice"},
+        after_every=0.05,
+        baselines=False,
+    )
+    res = train_arena(run, seed=0)
+    s = res["summary"]
+    assert "recovery_goals_level" in s and s["final_mean_time"] > 0
+    assert res["traces"]["layout"]["terrain"]["surface"] == "ice"
+    assert len(res["traces"]["learner"]) == 3 and len(res["traces"]["astar"]) == 3
+    assert len(res["rows"]) == 6  # 0, 0.15 (just before the change), + 1 step, 0.2, 0.25, 0.3
+
+
+def test_baselines_include_the_retuned_steering_and_its_gains():
+    from navbot.experiments.arena import ArenaRun, _baselines, eval_pairs
+
+    run = ArenaRun(world={"layout": "ice", "route_hint": True}, eval_bots=2, tuned_baseline=True)
+    w = Arena(run.world, seed=0)
+    b = _baselines(run, w.layout, eval_pairs(w, 2, seed=0), seed=0)
+    assert set(b) == {"astar", "straight", "random", "astar_tuned"}
+    tuned = b["astar_tuned"]
+    assert set(tuned["gains"]) == {"speed", "corner_slow"}
+    assert (tuned["success"], -tuned["mean_time"]) >= (
+        b["astar"]["success"],
+        -b["astar"]["mean_time"],
+    )
+
+
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        ({"at_minutes": 1, "kind": "quake"}, "kind must be one of"),
+        ({"at_minutes": 1, "kind": "surface"}, "needs surface"),
+        ({"at_minutes": 1, "kind": "engine", "factor": "half"}, "needs factor"),
+        ({"at_minutes": 1, "kind": "current"}, "name must be a string"),
+    ],
+)
+def test_bad_terrain_changes_are_refused(change, match):
+    from navbot.experiments.arena import ArenaRun
+
+    with pytest.raises(ValueError, match=match):
+        ArenaRun(change=change)

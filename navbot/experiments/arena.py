@@ -50,6 +50,9 @@ __all__ = [
 
 ROW_FIELDS = (
     "minutes",
+    "mean_time",
+    "astar_mean_time",
+    "tuned_mean_time",
     "train_goals",
     "train_success",
     "train_collisions_per_min",
@@ -80,13 +83,21 @@ class ArenaRun:
     eval_bots: int = 8
     """bots driven in parallel during an evaluation (they do not collide)"""
     change: dict | None = None
-    """a mid-run change: {at_minutes, kind = door|move, name, open | center}"""
+    """a mid-run change: {at_minutes, kind = door|move|surface|engine|current, name, open |
+    center | surface | factor | velocity}"""
     floor_success: float = 0.95
     """the success floor"""
     floor_efficiency: float = 1.5
     """the efficiency floor"""
     baselines: bool = True
     """also evaluate A*+steering and the straight-line reference on the same pairs"""
+    tuned_baseline: bool = False
+    """also evaluate A*+steering re-tuned on each phase's pairs (its best case; costs a
+    grid of evaluations per phase)"""
+    traces: bool = True
+    """keep the paths of the final evaluation (learner and A*+steering) for trace plots"""
+    after_every: float | None = None
+    """game minutes between the 10 evaluations after a change (None: eval_every / 5)"""
 
     def __post_init__(self) -> None:
         for name in ("minutes", "eval_every"):
@@ -107,26 +118,40 @@ class ArenaRun:
 def _check_change(ch: dict) -> None:
     if not isinstance(ch, dict):
         raise ValueError(f"arena change must be a table, got {ch!r}")
-    allowed = {"at_minutes", "kind", "name", "open", "center"}
+    allowed = {"at_minutes", "kind", "name", "open", "center", "surface", "factor", "velocity"}
     unknown = sorted(set(ch) - allowed)
     if unknown:
         raise ValueError(f"arena change: unknown key(s) {unknown}; expected {sorted(allowed)}")
     at = ch.get("at_minutes")
     if isinstance(at, bool) or not isinstance(at, int | float) or not at > 0:
         raise ValueError(f"arena change at_minutes must be a number > 0, got {at!r}")
-    if ch.get("kind") not in ("door", "move"):
-        raise ValueError(f"arena change kind must be 'door' or 'move', got {ch.get('kind')!r}")
-    if not isinstance(ch.get("name"), str):
+    kinds = ("door", "move", "surface", "engine", "current")
+    if ch.get("kind") not in kinds:
+        raise ValueError(f"arena change kind must be one of {list(kinds)}, got {ch.get('kind')!r}")
+    named = ch["kind"] in ("door", "move", "current")
+    if (named or "name" in ch) and not isinstance(ch.get("name"), str):
         raise ValueError(f"arena change name must be a string, got {ch.get('name')!r}")
     if ch["kind"] == "move" and "center" not in ch:
         raise ValueError("arena change kind 'move' needs center = [x, y]")
+    if ch["kind"] == "surface" and not isinstance(ch.get("surface"), str):
+        raise ValueError("arena change kind 'surface' needs surface = \"ice\" (or ground, mud)")
+    f = ch.get("factor")
+    if ch["kind"] == "engine" and (isinstance(f, bool) or not isinstance(f, int | float)):
+        raise ValueError(f"arena change kind 'engine' needs factor = a number, got {f!r}")
 
 
 def apply_change(world: Arena, ch: dict) -> None:
-    if ch["kind"] == "door":
+    kind = ch["kind"]
+    if kind == "door":
         world.set_door(ch["name"], bool(ch.get("open", False)))
-    else:
+    elif kind == "move":
         world.move_obstacle(ch["name"], ch["center"])
+    elif kind == "surface":
+        world.set_surface(ch["surface"], ch.get("name"))
+    elif kind == "engine":
+        world.set_engine(ch["factor"])
+    else:
+        world.set_current(ch["name"], ch.get("velocity"))
 
 
 def eval_pairs(world: Arena, n: int, seed: int) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -153,9 +178,16 @@ def eval_pairs(world: Arena, n: int, seed: int) -> list[tuple[np.ndarray, np.nda
 
 
 def goal_metrics(records: list[dict], timeout_factor: float = 3.0) -> dict:
-    """success, efficiency (median over reached) and collisions per bot-minute of records."""
+    """success, efficiency (median over reached), collisions per bot-minute and mean time to
+    goal (s; a goal not reached counts with the time it was given up at) of records."""
     if not records:
-        return {"success": None, "efficiency": None, "collisions_per_min": None, "goals": 0}
+        return {
+            "success": None,
+            "efficiency": None,
+            "collisions_per_min": None,
+            "mean_time": None,
+            "goals": 0,
+        }
     ok = [
         r for r in records if r["reached"] and r["time"] <= timeout_factor * r["lower_bound"] + 1e-9
     ]
@@ -165,6 +197,7 @@ def goal_metrics(records: list[dict], timeout_factor: float = 3.0) -> dict:
         "success": len(ok) / len(records),
         "efficiency": float(np.median(eff)) if eff else None,
         "collisions_per_min": sum(r["collisions"] for r in records) / max(minutes, 1e-9),
+        "mean_time": float(np.mean([r["time"] for r in records])),
         "goals": len(records),
     }
 
@@ -176,10 +209,14 @@ def evaluate(
     policy: str | Callable,
     n_bots: int = 8,
     seed: int = 0,
+    steering: dict | None = None,
+    trace: bool = False,
 ) -> dict:
-    """Drive ``pairs`` in a fresh arena with ``policy``: "astar", "straight", or a batch
-    function ``obs -> actions``; returns ``goal_metrics`` of the pairs."""
-    from navbot.planning.steering import AStarSteering, straight_line_actions
+    """Drive ``pairs`` in a fresh arena with ``policy``: "astar" (with ``steering`` gains),
+    "straight" (waypoint chasing with the route hint), or a batch function
+    ``obs -> actions``; returns ``goal_metrics`` of the pairs (``trace``: plus the paths
+    of each bot's first pair under ``"traces"``)."""
+    from navbot.planning.steering import AStarSteering, SteeringConfig, straight_line_actions
 
     cfg = {**world_cfg, "layout": copy.deepcopy(layout), "n_bots": min(n_bots, len(pairs))}
     cfg["spawn"] = [p[0].tolist() for p in pairs[: cfg["n_bots"]]]
@@ -192,8 +229,11 @@ def evaluate(
         world.place(i, s, g)
     world.records.clear()
     world.goal_provider = lambda i, w: queue.pop(0) if queue else None
-    ctl = AStarSteering(world) if policy == "astar" else None
+    ctl = AStarSteering(world, SteeringConfig(**(steering or {}))) if policy == "astar" else None
     obs = world.observe()
+    paths = [[p.tolist()] for p in world.positions()] if trace else None
+    first: list = [b.goal_id for b in world.bots]
+    goal_ids = list(first)
     longest = max(world.lower_bound(s, g) for s, g in pairs)
     cap = int(
         (len(pairs) / len(world.bots) + 2)
@@ -209,8 +249,28 @@ def evaluate(
             acts = straight_line_actions(world)
         else:
             acts = policy(obs)
-        obs, *_ = world.step(acts)
-    return goal_metrics(world.records, world.config.timeout_factor)
+        obs, _, _, _, info = world.step(acts)
+        if paths is not None:
+            ended = {e["bot"] for e in info["events"] if e["goal_id"] == first[e["bot"]]}
+            for i, p in enumerate(world.positions()):
+                if i in ended:  # its position may already be the next pair's start
+                    first[i] = None
+                elif first[i] is not None:
+                    paths[i].append([round(float(p[0]), 3), round(float(p[1]), 3)])
+    out = goal_metrics(world.records, world.config.timeout_factor)
+    if paths is not None:
+        done = {(r["bot"], r["goal_id"]): r["reached"] for r in world.records}
+        first = goal_ids
+        out["traces"] = [
+            {
+                "start": pairs[i][0].tolist(),
+                "goal": pairs[i][1].tolist(),
+                "path": paths[i],
+                "reached": bool(done.get((i, first[i]), False)),
+            }
+            for i in range(len(world.bots))
+        ]
+    return out
 
 
 def train_arena(run: ArenaRun, seed: int, report: Callable[[float], None] | None = None) -> dict:
@@ -245,8 +305,9 @@ def train_arena(run: ArenaRun, seed: int, report: Callable[[float], None] | None
             )
         # one evaluation right after the change, then dense ones to count goals to recovery
         eval_steps.add(change_step + 1)
+        gap = run.after_every if run.after_every else run.eval_every / 5
         for j in range(1, 11):
-            s = change_step + int(round(j * run.eval_every * steps_per_min / 5))
+            s = change_step + int(round(j * gap * steps_per_min))
             if s < total:
                 eval_steps.add(s)
     pairs = eval_pairs(world, run.eval_goals, eval_seed)
@@ -256,21 +317,27 @@ def train_arena(run: ArenaRun, seed: int, report: Callable[[float], None] | None
     def greedy(obs):
         return brain.act_batch(obs, explore=False)
 
+    terrain_change = run.change is not None and run.change["kind"] in TERRAIN_CHANGES
+    traces: dict[str, list] = {}
+
     def do_eval(step: int) -> None:
         phase = "after" if change_step is not None and step > change_step else "before"
-        if phase == "after" and change_step is not None:
+        if phase == "after" and not terrain_change:  # a layout change: new reachable pairs
             epairs = eval_pairs(world, run.eval_goals, eval_seed + 1)
         else:
             epairs = pairs
-        res = evaluate(run.world, world.layout, epairs, greedy, run.eval_bots, eval_seed)
+        last = step == total and run.traces
+        res = evaluate(
+            run.world, world.layout, epairs, greedy, run.eval_bots, eval_seed, trace=last
+        )
+        if last:
+            traces["layout"] = copy.deepcopy(world.layout)
+            traces["learner"] = res.pop("traces")
+            traces["astar"] = evaluate(
+                run.world, world.layout, epairs, "astar", run.eval_bots, trace=True
+            )["traces"]
         if run.baselines and phase not in baselines:
-            baselines[phase] = {
-                "astar": evaluate(run.world, world.layout, epairs, "astar", run.eval_bots),
-                "straight": evaluate(run.world, world.layout, epairs, "straight", run.eval_bots),
-                "random": evaluate(
-                    run.world, world.layout, epairs, _random_policy(eval_seed), run.eval_bots
-                ),
-            }
+            baselines[phase] = _baselines(run, world.layout, epairs, eval_seed)
         done = [r for r in world.records]
         recent = [r for r in done if r["start"] >= world.time - 60.0] or done
         tm = goal_metrics(recent, world.config.timeout_factor)
@@ -287,6 +354,9 @@ def train_arena(run: ArenaRun, seed: int, report: Callable[[float], None] | None
                 "astar_success": base.get("success"),
                 "astar_efficiency": base.get("efficiency"),
                 "astar_collisions_per_min": base.get("collisions_per_min"),
+                "mean_time": res["mean_time"],
+                "astar_mean_time": base.get("mean_time"),
+                "tuned_mean_time": baselines.get(phase, {}).get("astar_tuned", {}).get("mean_time"),
                 "items": int(_items(brain.stats())),
             }
         )
@@ -310,7 +380,7 @@ def train_arena(run: ArenaRun, seed: int, report: Callable[[float], None] | None
     summary["learner_stats"] = {
         k: v for k, v in brain.stats().items() if isinstance(v, int | float | str)
     }
-    return {"rows": rows, "baselines": baselines, "summary": summary}
+    return {"rows": rows, "baselines": baselines, "summary": summary, "traces": traces}
 
 
 def _meets(row: dict, run: ArenaRun) -> bool:
@@ -329,6 +399,9 @@ def summarize(rows: list[dict], run: ArenaRun, change_minutes: float | None) -> 
         "astar_success": final["astar_success"],
         "astar_efficiency": final["astar_efficiency"],
         "astar_collisions_per_min": final["astar_collisions_per_min"],
+        "final_mean_time": final.get("mean_time"),
+        "time_ratio": _ratio(final.get("mean_time"), final.get("astar_mean_time")),
+        "tuned_time_ratio": _ratio(final.get("mean_time"), final.get("tuned_mean_time")),
     }
     if change_minutes is not None:
         before = [r for r in rows if r["minutes"] <= change_minutes]
@@ -345,6 +418,48 @@ def summarize(rows: list[dict], run: ArenaRun, change_minutes: float | None) -> 
             out["recovery_goals"] = 0 if hit is after[0] else hit["train_goals"] - g0
             out["recovery_minutes"] = round(hit["minutes"] - change_minutes, 4)
         out["success_after_change"] = after[0]["success"] if after else None
+        # back at the pre-change level: success within 5 points, efficiency within 10 %
+        lvl = next((r for r in after if at_change and _at_level(r, at_change)), None)
+        if lvl is None or at_change is None:
+            out["recovery_goals_level"] = None
+        else:
+            out["recovery_goals_level"] = (
+                0 if lvl is after[0] else lvl["train_goals"] - at_change["train_goals"]
+            )
+    return out
+
+
+def _at_level(row: dict, ref: dict) -> bool:
+    s, e, s0, e0 = row["success"], row["efficiency"], ref["success"], ref["efficiency"]
+    if s is None or s0 is None:
+        return False
+    if e0 is None:
+        return s >= s0 - 0.05
+    return s >= s0 - 0.05 and e is not None and e <= e0 * 1.1
+
+
+def _ratio(a, b):
+    return None if a is None or not b else a / b
+
+
+TERRAIN_CHANGES = ("surface", "engine", "current")
+
+
+def _baselines(run: ArenaRun, layout: dict, pairs: list, seed: int) -> dict:
+    """A*+steering with fixed gains (and re-tuned on these pairs), waypoint chasing, random."""
+    out = {
+        "astar": evaluate(run.world, layout, pairs, "astar", run.eval_bots),
+        "straight": evaluate(run.world, layout, pairs, "straight", run.eval_bots),
+        "random": evaluate(run.world, layout, pairs, _random_policy(seed), run.eval_bots),
+    }
+    if run.tuned_baseline:
+        from navbot.planning.tuning import grid_for, tune
+
+        def score(gains: dict) -> dict:
+            return evaluate(run.world, layout, pairs, "astar", run.eval_bots, steering=gains)
+
+        gains, best, _ = tune(score, grid_for(run.world.get("body", "disc")))
+        out["astar_tuned"] = {**best, "gains": gains}
     return out
 
 
@@ -367,6 +482,9 @@ ARENA_KEYS = {
     "floor_success",
     "floor_efficiency",
     "baselines",
+    "tuned_baseline",
+    "traces",
+    "after_every",
     "world",
     "change",
     "learners",
@@ -397,6 +515,18 @@ ARENA_METRICS = {
     "straight_collisions_per_min",
     "random_success",
     "items",
+    "mean_time",
+    "time_ratio",
+    "tuned_time_ratio",
+    "astar_mean_time",
+    "straight_mean_time",
+    "tuned_success",
+    "tuned_efficiency",
+    "tuned_mean_time",
+    "tuned_collisions_per_min",
+    "recovery_goals_level",
+    "astar_success_loss",
+    "astar_time_change",
 }
 
 
@@ -439,6 +569,9 @@ class ArenaKind(RunKind):
             "floor_success": ctx.number(raw, "floor_success", "", lo=0, hi=1, default=0.95),
             "floor_efficiency": ctx.number(raw, "floor_efficiency", "", lo=1, default=1.5),
             "baselines": ctx.bool(raw, "baselines", "", True),
+            "tuned_baseline": ctx.bool(raw, "tuned_baseline", "", False),
+            "traces": ctx.bool(raw, "traces", "", True),
+            "after_every": ctx.number(raw, "after_every", "", lo=1e-6, optional=True),
             "change": change,
         }
         learners_raw = raw.get("learners")
@@ -482,7 +615,16 @@ class ArenaKind(RunKind):
         spec = scenario.spec
         out = []
         for label, lt in spec["learners"].items():
-            run = {k: spec[k] for k in ("eval_every", "eval_goals", "eval_bots", "baselines")}
+            keys = (
+                "eval_every",
+                "eval_goals",
+                "eval_bots",
+                "baselines",
+                "tuned_baseline",
+                "traces",
+                "after_every",
+            )
+            run = {k: spec[k] for k in keys if k in spec}
             run |= {k: lt[k] for k in ("change", "floor_success", "floor_efficiency")}
             run |= {
                 "world": lt["world"],
@@ -504,6 +646,7 @@ class ArenaKind(RunKind):
             "arena_rows": res["rows"],
             "baselines": res["baselines"],
             "arena": res["summary"],
+            "traces": res["traces"],
             "wall_seconds": time.perf_counter() - t0,
         }
 
@@ -535,9 +678,29 @@ class ArenaKind(RunKind):
                 vals["efficiency"].append(s["final_efficiency"])
                 vals["collisions_per_min"].append(s["final_collisions_per_min"])
                 vals["minutes_to_floor"].append(s["minutes_to_floor"])
-                for k in ("recovery_goals", "recovery_minutes", "success_after_change"):
+                vals["mean_time"].append(s.get("final_mean_time"))
+                vals["time_ratio"].append(s.get("time_ratio"))
+                for k in (
+                    "recovery_goals",
+                    "recovery_minutes",
+                    "success_after_change",
+                    "recovery_goals_level",
+                ):
                     if k in s:
                         vals[k].append(s[k])
+                if "astar_tuned" in last:
+                    vals["tuned_time_ratio"].append(s.get("tuned_time_ratio"))
+                for ref in ("astar", "straight"):
+                    if ref in last:
+                        vals[f"{ref}_mean_time"].append(last[ref].get("mean_time"))
+                if "astar_tuned" in last:
+                    t = last["astar_tuned"]
+                    for k in ("success", "efficiency", "mean_time", "collisions_per_min"):
+                        vals[f"tuned_{k}"].append(t.get(k))
+                if "before" in b and "after" in b:  # the fixed-gain baseline's loss
+                    a0, a1 = b["before"]["astar"], b["after"]["astar"]
+                    vals["astar_success_loss"].append(a0["success"] - a1["success"])
+                    vals["astar_time_change"].append(_ratio(a1["mean_time"], a0["mean_time"]))
                 for ref in ("astar", "straight", "random"):
                     if ref in last:
                         vals[f"{ref}_success"].append(last[ref]["success"])
@@ -551,7 +714,11 @@ class ArenaKind(RunKind):
                 vals["items"].append(r["arena_rows"][-1]["items"])
             metrics[label] = {k: M.aggregate(v) for k, v in vals.items() if v}
             metrics[label]["per_seed"] = {k: v for k, v in vals.items() if v}
-        plots = _plot(scenario, run_dir, per) if make_plots else []
+        plots = []
+        if make_plots and per:
+            from navbot.render.arena_plots import plot_curves, plot_traces
+
+            plots = plot_curves(run_dir, per) + plot_traces(run_dir, per)
         return {"metrics": metrics, "plots": plots}
 
 
@@ -565,38 +732,6 @@ def _csv(rows: list[dict]) -> bytes:
     for r in rows:
         wr.writerow({k: ("" if r.get(k) is None else r[k]) for k in ROW_FIELDS})
     return buf.getvalue().encode()
-
-
-def _plot(scenario, run_dir, per: dict[str, list[dict]]) -> list[str]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    if not per:
-        return []
-    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
-    for label, recs in per.items():
-        xs = [r["minutes"] for r in recs[0]["arena_rows"]]
-        for ax, key in zip(axes, ("success", "efficiency", "collisions_per_min")):
-            ys = []
-            for j in range(len(xs)):
-                v = [rc["arena_rows"][j][key] for rc in recs if j < len(rc["arena_rows"])]
-                v = [x for x in v if x is not None]
-                ys.append(float(np.median(v)) if v else np.nan)
-            ax.plot(xs, ys, marker="o", ms=3, label=label)
-    first = next(iter(per.values()))
-    b = first[0]["baselines"].get("before", {})
-    for ax, key in zip(axes, ("success", "efficiency", "collisions_per_min")):
-        if "astar" in b and b["astar"].get(key) is not None:
-            ax.axhline(b["astar"][key], color="k", ls="--", lw=1, label="A*+steering")
-        ax.set_xlabel("simulated minutes of learning")
-        ax.set_title(key.replace("_", " ") + " (median over seeds)")
-    axes[0].legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(run_dir / "arena.png", dpi=90)
-    plt.close(fig)
-    return ["arena.png"]
 
 
 ARENA = ArenaKind()

@@ -53,8 +53,8 @@ class SteeringConfig:
     """before a path corner of angle a, slow to (1 - corner_slow * a / pi) of that speed"""
     corner_decel: float = 6.0
     """the deceleration (m/s^2) it plans its corner braking with"""
-    heading_gain: float = 2.0
-    """car: steer = heading_gain * heading error (rad), clipped"""
+    heading_gain: float = 3.0
+    """car: steer = heading_gain * heading error (rad), clipped (3: tuned on pillars)"""
     throttle_gain: float = 1.0
     """car: throttle = throttle_gain * speed error (m/s), clipped"""
 

@@ -9,7 +9,8 @@ A layout is a dict, as a scenario file would give it::
      "terrain": {...}}   # optional: surfaces, hills, currents (see arena.terrain)
 
 Named layouts: ``open``, ``pillars``, ``rooms`` (four rooms, four doors), ``ice`` (pillars on
-ice), ``slopes`` (four hills and a pit, four pillars), ``currents`` (pillars, two conveyor belts).
+ice), ``slopes`` (four hills and a pit, four pillars), ``currents`` (pillars, two conveyor
+belts), ``rink`` (pillars, the middle 10 x 9 m on ice).
 
 The arena's outer boundary is always a wall. A closed door is a wall box; an open one is
 nothing. A box or circle with ``"hidden": true`` is absent until toggled (an obstacle that
@@ -96,6 +97,11 @@ def _currents() -> dict:
     return {**_pillars(), "name": "currents", "terrain": {"currents": belts}}
 
 
+def _rink() -> dict:
+    rink = [{"name": "rink", "rect": [3.0, 1.5, 13.0, 10.5], "surface": "ice"}]
+    return {**_pillars(), "name": "rink", "terrain": {"patches": rink}}
+
+
 LAYOUTS = {
     "open": lambda: {"name": "open", "size": [W, H], "boxes": [], "circles": [], "doors": []},
     "pillars": _pillars,
@@ -103,6 +109,7 @@ LAYOUTS = {
     "ice": _ice,
     "slopes": _slopes,
     "currents": _currents,
+    "rink": _rink,
 }
 
 

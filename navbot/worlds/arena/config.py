@@ -5,9 +5,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-__all__ = ["ArenaConfig", "TERRAIN_CHANNELS"]
+__all__ = ["ArenaConfig", "EXTRA_CHANNELS"]
 
-TERRAIN_CHANNELS = {"grip": 1, "slope": 2, "ahead": 1, "current": 2}
+EXTRA_CHANNELS = {"grip": 1, "slope": 2, "ahead": 1, "current": 2, "turn": 1}
 
 
 @dataclass
@@ -68,8 +68,8 @@ class ArenaConfig:
     """bot start positions [[x, y], ...]; None samples free positions"""
     body: str = "disc"
     """disc: holonomic, action = desired velocity; car: heading, action = (throttle, steer)"""
-    terrain_obs: list = field(default_factory=list)
-    """extra inputs: grip, slope (2: ground push), ahead (height rise 1 m ahead), current (2)"""
+    extra_obs: list = field(default_factory=list)
+    """extra inputs: grip, slope (2: ground push), ahead (rise 1 m ahead), current (2), turn"""
     car_engine: float = 6.0
     """car: engine acceleration at full throttle (m/s^2)"""
     car_brake: float = 12.0
@@ -90,16 +90,15 @@ class ArenaConfig:
 
         if self.body not in ("disc", "car"):
             raise ValueError(f"arena body must be 'disc' or 'car', got {self.body!r}")
-        if not isinstance(self.terrain_obs, list | tuple) or not all(
-            ch in TERRAIN_CHANNELS for ch in self.terrain_obs
+        if not isinstance(self.extra_obs, list | tuple) or not all(
+            ch in EXTRA_CHANNELS for ch in self.extra_obs
         ):
             raise ValueError(
-                f"arena terrain_obs must be a list of {list(TERRAIN_CHANNELS)}, "
-                f"got {self.terrain_obs!r}"
+                f"arena extra_obs must be a list of {list(EXTRA_CHANNELS)}, got {self.extra_obs!r}"
             )
-        if len(set(self.terrain_obs)) != len(self.terrain_obs):
-            raise ValueError(f"arena terrain_obs lists a channel twice: {self.terrain_obs}")
-        self.terrain_obs = list(self.terrain_obs)
+        if len(set(self.extra_obs)) != len(self.extra_obs):
+            raise ValueError(f"arena extra_obs lists a channel twice: {self.extra_obs}")
+        self.extra_obs = list(self.extra_obs)
         for name in ("n_bots", "physics_hz", "control_every", "n_rays", "hint_lookahead"):
             pos_int(name, getattr(self, name))
         for name in (

@@ -105,6 +105,23 @@ class NavGrid:
             return goal
         return self.grid.centre((wr, wc))
 
+    def far_point(self, goal, pos, hops: int = 3) -> np.ndarray:
+        """The route point ``hops`` hint waypoints ahead (3: about 3 m), or the goal."""
+        if self.grid.blocked[self.grid.cell_of(goal)]:
+            return goal
+        dist, hint = self.field(goal)
+        cell = self.free_cell_near(pos)
+        if not math.isfinite(dist[cell]):
+            return goal
+        rows, cols = dist.shape
+        w = cell[0] * cols + cell[1]
+        g = self.grid.cell_of(goal)
+        for _ in range(hops):
+            w = int(hint[w])
+            if divmod(w, cols) == g:
+                return goal
+        return self.grid.centre(divmod(w, cols))
+
     def geodesic(self, goal_xy, xy) -> float:
         """Distance field value at ``xy`` for a goal at ``goal_xy``, bilinear between cells."""
         dist, _ = self.field(goal_xy)

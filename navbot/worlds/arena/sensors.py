@@ -84,8 +84,8 @@ def observation_names(config) -> tuple[tuple[str, ...], np.ndarray]:
         names, low = ["goal_dist", "v_x", "v_y"], [0.0, -1.0, -1.0]
     names += [f"ray{k}" for k in range(config.n_rays)]
     low += [0.0] * config.n_rays
-    for ch in config.terrain_obs:
-        if ch in ("grip", "ahead"):
+    for ch in config.extra_obs:
+        if ch in ("grip", "ahead", "turn"):
             names.append(ch)
             low.append(0.0 if ch == "grip" else -1.0)
         else:
@@ -113,9 +113,12 @@ def observe(world, idx: list[int]) -> np.ndarray:
     out[:, k : k + c.n_rays] = world._rays_batch(pos, ex)
     j = k + c.n_rays
     t = world.terrain
-    for ch in c.terrain_obs:
+    for ch in c.extra_obs:
         if ch == "grip":
             out[:, j] = np.clip(t.surface_at(pos)[0], 0.0, 1.0)
+        elif ch == "turn":
+            far = np.array([world.far_point(i) for i in idx]).reshape(-1, 2) - pos
+            out[:, j] = np.arctan2(np.sum(far * ey, axis=1), np.sum(far * ex, axis=1)) / np.pi
         elif ch == "ahead":
             rise = t.height(pos + AHEAD * ex) - t.height(pos)
             out[:, j] = np.clip(rise / (2 * AHEAD), -1.0, 1.0)

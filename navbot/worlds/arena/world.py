@@ -378,6 +378,11 @@ class Arena(LayoutChanges):
         ex = d / n if n > 1e-9 else np.array([1.0, 0.0])
         return ex, np.array([-ex[1], ex[0]])
 
+    def far_point(self, i: int) -> np.ndarray:
+        """The route point about 3 m (three hint waypoints) ahead of bot ``i``."""
+        b = self.bots[i]
+        return self.nav.far_point(b.goal, np.array(b.body.position))
+
     def target_point(self, i: int) -> np.ndarray:
         """What bot ``i`` steers for: the hint waypoint with ``route_hint``, else its goal."""
         return self._targets([i])[0]
