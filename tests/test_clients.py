@@ -50,6 +50,7 @@ def test_godot_scene_learns_mountain_car(tmp_path):
     shutil.copytree(ROOT / "clients" / "godot", project)  # Godot writes into its project
     with ServerThread(ServeConfig(port=0)) as st:
         env = dict(os.environ, NAVBOT_PORT=str(st.port), NAVBOT_SEED="0", HOME=str(tmp_path))
+        env["NAVBOT_TIMEOUT_MSEC"] = "300000"  # the first act may wait for numba to compile
         p = subprocess.run(
             [godot, "--fixed-fps", "60", "--path", str(project)],
             capture_output=True,

@@ -29,7 +29,8 @@ def served(tmp_path):
 
 
 def _client(st, **kw) -> Client:
-    return Client(port=st.port, **kw)
+    # generous: the first act may wait for numba to compile the learner on a loaded machine
+    return Client(port=st.port, timeout=300, **kw)
 
 
 def _state(st, name: str) -> dict:
@@ -255,7 +256,7 @@ def test_autosave_kill_and_sigterm_restart_from_last_save(tmp_path):
     store = tmp_path / "store"
     p, port = _spawn(store, autosave=0.2)
     try:
-        c = Client(port=port)
+        c = Client(port=port, timeout=300)
         c.create("car", OBS_SPACE, ACT_SPACE, seed=1)
         for t in range(30):
             c.act([-0.5 + 0.01 * t, 0.0])
@@ -272,7 +273,7 @@ def test_autosave_kill_and_sigterm_restart_from_last_save(tmp_path):
         p.kill()
     p, port = _spawn(store, autosave=0)
     try:
-        c = Client(port=port)
+        c = Client(port=port, timeout=300)
         assert c.create("car", OBS_SPACE, ACT_SPACE)["source"] == "saved"
         st = c.stats()["brain"]
         assert st["ticks"] == saved["ticks"] == 30 and st["transitions"] == saved["transitions"]
@@ -288,7 +289,7 @@ def test_autosave_kill_and_sigterm_restart_from_last_save(tmp_path):
         p.kill()
     p, port = _spawn(store, autosave=0)
     try:
-        c = Client(port=port)
+        c = Client(port=port, timeout=300)
         assert c.load("car")["source"] == "saved"
         assert c.stats()["brain"]["ticks"] == ticks == 35
     finally:

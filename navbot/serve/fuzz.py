@@ -244,13 +244,14 @@ def run_fuzz(
     from navbot.serve.client import Client
 
     name = "fuzzed"
-    c = Client(port=port, token=token, timeout=timeout)
+    c = Client(port=port, token=token, timeout=300)  # the first act may wait for numba
     c.create(name, OBS_SPACE, ACT_SPACE, seed=seed)
     # give the brain some state to protect: a few learned ticks, one pending transition
     for i in range(20):
         c.act([-0.5 + 0.01 * i, 0.001 * i], agent="warm")
         c.reward(-1.0, agent="warm")
     c.act([-0.4, 0.0], agent="warm")
+    c.sock.settimeout(timeout)
     before = _fingerprint(c)
     stats0 = c.stats()["brain"]
     out = {

@@ -3,7 +3,8 @@ extends Node
 # through the NavBot node, one act_batch and one reward_batch per physics tick. Before and
 # after FRAMES ticks the greedy policy drives the cars from STARTS fixed uniform starts
 # (at most 200 steps each); the scene prints one line "NAVBOT_RESULT {json}" and quits.
-# Environment: NAVBOT_PORT, NAVBOT_TOKEN, NAVBOT_SEED, NAVBOT_FRAMES, NAVBOT_CARS.
+# Environment: NAVBOT_PORT, NAVBOT_TOKEN, NAVBOT_SEED, NAVBOT_FRAMES, NAVBOT_CARS,
+# NAVBOT_TIMEOUT_MSEC.
 # Run headless without a frame clock: godot3-server --fixed-fps 60 --path clients/godot
 
 const X_MIN = -1.2
@@ -35,6 +36,7 @@ func _ready():
 	t0 = OS.get_ticks_msec()
 	bot.port = _env_int("NAVBOT_PORT", bot.port)
 	bot.token = OS.get_environment("NAVBOT_TOKEN")
+	bot.timeout_msec = _env_int("NAVBOT_TIMEOUT_MSEC", bot.timeout_msec)
 	var seed_value = _env_int("NAVBOT_SEED", 0)
 	bot.brain_seed = seed_value
 	bot.brain_name = "godot-mountain-car-%d-%d" % [seed_value, OS.get_process_id()]
