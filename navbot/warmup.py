@@ -94,6 +94,20 @@ def _kernel_modules() -> list[types.ModuleType]:
     return [m for m in mods if _dispatchers([m])]
 
 
+def _twins_supported(modules) -> bool:
+    """Plain-Python twins need plain arguments: numba structs (structref) only exist
+    compiled, so kernels taking them cannot run as Python."""
+    try:
+        from numba.experimental.structref import StructRefProxy
+    except ImportError:
+        return True
+    for m in modules:
+        for v in vars(m).values():
+            if isinstance(v, type) and issubclass(v, StructRefProxy):
+                return False
+    return True
+
+
 def _python_twins(modules) -> dict[int, types.FunctionType]:
     """For every numba dispatcher: its Python function, calling the other twins."""
     disp = _dispatchers(modules)
@@ -294,12 +308,15 @@ def warmup(background: bool = False, verbose: bool = False, stream=None) -> dict
         ready = threading.Event()
 
         def body() -> None:
+            twins = False
             try:
-                _saved.extend(_patch(threading.get_ident()))
+                twins = _twins_supported(_kernel_modules())
+                if twins:
+                    _saved.extend(_patch(threading.get_ident()))
             finally:
                 ready.set()
             try:
-                if not _all_cached():
+                if twins and not _all_cached():
                     _state["child"] = _compile_in_child()  # no GIL shared with the game
                 _run(verbose, stream)  # now a cache load
             finally:
@@ -312,9 +329,16 @@ def warmup(background: bool = False, verbose: bool = False, stream=None) -> dict
     return status()
 
 
+def twins_supported() -> bool:
+    """Whether the kernels can run as plain Python while a background warm-up compiles."""
+    return _twins_supported(_kernel_modules())
+
+
 @contextlib.contextmanager
 def python_kernels():
     """Within this block every kernel runs as plain Python (for tests; not thread-safe)."""
+    if not twins_supported():
+        raise RuntimeError("these kernels take numba structs: they cannot run as plain Python")
     saved = _patch(None)
     try:
         yield

@@ -5,7 +5,7 @@ import pytest
 
 from navbot import NavBrain
 from navbot.cli import main
-from navbot.warmup import python_kernels, status, warmup
+from navbot.warmup import python_kernels, status, twins_supported, warmup
 
 
 def _drive(act_space, ticks=150):
@@ -22,6 +22,8 @@ def _drive(act_space, ticks=150):
 
 @pytest.mark.parametrize("act_space", [{"n": 3}, {"low": [-1.0], "high": [1.0]}])
 def test_plain_python_kernels_match_compiled_bit_for_bit(act_space):
+    if not twins_supported():
+        pytest.skip("the kernels take numba structs; background warm-up then blocks instead")
     warmup()
     compiled = _drive(act_space)
     with python_kernels():
