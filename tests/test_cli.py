@@ -54,3 +54,50 @@ def test_optimum_command_on_small_grid(tmp_path, monkeypatch, capsys):
     assert "mean" in out and "cached in" in out
     assert list(tmp_path.glob("optimum-mountain-car-*.json"))
     assert main(["optimum", "mountain-car", "--grid", "151"]) == 0  # from the cache
+
+
+QUICK_SCENARIO = """
+name = "tiny-claims"
+seeds = 1
+steps = 1500
+eval_every = 500
+eval_grid = 8
+eval_cap = 100
+optimum = { enabled = false }
+
+[learners.tabular]
+config = { bins = 10 }
+
+[quick]
+steps = 1000
+
+[[claims]]
+text = "tabular reaches the goal in under 2 steps"
+figure = "Fig. X"
+paper = "impossible"
+holds_if = { learner.tabular.final_mean_steps_below = 2 }
+"""
+
+
+def test_quick_run_writes_claims_md_and_judges_nothing(tmp_path, capsys, monkeypatch):
+    import json
+    import re
+
+    from navbot.experiments.claims import write_claims
+
+    monkeypatch.setenv("NAVBOT_CACHE", str(tmp_path / "cache"))
+    sc = tmp_path / "tiny.toml"
+    sc.write_text(QUICK_SCENARIO)
+    out = tmp_path / "run"
+    argv = ["run", str(sc), "--quick", "--out", str(out), "--workers", "0", "--no-progress"]
+    assert main(argv) == 0
+    printed = capsys.readouterr().out
+    assert not re.search(r"\bno\b", printed, re.IGNORECASE), printed
+    md = (out / "claims.md").read_text()
+    assert "not judged: quick budget" in md and "without --quick" in md
+    assert "claims.md" in printed
+    # the same run judged as a full one: the impossible claim fails
+    summary = json.loads((out / "summary.json").read_text())
+    summary["scenario"]["quick"] = False
+    (out / "summary.json").write_text(json.dumps(summary))
+    assert "| **no** |" in write_claims(out).read_text()

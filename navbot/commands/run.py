@@ -42,7 +42,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from navbot.experiments.claims import render_claims
+    from navbot.experiments.claims import render_claims, write_claims
     from navbot.experiments.runner import run_scenario
     from navbot.experiments.scenario import load_scenario
 
@@ -111,10 +111,12 @@ def run(args) -> int:
             f"  expect {e['check']}: {e['value']} vs {e['bound']} -> "
             f"{'ok' if e['ok'] else 'FAILED'}"
         )
+    written = ["summary.json", "curves/*.csv", *summary.get("plots", [])]
     if summary.get("claims"):
         print()
         print(render_claims([run_dir]), end="")
-    print(f"\nwrote {run_dir}/ (summary.json, curves/*.csv, {', '.join(summary.get('plots', []))})")
+        written.insert(1, write_claims(run_dir).name)
+    print(f"\nwrote {run_dir}/ ({', '.join(written)})")
     bad = [r for r in summary["runs"] if not r["ok"]]
     if bad:
         print(f"{len(bad)} run(s) failed: {', '.join(r['task'] for r in bad)}", file=sys.stderr)

@@ -17,7 +17,14 @@ from pathlib import Path
 from navbot.experiments.runner import evaluate_check, metric_value
 from navbot.experiments.scenario import Check
 
-__all__ = ["load_summary", "latest_run", "claim_rows", "render_claims"]
+__all__ = ["load_summary", "latest_run", "claim_rows", "render_claims", "write_claims"]
+
+QUICK_VERDICT = "not judged: quick budget"
+QUICK_NOTE = (
+    "Quick run: its budgets are for a smoke test, too small to judge the paper's claims, "
+    "so none is judged (the Test column shows what the quick run gave). Run the scenario "
+    "without --quick to judge them."
+)
 
 
 def load_summary(run_dir: str | Path) -> dict:
@@ -68,7 +75,9 @@ def claim_rows(summary: dict, root: str | Path | None = None) -> list[dict]:
         if m.get("n", 0) > 1 and m.get("min") is not None:
             ours += f" ({_fmt(m['min'])}-{_fmt(m['max'])}, {m['n']} seeds)"
         results = [evaluate_check(Check(**ch), summary, other) for ch in c["checks"]]
-        if any(r["ok"] is None for r in results):
+        if quick:
+            holds = QUICK_VERDICT
+        elif any(r["ok"] is None for r in results):
             holds = "n/a"
         else:
             holds = "yes" if all(r["ok"] for r in results) else "**no**"
@@ -90,13 +99,16 @@ def claim_rows(summary: dict, root: str | Path | None = None) -> list[dict]:
 
 
 def render_claims(run_dirs: list[str | Path], root: str | Path | None = None) -> str:
-    """A Markdown table of the claims of every given run folder."""
-    lines = [
+    """A Markdown table of the claims of every given run folder (a note first if quick)."""
+    summaries = [load_summary(d) for d in run_dirs]
+    lines = []
+    if any(s.get("scenario", {}).get("quick") for s in summaries):
+        lines += [QUICK_NOTE, ""]
+    lines += [
         "| Figure | Claim | Paper | Ours (median over seeds, min-max) | Holds | Test |",
         "|---|---|---|---|---|---|",
     ]
-    for d in run_dirs:
-        s = load_summary(d)
+    for d, s in zip(run_dirs, summaries):
         s.setdefault("run_dir", str(d))
         tag = " (quick)" if s.get("scenario", {}).get("quick") else ""
         for r in claim_rows(s, root if root is not None else Path(d).parent):
@@ -105,6 +117,22 @@ def render_claims(run_dirs: list[str | Path], root: str | Path | None = None) ->
                 f"| {r['detail']} |"
             )
     return "\n".join(lines) + "\n"
+
+
+def write_claims(run_dir: str | Path, root: str | Path | None = None) -> Path:
+    """Write the run's claims table as ``claims.md`` next to its ``summary.json``."""
+    from navbot.io import atomic_write_bytes
+
+    run_dir = Path(run_dir)
+    s = load_summary(run_dir)
+    sc = s.get("scenario", {})
+    title = f"# Claims: {sc.get('name', run_dir.name)}{' (quick)' if sc.get('quick') else ''}"
+    seeds = sc.get("seeds")
+    where = f"Run folder `{run_dir}`" + (f", seeds {seeds}" if seeds else "") + "."
+    path = run_dir / "claims.md"
+    text = f"{title}\n\n{where}\n\n{render_claims([run_dir], root)}"
+    atomic_write_bytes(path, text.encode())
+    return path
 
 
 def main(argv: list[str] | None = None) -> int:
