@@ -51,6 +51,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import time
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -64,12 +65,20 @@ from navbot.learners.casebase import (
     INDEXES,
     CaseBase,
     _action_weights,
+    _argmax,
     _best_action,
     _qbar,
     _query,
     _store,
     _to_z,
     _weights,
+)
+from navbot.learners.planning import (
+    PlanParams,
+    TransitionMemory,
+    _nearest,
+    _rand_below,
+    _remember,
 )
 from navbot.spaces import Box, Discrete, check_array
 
@@ -136,6 +145,18 @@ class CaseBasedConfig:
     eviction: str = "lru"
     """what a new case does when the cap is reached: "lru" replaces the least recently
     activated case, "none" is not stored"""
+    replay: int = 0
+    """planning: remembered real transitions replayed per tick, the tick's planning budget
+    (0: model-free, no memory; see navbot.learners.planning)"""
+    replay_recent: int = 0
+    """planning: of those, the trajectory's previous transitions, newest first"""
+    memory: int = 4
+    """planning: real transitions remembered per case and grid action (newest kept)"""
+    surprise: float = 0.0
+    """planning: drop a case-action's remembered transitions whose displacement z(s') - z(s)
+    differs from a new one's by more than this (normalized state units; 0: off)"""
+    surprise_reward: float = 0.0
+    """planning: ... or whose reward differs by more than this (0: off)"""
 
     def __post_init__(self) -> None:
         def num(name, lo=None, hi=None, lo_open=True, hi_open=False):
@@ -167,6 +188,8 @@ class CaseBasedConfig:
         num("epsilon", 0, 1, lo_open=False)
         num("noise_std", 0, lo_open=False)
         num("index_cell", 0, lo_open=False)
+        num("surprise", 0, lo_open=False)
+        num("surprise_reward", 0, lo_open=False)
         for name, allowed in (
             ("update", UPDATES),
             ("normalize", NORMALIZE),
@@ -178,10 +201,22 @@ class CaseBasedConfig:
                 raise ValueError(
                     f"case-based {name} must be one of {allowed}, got {getattr(self, name)!r}"
                 )
-        for name, lo in (("action_bins", 2), ("frba_iters", 1), ("max_cases", 0)):
+        for name, lo in (
+            ("action_bins", 2),
+            ("frba_iters", 1),
+            ("max_cases", 0),
+            ("replay", 0),
+            ("replay_recent", 0),
+            ("memory", 1),
+        ):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < lo:
                 raise ValueError(f"case-based {name} must be an integer >= {lo}, got {v!r}")
+        if self.replay_recent > self.replay:
+            raise ValueError(
+                f"case-based replay_recent ({self.replay_recent}) must not exceed replay "
+                f"({self.replay}): the recent replays are part of the tick's budget"
+            )
         if not isinstance(self.frba, bool):
             raise ValueError(f"case-based frba must be true or false, got {self.frba!r}")
         if self.state_weights is not None:
@@ -280,15 +315,17 @@ _BEST = 5  # the buf row holding the best normalized action
 
 # -- the per-transition kernels -------------------------------------------------------
 @njit(cache=True)
-def _learn_step(ca, cp, ag, ap, lp, s, an, r, s2, terminal):
-    """One learning step; returns ``(delta, code, k2)``, code 1/2 = s/s' not finite.
+def _learn_step(ca, cp, ag, ap, lp, s, an, r, s2, terminal, replay):
+    """One learning step; returns ``(delta, code, k, k2)``, code 1/2 = s/s' not finite.
 
-    On return ``ca.ids2[:k2]``/``ca.w2[:k2]`` hold the active set at s' (unless terminal).
+    On return ``ca.ids[:k]``/``ca.d2[:k]`` hold the active set at s and
+    ``ca.ids2[:k2]``/``ca.w2[:k2]`` the one at s' (unless terminal). ``replay``: a
+    remembered transition (planning): no new case, no tick, no LRU refresh.
     """
     if not _to_z(s, ca.low, ca.factor, ca.z):
-        return 0.0, 1, 0
+        return 0.0, 1, 0, 0
     if not terminal and not _to_z(s2, ca.low, ca.factor, ca.z2):
-        return 0.0, 2, 0
+        return 0.0, 2, 0, 0
     Q = ca.Q
     ids = ca.ids
     w = ca.w
@@ -306,13 +343,14 @@ def _learn_step(ca, cp, ag, ap, lp, s, an, r, s2, terminal):
     an2 = buf[_BEST]
     trial = buf[6]
     uu = _action_weights(an, ag.grid, ap.inv2a2, u)
-    m.tick += 1
+    if not replay:
+        m.tick += 1
     k = _query(ca, cp, ca.z, ids, ca.d2)
     dmin = 1e300
     for p in range(k):
         if ca.d2[p] < dmin:
             dmin = ca.d2[p]
-    if k == 0 or dmin >= cp.delta2:
+    if not replay and (k == 0 or dmin >= cp.delta2):
         if lp.init == 1 and k > 0:
             _weights(ca.d2, k, cp.inv2s2, w)
             _qbar(Q, ids, w, k, qnew)
@@ -382,7 +420,8 @@ def _learn_step(ca, cp, ag, ap, lp, s, an, r, s2, terminal):
             a = step * w[p]
             for j in range(N):
                 Q[i, j] += a * u[j]
-            last[i] = m.tick
+            if not replay:
+                last[i] = m.tick
         if c != 0.0:
             step2 = step * c
             for p in range(k2):
@@ -391,7 +430,7 @@ def _learn_step(ca, cp, ag, ap, lp, s, an, r, s2, terminal):
                 for j in range(N):
                     Q[i, j] -= a * u2[j]
     m.updates += 1
-    return delta, 0, k2
+    return delta, 0, k, k2
 
 
 @njit(cache=True)
@@ -401,7 +440,7 @@ def _tick(ca, cp, ag, ap, lp, s, an, r, s2):
     only its values): returns ``(delta, code, grid index)``, the normalized greedy action
     in ``ag.buf[_BEST]``. Bit-identical to ``_learn_step`` followed by a greedy query.
     """
-    delta, code, k2 = _learn_step(ca, cp, ag, ap, lp, s, an, r, s2, False)
+    delta, code, _k, k2 = _learn_step(ca, cp, ag, ap, lp, s, an, r, s2, False, False)
     if code != 0:
         return delta, code, 0
     buf = ag.buf
@@ -412,6 +451,69 @@ def _tick(ca, cp, ag, ap, lp, s, an, r, s2):
         for j in range(qb.size):
             qb[j] = lp.q_default
     b, _v = _best_action(qb, ag, ap, buf[3], buf[1], buf[_BEST], buf[6])
+    return delta, 0, b
+
+
+@njit(cache=True)
+def _greedy_at(ca, cp, ag, ap, lp, s2):
+    """Greedy grid index at s2 (the normalized action is left in ``ag.buf[_BEST]``)."""
+    buf = ag.buf
+    qb = buf[2]
+    _to_z(s2, ca.low, ca.factor, ca.z2)
+    k2 = _query(ca, cp, ca.z2, ca.ids2, ca.d22)
+    if k2 > 0:
+        _weights(ca.d22, k2, cp.inv2s2, ca.w2)
+        _qbar(ca.Q, ca.ids2, ca.w2, k2, qb)
+    else:
+        for j in range(qb.size):
+            qb[j] = lp.q_default
+    b, _v = _best_action(qb, ag, ap, buf[3], buf[1], buf[_BEST], buf[6])
+    return b
+
+
+@njit(cache=True)
+def _replay(ca, cp, ag, ap, lp, mem, pp, n_recent, n_random):
+    """Replay remembered transitions: the trajectory's previous ``n_recent`` newest first
+    (the current one, just learned online, is skipped), then ``n_random`` uniform draws.
+    Returns the number of updates done."""
+    mm = mem.meta[0]
+    done = 0
+    L = mem.recent.size
+    avail = min(mm.rcur, L)
+    for i in range(1, min(n_recent + 1, avail)):
+        q = (mm.rcur - 1 - i) % L
+        e = mem.recent[q]
+        if mem.stamp[e] != mem.recent_stamp[q]:
+            continue  # overwritten or dropped since
+        _learn_step(ca, cp, ag, ap, lp, mem.TS[e], mem.TA[e], mem.TR[e], mem.TS2[e],
+                    mem.TT[e], True)  # fmt: skip
+        done += 1
+    for _ in range(n_random):
+        if mm.nf == 0:
+            break
+        e = mem.filled[_rand_below(mem.rng, mm.nf)]
+        _learn_step(ca, cp, ag, ap, lp, mem.TS[e], mem.TA[e], mem.TR[e], mem.TS2[e],
+                    mem.TT[e], True)  # fmt: skip
+        done += 1
+    mm.replays += done
+    return done
+
+
+@njit(cache=True)
+def _plan_tick(ca, cp, ag, ap, lp, mem, pp, s, an, r, s2, terminal, want):
+    """The planning tick: the online update, remember the transition, spend the tick's
+    replay budget, then (``want``) the greedy action at s'. Returns ``(delta, code, b)``."""
+    delta, code, k, _k2 = _learn_step(ca, cp, ag, ap, lp, s, an, r, s2, terminal, False)
+    if code != 0:
+        return delta, code, 0
+    if k > 0:
+        owner = _nearest(ca.ids, ca.d2, k)
+        j = _argmax(ag.buf[0])  # the grid action nearest to a (u is largest there)
+        _remember(ca, mem, pp, owner, j, s, an, r, s2, terminal)
+    _replay(ca, cp, ag, ap, lp, mem, pp, pp.recent, pp.replay - pp.recent)
+    b = 0
+    if want:
+        b = _greedy_at(ca, cp, ag, ap, lp, s2)
     return delta, 0, b
 
 
@@ -477,6 +579,8 @@ class _EntryPoint:
 
 _learn_fast = _EntryPoint(_learn_step)
 _tick_fast = _EntryPoint(_tick)
+_plan_tick_fast = _EntryPoint(_plan_tick)
+_replay_fast = _EntryPoint(_replay)
 _greedy_fast = _EntryPoint(_greedy_batch)
 
 
@@ -546,6 +650,19 @@ class CaseBasedLearner(Learner):
         )
         self.buf = np.zeros((7, max(N, self.grid.shape[1])))
         self.actions = ActionArrays(self.grid, self.U, self.spacing, self.buf)
+        self.memory = None
+        if c.replay > 0:
+            self.memory = TransitionMemory(
+                self.cases.capacity, N, d, self.grid.shape[1], c.memory, c.replay_recent,
+                self.seed,
+            )  # fmt: skip
+            self.plan_params = PlanParams(
+                memory=int(c.memory),
+                replay=int(c.replay),
+                recent=int(c.replay_recent),
+                surprise2=float(c.surprise) ** 2,
+                surprise_reward=float(c.surprise_reward),
+            )
         self._an = np.zeros(self.grid.shape[1])
         self._dshape = (d,)
         self._out1 = (
@@ -671,14 +788,72 @@ class CaseBasedLearner(Learner):
             raise ValueError(f"reward must be finite, got {reward!r}")
         cb = self.cases
         if cb.n + 1 > cb.capacity:
-            cb.reserve(1)
-        delta, code, _k2 = _learn_fast(
-            cb.arrays, cb.params, self.actions, self.action_params, self.learn_params,
-            s, an, reward, s2, terminal is True or bool(terminal),
-        )  # fmt: skip
+            self._grow()
+        if self.memory is not None:
+            delta, code, _b = _plan_tick_fast(
+                cb.arrays, cb.params, self.actions, self.action_params, self.learn_params,
+                self.memory.arrays, self.plan_params, s, an, reward, s2,
+                terminal is True or bool(terminal), False,
+            )  # fmt: skip
+        else:
+            delta, code, _k, _k2 = _learn_fast(
+                cb.arrays, cb.params, self.actions, self.action_params, self.learn_params,
+                s, an, reward, s2, terminal is True or bool(terminal), False,
+            )  # fmt: skip
         if code:
             self._raise_nonfinite(code, s, s2)
         return delta
+
+    def _grow(self) -> None:
+        self.cases.reserve(1)
+        if self.memory is not None:
+            self.memory.fit(self.cases.capacity)
+
+    def end_episode(self) -> None:
+        # the trajectory ring restarts: a reset breaks the backward chain s_t -> s_{t-1}
+        if self.memory is not None:
+            self.memory.meta[0]["rcur"] = 0
+
+    def plan(self, max_updates: int | None = None, max_seconds: float | None = None) -> int:
+        """Spend idle time on planning: replay remembered transitions (uniform draws).
+
+        Stops after ``max_updates`` replays or once ``max_seconds`` of wall-clock time
+        have passed, whichever comes first (at least one of them must be given). Only
+        ``max_updates`` is deterministic: the same calls give the same values, bit for
+        bit; ``max_seconds`` depends on the machine. Returns the replays done (0 for a
+        model-free learner or an empty memory).
+        """
+        if max_updates is None and max_seconds is None:
+            raise ValueError("plan needs max_updates or max_seconds (or both)")
+        if max_updates is not None and (
+            isinstance(max_updates, bool) or not isinstance(max_updates, int | np.integer)
+            or max_updates < 0
+        ):  # fmt: skip
+            raise ValueError(f"max_updates must be an integer >= 0, got {max_updates!r}")
+        if max_seconds is not None and (
+            isinstance(max_seconds, bool) or not isinstance(max_seconds, int | float)
+            or not math.isfinite(max_seconds) or max_seconds < 0
+        ):  # fmt: skip
+            raise ValueError(f"max_seconds must be a finite number >= 0, got {max_seconds!r}")
+        if self.memory is None:
+            return 0
+        cb = self.cases
+        args = (cb.arrays, cb.params, self.actions, self.action_params, self.learn_params,
+                self.memory.arrays, self.plan_params, 0)  # fmt: skip
+        if max_seconds is None:
+            return int(_replay_fast(*args, int(max_updates)))
+        left = int(max_updates) if max_updates is not None else -1
+        deadline = time.perf_counter() + float(max_seconds)
+        done = 0
+        while left != 0 and time.perf_counter() < deadline:
+            chunk = 16 if left < 0 else min(16, left)
+            got = int(_replay_fast(*args, chunk))
+            if got == 0:
+                break
+            done += got
+            if left > 0:
+                left -= got
+        return done
 
     @staticmethod
     def _raise_nonfinite(code: int, s, s2):
@@ -701,11 +876,17 @@ class CaseBasedLearner(Learner):
             raise ValueError(f"reward must be finite, got {reward!r}")
         cb = self.cases
         if cb.n + 1 > cb.capacity:
-            cb.reserve(1)
-        _delta, code, b = _tick_fast(
-            cb.arrays, cb.params, self.actions, self.action_params, self.learn_params,
-            s, an, reward, s2,
-        )  # fmt: skip
+            self._grow()
+        if self.memory is not None:
+            _delta, code, b = _plan_tick_fast(
+                cb.arrays, cb.params, self.actions, self.action_params, self.learn_params,
+                self.memory.arrays, self.plan_params, s, an, reward, s2, False, True,
+            )  # fmt: skip
+        else:
+            _delta, code, b = _tick_fast(
+                cb.arrays, cb.params, self.actions, self.action_params, self.learn_params,
+                s, an, reward, s2,
+            )  # fmt: skip
         if code:
             self._raise_nonfinite(code, s, s2)
         return self._finish_act(b, self.buf[_BEST], explore)
@@ -749,7 +930,7 @@ class CaseBasedLearner(Learner):
 
     def stats(self) -> dict:
         m = self.cases.counters()
-        return {
+        out = {
             "items": m["n"],
             "bytes": self.cases.nbytes(),
             "updates": m["updates"],
@@ -757,11 +938,21 @@ class CaseBasedLearner(Learner):
             "evicted": m["evicted"],
             "capacity": self.cases.capacity,
         }
+        if self.memory is not None:
+            mm = self.memory.counters()
+            out["bytes"] += self.memory.nbytes()
+            out["remembered"] = mm["nf"]
+            out["replays"] = mm["replays"]
+            out["dropped"] = mm["dropped"]
+        return out
 
     def get_state(self) -> dict[str, np.ndarray]:
         st = {f"cases_{k}": v for k, v in self.cases.get_state().items()}
         st["rng"] = rng_state_array(self.rng)
         st["action_grid"] = self.grid.copy()
+        if self.memory is not None:
+            mem = self.memory.get_state(self.cases.n)
+            st.update({f"memory_{k}": v for k, v in mem.items()})
         return st
 
     def set_state(self, state) -> None:
@@ -770,5 +961,17 @@ class CaseBasedLearner(Learner):
             raise ValueError(
                 f"saved action grid {grid.shape} does not match this learner's {self.grid.shape}"
             )
+        has_memory = any(k.startswith("memory_") for k in state)
+        if has_memory != (self.memory is not None):
+            raise ValueError(
+                "saved learner " + ("has" if has_memory else "has no") + " planning memory, "
+                f"this one has replay = {self.config.replay}"
+            )
         self.cases.set_state({k[6:]: v for k, v in state.items() if k.startswith("cases_")})
+        if self.memory is not None:
+            mem = {k[7:]: v for k, v in state.items() if k.startswith("memory_")}
+            try:
+                self.memory.set_state(mem, self.cases.n, self.cases.capacity)
+            except KeyError as exc:
+                raise ValueError(f"saved planning memory lacks {exc}") from exc
         self.rng = rng_from_state_array(state["rng"])

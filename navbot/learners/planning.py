@@ -1,0 +1,275 @@
+"""Planning over the case base: a memory of real transitions per case and action, replayed.
+
+The model is non-parametric: for each case ``c`` (the nearest active case of the state
+where a transition started) and each grid action ``j`` (the nearest grid point of the
+action taken) the memory keeps the ``memory`` most recent real transitions
+``(s, a, r, s', terminal)``. Planning replays remembered transitions through the same TD
+update the learner applies online (no new cases, no tick). Because the replayed
+transitions are real, there is no model bias at the case centres (a mean displacement
+applied at the centre biases the value where the dynamics curve); because the memory is
+per case and action, a change of the world is forgotten locally, after ``memory`` visits
+of that case and action, not after a whole global buffer has been flushed.
+
+Each tick, after the online update, the tick's planning budget is spent on
+- ``recent`` replays of the previous transitions of the current trajectory, newest
+  first (a backward sweep: the new value at s_t flows to s_{t-1}, s_{t-2}, ...), then
+- ``replay - recent`` replays drawn uniformly from all remembered transitions (the
+  learner's own seeded splitmix64 stream, saved with the memory, so runs repeat bit for
+  bit).
+
+Change tracking ("surprise"): when a new transition lands in a case-action slot whose
+remembered transitions disagree with it -- the normalized displacement ``z(s') - z(s)``
+differs by more than ``surprise`` (normalized state units), or the terminal flag or
+the reward differ by more than ``surprise_reward`` -- those stale entries are dropped at
+once, so the case re-learns from the first visit after a change. 0 turns a test off.
+
+The memory is sized with the case base's capacity (``cases * N * memory`` entries) and
+grows with it.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit, types
+from numba.experimental import structref
+
+__all__ = ["MEMORY_META_DTYPE", "MemoryArrays", "PlanParams", "TransitionMemory"]
+
+
+class PlanParams(NamedTuple):
+    """The planner's constants as the kernels see them."""
+
+    memory: int
+    """transitions remembered per case and grid action (the newest replace the oldest)"""
+    replay: int
+    """replays per tick (the tick's planning budget)"""
+    recent: int
+    """of those, replays of the current trajectory's previous transitions, newest first"""
+    surprise2: float
+    """squared displacement mismatch (normalized units) that drops stale entries; 0: off"""
+    surprise_reward: float
+    """reward mismatch that drops stale entries; 0: off"""
+
+
+#: the memory's counters: filled entries, recent-ring cursor, stored, replays, dropped, clock
+MEMORY_META_DTYPE = np.dtype(
+    [("nf", np.int64), ("rcur", np.int64), ("stored", np.int64), ("replays", np.int64),
+     ("dropped", np.int64), ("clock", np.int64)]
+)  # fmt: skip
+
+MEMORY_ARRAYS = (
+    "TS", "TS2", "TA", "TR", "TT", "stamp", "cursor", "filled", "fpos", "recent",
+    "recent_stamp", "meta", "rng",
+)  # fmt: skip
+
+
+@structref.register
+class MemoryArraysType(types.StructRef):
+    def preprocess_fields(self, fields):
+        return tuple((name, types.unliteral(typ)) for name, typ in fields)
+
+
+class MemoryArrays(structref.StructRefProxy):
+    """The transition memory in one numba struct. Entry ``e = (case * N + j) * memory + t``:
+    ``TS``/``TS2`` (M, d) raw s and s', ``TA`` (M, k) normalized action, ``TR`` (M,)
+    reward, ``TT`` (M,) terminal flag, ``stamp`` (M,) clock when written (0: empty).
+    ``cursor`` (C * N,) ring position per case-action; ``filled`` (M,) the filled
+    entries in a dense list (uniform draws), ``fpos`` (M,) each entry's place in it (-1);
+    ``recent``/``recent_stamp`` (L,) the trajectory ring; ``meta`` a MEMORY_META_DTYPE
+    record; ``rng`` (1,) uint64 splitmix64 state.
+    """
+
+
+structref.define_proxy(MemoryArrays, MemoryArraysType, list(MEMORY_ARRAYS))
+
+
+# -- kernels --------------------------------------------------------------------------
+@njit(cache=True)
+def _rand_below(rng, n):
+    """splitmix64: a uniform integer in [0, n)."""
+    x = rng[0] + np.uint64(0x9E3779B97F4A7C15)
+    rng[0] = x
+    x = (x ^ (x >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    x = (x ^ (x >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    x = x ^ (x >> np.uint64(31))
+    return np.int64(x % np.uint64(n))
+
+
+@njit(cache=True)
+def _drop(mem, e):
+    """Empty entry ``e`` (swap-remove from the filled list)."""
+    mm = mem.meta[0]
+    p = mem.fpos[e]
+    if p < 0:
+        return
+    last = mem.filled[mm.nf - 1]
+    mem.filled[p] = last
+    mem.fpos[last] = p
+    mem.fpos[e] = -1
+    mm.nf -= 1
+    mem.stamp[e] = 0
+    mm.dropped += 1
+
+
+@njit(cache=True)
+def _remember(ca, mem, pp, owner, j, s, an, r, s2, terminal):
+    """Store one real transition under (owner case, grid action j); drop stale entries."""
+    mm = mem.meta[0]
+    m = pp.memory
+    cj = owner * (ca.Q.shape[1]) + j
+    base = cj * m
+    d = s.size
+    factor = ca.factor
+    if pp.surprise2 > 0.0 or pp.surprise_reward > 0.0:
+        for t in range(m):
+            e = base + t
+            if mem.stamp[e] == 0:
+                continue
+            stale = mem.TT[e] != terminal
+            if not stale and pp.surprise_reward > 0.0:
+                stale = abs(mem.TR[e] - r) > pp.surprise_reward
+            if not stale and pp.surprise2 > 0.0 and not terminal:
+                dd = 0.0
+                for i in range(d):
+                    diff = ((s2[i] - s[i]) - (mem.TS2[e, i] - mem.TS[e, i])) * factor[i]
+                    dd += diff * diff
+                stale = dd > pp.surprise2
+            if stale:
+                _drop(mem, e)
+    e = base + mem.cursor[cj] % m
+    mem.cursor[cj] += 1
+    if mem.fpos[e] < 0:
+        mem.filled[mm.nf] = e
+        mem.fpos[e] = mm.nf
+        mm.nf += 1
+    for i in range(d):
+        mem.TS[e, i] = s[i]
+        mem.TS2[e, i] = s2[i]
+    for i in range(mem.TA.shape[1]):
+        mem.TA[e, i] = an[i]
+    mem.TR[e] = r
+    mem.TT[e] = terminal
+    mm.clock += 1
+    mem.stamp[e] = mm.clock
+    L = mem.recent.size
+    if L > 0:
+        q = mm.rcur % L
+        mem.recent[q] = e
+        mem.recent_stamp[q] = mm.clock
+        mm.rcur += 1
+    mm.stored += 1
+
+
+@njit(cache=True)
+def _nearest(ids, d2, k):
+    b = 0
+    for p in range(1, k):
+        if d2[p] < d2[b]:
+            b = p
+    return ids[b]
+
+
+class TransitionMemory:
+    """The planner's memory of real transitions, sized with a case base's capacity."""
+
+    def __init__(self, case_capacity: int, n_actions: int, dim: int, action_dim: int,
+                 memory: int, recent: int, seed: int):  # fmt: skip
+        self.n_actions = int(n_actions)
+        self.dim = int(dim)
+        self.action_dim = int(action_dim)
+        self.memory = int(memory)
+        self.meta = np.zeros(1, dtype=MEMORY_META_DTYPE)
+        self.recent = np.zeros(max(0, int(recent)) + 1, dtype=np.int64)
+        self.recent_stamp = np.zeros_like(self.recent)
+        ss = np.random.SeedSequence([int(seed), 0x504C414E])  # "PLAN"
+        self.rng = ss.generate_state(1, dtype=np.uint64)
+        self.case_capacity = 0
+        self._alloc(int(case_capacity))
+
+    def _alloc(self, cap: int, keep: int = 0) -> None:
+        M = cap * self.n_actions * self.memory
+        d, k = self.dim, self.action_dim
+        new = {
+            "TS": np.zeros((M, d)),
+            "TS2": np.zeros((M, d)),
+            "TA": np.zeros((M, k)),
+            "TR": np.zeros(M),
+            "TT": np.zeros(M, dtype=np.bool_),
+            "stamp": np.zeros(M, dtype=np.int64),
+            "cursor": np.zeros(cap * self.n_actions, dtype=np.int64),
+            "filled": np.zeros(M, dtype=np.int64),
+            "fpos": np.full(M, -1, dtype=np.int64),
+        }
+        if keep:
+            ke = keep * self.n_actions * self.memory
+            for name, arr in new.items():
+                old = getattr(self, name)
+                n = keep * self.n_actions if name == "cursor" else ke
+                arr[:n] = old[:n]
+        for name, arr in new.items():
+            setattr(self, name, arr)
+        self.case_capacity = cap
+        self.arrays = MemoryArrays(*(getattr(self, name) for name in MEMORY_ARRAYS))
+
+    def fit(self, case_capacity: int) -> None:
+        """Grow with the case base (entries keep their indices)."""
+        if case_capacity > self.case_capacity:
+            self._alloc(int(case_capacity), keep=self.case_capacity)
+
+    def counters(self) -> dict[str, int]:
+        m = self.meta[0]
+        return {name: int(m[name]) for name in MEMORY_META_DTYPE.names}
+
+    def nbytes(self) -> int:
+        return int(sum(getattr(self, n).nbytes for n in MEMORY_ARRAYS))
+
+    def get_state(self, n_cases: int) -> dict[str, np.ndarray]:
+        M = n_cases * self.n_actions * self.memory
+        nf = int(self.meta[0]["nf"])
+        return {
+            "TS": self.TS[:M].copy(),
+            "TS2": self.TS2[:M].copy(),
+            "TA": self.TA[:M].copy(),
+            "TR": self.TR[:M].copy(),
+            "TT": self.TT[:M].copy(),
+            "stamp": self.stamp[:M].copy(),
+            "cursor": self.cursor[: n_cases * self.n_actions].copy(),
+            "filled": self.filled[:nf].copy(),
+            "recent": self.recent.copy(),
+            "recent_stamp": self.recent_stamp.copy(),
+            "meta": self.meta.view(np.int64).copy(),
+            "rng": self.rng.copy(),
+        }
+
+    def set_state(self, state: dict, n_cases: int, case_capacity: int) -> None:
+        M = n_cases * self.n_actions * self.memory
+        meta = np.asarray(state["meta"], dtype=np.int64)
+        filled = np.asarray(state["filled"], dtype=np.int64)
+        shapes = {
+            "TS": (M, self.dim), "TS2": (M, self.dim), "TA": (M, self.action_dim),
+            "TR": (M,), "TT": (M,), "stamp": (M,), "cursor": (n_cases * self.n_actions,),
+            "recent": self.recent.shape, "recent_stamp": self.recent.shape,
+        }  # fmt: skip
+        for name, shape in shapes.items():
+            if np.shape(state[name]) != shape:
+                raise ValueError(
+                    f"saved planning memory {name} has shape {np.shape(state[name])}, "
+                    f"expected {shape}"
+                )
+        if meta.shape != (6,) or filled.shape != (meta[0],) or np.any(filled >= max(M, 1)):
+            raise ValueError("saved planning memory is inconsistent (counters / filled list)")
+        if not np.all(np.isfinite(state["TS"])) or not np.all(np.isfinite(state["TR"])):
+            raise ValueError("saved planning memory holds non-finite transitions")
+        self.case_capacity = 0
+        self._alloc(int(case_capacity))
+        for name in ("TS", "TS2", "TA", "TR", "TT", "stamp", "cursor"):
+            getattr(self, name)[: len(state[name])] = state[name]
+        self.filled[: len(filled)] = filled
+        self.fpos[filled] = np.arange(len(filled))
+        self.recent[:] = state["recent"]
+        self.recent_stamp[:] = state["recent_stamp"]
+        self.meta[:] = meta.view(MEMORY_META_DTYPE)
+        self.rng[:] = np.asarray(state["rng"], dtype=np.uint64)
+        self.arrays = MemoryArrays(*(getattr(self, name) for name in MEMORY_ARRAYS))
