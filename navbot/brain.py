@@ -106,6 +106,10 @@ class BrainConfig:
     """the learner's own config: a dict of its config dataclass fields, or that dataclass"""
     out_of_box: str = "clip"
     """an observation outside the observation box is "clip"ped into it, or "raise"s"""
+    preset: str | None = None
+    """the learner's preset ("planning", "model-free", "paper"; case-based only); None: the
+    learner config's own, else the measured default (DEFAULT_PRESET in
+    navbot.learners.case_based) when learner_config is empty"""
 
     def __post_init__(self) -> None:
         if not isinstance(self.learner, str) or self.learner not in LEARNERS:
@@ -131,6 +135,12 @@ class BrainConfig:
             self.learner_config = dict(cfg)
         else:
             raise ValueError(f"brain learner_config must be a dict or a dataclass, got {cfg!r}")
+        presets = getattr(LEARNERS[self.learner][1], "PRESETS", None)
+        if self.preset is not None and (presets is None or self.preset not in presets):
+            raise ValueError(
+                f"brain preset must be None or one of {sorted(presets or ())} for learner "
+                f"{self.learner!r}, got {self.preset!r}"
+            )
 
 
 def _brain_config(config) -> BrainConfig:
@@ -138,7 +148,7 @@ def _brain_config(config) -> BrainConfig:
     if config is None:
         return BrainConfig()
     if isinstance(config, BrainConfig):
-        return BrainConfig(config.learner, dict(config.learner_config), config.out_of_box)
+        return dataclasses.replace(config, learner_config=dict(config.learner_config))
     if dataclasses.is_dataclass(config) and not isinstance(config, type):
         for name, (_, cfg_cls) in LEARNERS.items():
             if type(config) is cfg_cls:
@@ -235,7 +245,13 @@ class NavBrain:
     """A learner behind the per-tick calls of a game loop; see the module docstring."""
 
     def __init__(
-        self, observation_space, action_space, config=None, seed: int = 0, warmup="background"
+        self,
+        observation_space,
+        action_space,
+        config=None,
+        seed: int = 0,
+        warmup="background",
+        preset=None,
     ):
         if warmup not in ("background", "now", "off"):
             raise ValueError(f"warmup must be 'background', 'now' or 'off', got {warmup!r}")
@@ -254,6 +270,13 @@ class NavBrain:
         ):
             raise ValueError(f"seed must be an integer in [0, 2**63), got {seed!r}")
         self.config = _brain_config(config)
+        if preset is not None:
+            self.config = dataclasses.replace(self.config, preset=preset)
+        cfg_cls = LEARNERS[self.config.learner][1]
+        if hasattr(cfg_cls, "with_default_preset"):
+            self.config.learner_config = cfg_cls.with_default_preset(
+                self.config.learner_config, self.config.preset
+            )
         self.observation_space = obs_space
         self.action_space = act_space
         self.seed = int(seed)
@@ -538,6 +561,20 @@ class NavBrain:
                 f"{name} must be a bool or a bool array of shape ({n},), got {value!r}"
             )
         return arr
+
+    # -- idle time ----------------------------------------------------------------------
+    def plan(self, max_updates: int | None = None, max_seconds: float | None = None) -> int:
+        """Spend idle frame time on planning (replays of remembered transitions).
+
+        Stops after ``max_updates`` replays or ``max_seconds`` of wall-clock time, whichever
+        comes first. Only ``max_updates`` is deterministic (``max_seconds`` depends on the
+        machine). Returns the replays done; 0 for a learner that does not plan.
+        """
+        if hasattr(self.learner, "plan"):
+            return int(self.learner.plan(max_updates=max_updates, max_seconds=max_seconds))
+        if max_updates is None and max_seconds is None:
+            raise ValueError("plan needs max_updates or max_seconds (or both)")
+        return 0
 
     # -- readability ------------------------------------------------------------------
     def explain(self, obs) -> dict:

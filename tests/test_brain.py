@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import pickle
 import zipfile
 
@@ -574,11 +575,13 @@ def test_game_loop_learns_exactly_as_the_training_loop(name):
     fast = name in ("case-based", "tabular")  # the baselines are slower per step
     steps, cfg = 3000 if fast else 600, LEARNER_CONFIGS[name]
     world = MountainCar()
-    ref = make_learner(name, world.observation_space, world.action_space, cfg, 5)
-    train_run(world, ref, steps, eval_every=steps, seed=1, eval_grid=4, eval_cap=20)
     brain = NavBrain(
         world.observation_space, world.action_space, {"learner": name, "learner_config": cfg}, 5
     )
+    # the brain's resolved config (its default preset included)
+    resolved = dataclasses.asdict(brain.learner.config)
+    ref = make_learner(name, world.observation_space, world.action_space, resolved, 5)
+    train_run(world, ref, steps, eval_every=steps, seed=1, eval_grid=4, eval_cap=20)
     world = MountainCar(max_episode_steps=200)
     obs, _ = world.reset(seed=seeds_for(1)[0])
     for _ in range(steps):

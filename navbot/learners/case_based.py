@@ -49,6 +49,7 @@ learner's seeded generator.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 import time
@@ -82,7 +83,16 @@ from navbot.learners.planning import (
 )
 from navbot.spaces import Box, Discrete, check_array
 
-__all__ = ["ActionArrays", "ActionParams", "CaseBasedConfig", "CaseBasedLearner", "LearnParams"]
+__all__ = [
+    "DEFAULT_PRESET",
+    "PRESETS",
+    "ActionArrays",
+    "ActionParams",
+    "CaseBasedConfig",
+    "CaseBasedLearner",
+    "LearnParams",
+    "with_default_preset",
+]
 
 UPDATES = ("direct", "residual", "baird")
 #: bounds that keep an accepted config from hanging, overflowing or exhausting memory
@@ -95,8 +105,28 @@ NORMALIZE = ("nlms", "none", "nlms-residual")
 INITS = ("paper", "interpolate", "constant")
 
 
+#: named configurations; a preset fills every field the caller does not give
+PRESETS: dict[str, dict] = {
+    # the paper's model as written: residual-gradient Q-learning, q_new = R_new * Ka weights
+    "paper": {"update": "residual", "normalize": "none", "alpha": 0.3, "init": "paper",
+              "epsilon": 0.05, "replay": 0},
+    # the best model-free configuration (issue 3): semi-gradient NLMS, interpolated init
+    "model-free": {"update": "direct", "normalize": "nlms", "alpha": 0.3,
+                   "init": "interpolate", "epsilon": 0.0, "replay": 0},
+    # model-free + planning: replay of real transitions per case and action (issue 11)
+    "planning": {"update": "direct", "normalize": "nlms", "alpha": 0.1,
+                 "init": "interpolate", "epsilon": 0.0, "replay": 30, "replay_recent": 0,
+                 "memory": 4},
+}  # fmt: skip
+#: what NavBrain uses when neither the brain nor the learner config names a preset
+DEFAULT_PRESET = "planning"
+
+
 @dataclass
 class CaseBasedConfig:
+    preset: str = ""
+    """a name of PRESETS ("planning", "model-free", "paper") whose values fill the fields not
+    given explicitly; "" (default): the field defaults below"""
     tau_s: float = 0.1
     """activation radius tau_s (normalized state units): cases closer than this are active"""
     delta_s: float = 0.03
@@ -159,6 +189,11 @@ class CaseBasedConfig:
     """planning: ... or whose reward differs by more than this (0: off)"""
 
     def __post_init__(self) -> None:
+        if self.preset != "" and self.preset not in PRESETS:
+            raise ValueError(
+                f'case-based preset must be one of {sorted(PRESETS)} (or ""), got {self.preset!r}'
+            )
+
         def num(name, lo=None, hi=None, lo_open=True, hi_open=False):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
@@ -258,6 +293,45 @@ class CaseBasedConfig:
                     f"lets one query visit up to {per_dim}^{dim} hash-grid cells (limit "
                     f"{MAX_QUERY_CELLS}); use a larger index_cell, or index='brute'"
                 )
+
+
+_FIELDS = tuple(f.name for f in dataclasses.fields(CaseBasedConfig))
+_dataclass_init = CaseBasedConfig.__init__
+
+
+def _preset_init(self, *args, **kwargs):
+    """The dataclass __init__, with the preset's values for the fields not given."""
+    preset = args[0] if args else kwargs.get("preset", "")
+    if isinstance(preset, str) and preset in PRESETS:
+        given = set(_FIELDS[: len(args)]) | set(kwargs)
+        for key, value in PRESETS[preset].items():
+            if key not in given:
+                kwargs[key] = value
+    _dataclass_init(self, *args, **kwargs)
+
+
+CaseBasedConfig.__init__ = _preset_init
+CaseBasedConfig.PRESETS = PRESETS
+
+
+def with_default_preset(config: dict, preset: str | None = None) -> dict:
+    """``config`` with a ``"preset"`` key, as NavBrain resolves it.
+
+    ``preset`` (the brain's) if given; else the config's own; else DEFAULT_PRESET for an
+    empty config (nothing configured: the measured default) and "" for a non-empty one
+    (its fields over the field defaults, as before presets existed).
+    """
+    d = dict(config)
+    if preset is not None and d.get("preset", preset) != preset:
+        raise ValueError(
+            f"preset {preset!r} contradicts the learner config's preset {d['preset']!r}"
+        )
+    if "preset" not in d:
+        d["preset"] = preset if preset is not None else ("" if d else DEFAULT_PRESET)
+    return d
+
+
+CaseBasedConfig.with_default_preset = staticmethod(with_default_preset)
 
 
 # -- the kernels' argument bundles ----------------------------------------------------
@@ -429,7 +503,8 @@ def _learn_step(ca, cp, ag, ap, lp, s, an, r, s2, terminal, replay):
                 a = step2 * w2[p]
                 for j in range(N):
                     Q[i, j] -= a * u2[j]
-    m.updates += 1
+    if not replay:
+        m.updates += 1  # real transitions only (replays are counted by the memory)
     return delta, 0, k, k2
 
 

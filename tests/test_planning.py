@@ -1,0 +1,128 @@
+"""Planning over the case base: memory, replay, change tracking, budget, presets, persistence."""
+
+import numpy as np
+import pytest
+
+from navbot.brain import NavBrain
+from navbot.evaluation import evaluate_policy
+from navbot.experiments.loop import train_run
+from navbot.learners import make_learner
+from navbot.learners.case_based import PRESETS, CaseBasedConfig
+from navbot.spaces import Box, Discrete
+from navbot.worlds import make_world
+
+PLAN = {"preset": "planning", "replay": 8, "replay_recent": 2}
+
+
+def car_learner(config, seed=0, world="mountain-car"):
+    w = make_world(world)
+    return w, make_learner("case-based", w.observation_space, w.action_space, config, seed)
+
+
+def drive(w, L, steps, seed=0, fused=True):
+    obs, _ = w.reset(seed=seed)
+    a = L.act(obs)
+    for _ in range(steps):
+        nxt, r, term, trunc, _ = w.step(a)
+        if term or trunc:
+            L.learn(obs, a, r, nxt, term)
+            L.end_episode()
+            obs, _ = w.reset()
+            a = L.act(obs)
+        elif fused:
+            a = L.learn_act(obs, a, r, nxt)
+            obs = nxt
+        else:
+            L.learn(obs, a, r, nxt, False)
+            obs = nxt
+            a = L.act(obs)
+    return obs, a
+
+
+def test_presets_fill_only_the_fields_not_given():
+    c = CaseBasedConfig(preset="planning", alpha=0.5)
+    assert c.alpha == 0.5 and c.replay == PRESETS["planning"]["replay"]
+    assert CaseBasedConfig(preset="paper").update == "residual"
+    assert CaseBasedConfig(preset="model-free").replay == 0
+    assert CaseBasedConfig().replay == 0  # no preset: the field defaults
+    with pytest.raises(ValueError, match="preset must be one of"):
+        CaseBasedConfig(preset="fast")
+    with pytest.raises(ValueError, match="replay_recent"):
+        CaseBasedConfig(replay=2, replay_recent=3)
+
+
+def test_navbrain_default_is_the_default_preset_and_takes_a_preset():
+    obs, act = Box(np.zeros(2), np.ones(2)), Discrete(3)
+    assert NavBrain(obs, act).learner.config.preset == "planning"
+    b = NavBrain(obs, act, preset="model-free")
+    assert b.learner.config.preset == "model-free" and b.learner.memory is None
+    b = NavBrain(obs, act, {"learner_config": {"tau_s": 0.2}}, preset="paper")
+    assert b.learner.config.tau_s == 0.2 and b.learner.config.update == "residual"
+    with pytest.raises(ValueError, match="brain preset"):
+        NavBrain(obs, act, preset="nope")
+    with pytest.raises(ValueError, match="contradicts"):
+        NavBrain(obs, act, {"learner_config": {"preset": "paper"}}, preset="planning")
+
+
+def test_fused_planning_tick_equals_learn_then_act_and_repeats_bit_for_bit():
+    w, A = car_learner(PLAN, seed=2)
+    drive(w, A, 800, seed=1, fused=True)
+    w, B = car_learner(PLAN, seed=2)
+    drive(w, B, 800, seed=1, fused=False)
+    n = A.cases.n
+    assert n == B.cases.n and n > 10
+    np.testing.assert_array_equal(A.cases.Q[:n], B.cases.Q[:n])
+    st = A.stats()
+    assert st["replays"] > 800 * 6 and st["remembered"] > 0
+
+
+def test_save_and_load_keep_the_memory_and_continue_bit_for_bit():
+    w, A = car_learner(PLAN, seed=3)
+    obs, a = drive(w, A, 500, seed=4)
+    w2, B = car_learner(PLAN, seed=3)
+    B.set_state(A.get_state())
+    assert B.memory.counters() == A.memory.counters()
+    s2 = obs + np.array([0.001, 0.0])
+    A.learn(obs, a, -1.0, s2, False)
+    B.learn(obs, a, -1.0, s2, False)
+    assert A.plan(max_updates=50) == B.plan(max_updates=50) == 50
+    n = A.cases.n
+    np.testing.assert_array_equal(A.cases.Q[:n], B.cases.Q[:n])
+    _, M = car_learner({"preset": "model-free"})
+    with pytest.raises(ValueError, match="planning memory"):
+        M.set_state(A.get_state())
+
+
+def test_plan_budget_and_validation():
+    w, L = car_learner(PLAN)
+    assert L.plan(max_updates=10) == 0  # empty memory
+    drive(w, L, 200)
+    before = L.cases.Q[: L.cases.n].copy()
+    assert L.plan(max_updates=40) == 40
+    assert not np.array_equal(before, L.cases.Q[: L.cases.n])
+    assert 0 < L.plan(max_updates=1000, max_seconds=0.5) <= 1000
+    for bad in ({}, {"max_updates": -1}, {"max_updates": 1.5}, {"max_seconds": float("nan")}):
+        with pytest.raises(ValueError, match="max_updates|max_seconds"):
+            L.plan(**bad)
+    _, M = car_learner({"preset": "model-free"})
+    assert M.plan(max_updates=10) == 0
+
+
+def test_surprise_drops_the_stale_transitions_of_a_case_action():
+    _, L = car_learner({**PLAN, "surprise": 0.005})
+    s = np.array([-0.5, 0.0])
+    for _ in range(3):  # the same transition, three times
+        L.learn(s, 2, -1.0, s + [0.0, 0.001], False)
+    assert L.memory.counters()["dropped"] == 0
+    L.learn(s, 2, -1.0, s + [0.0, -0.001], False)  # the engine now pushes the other way
+    assert L.memory.counters()["dropped"] == 3
+    assert L.stats()["remembered"] == 1
+
+
+def test_planning_learns_sooner_than_model_free():
+    res = {}
+    for name in ("planning", "model-free"):
+        w, L = car_learner({"preset": name}, seed=0)
+        train_run(w, L, 3000, 3000, seed=0, eval_grid=8)
+        res[name] = evaluate_policy(w, L.greedy_actions, n_grid=10, cap=500).mean
+    assert res["planning"] < 0.7 * res["model-free"], res
