@@ -73,6 +73,7 @@ from navbot.learners.casebase import (
     _store,
     _to_z,
     _weights,
+    make_bundle,
 )
 from navbot.learners.planning import (
     PlanParams,
@@ -724,7 +725,7 @@ class CaseBasedLearner(Learner):
             inv2a2=inv2a2, refine=bool(c.frba and not self.discrete), iters=int(c.frba_iters)
         )
         self.buf = np.zeros((7, max(N, self.grid.shape[1])))
-        self.actions = ActionArrays(self.grid, self.U, self.spacing, self.buf)
+        self.actions = make_bundle(ActionArrays, ACTION_ARRAYS, self)
         self.memory = None
         if c.replay > 0:
             self.memory = TransitionMemory(

@@ -47,7 +47,7 @@ from numba.experimental import structref
 
 from navbot.spaces import check_array
 
-__all__ = ["CaseArrays", "CaseBase", "CaseParams", "META_DTYPE", "gaussian_weights"]
+__all__ = ["CaseArrays", "CaseBase", "CaseParams", "META_DTYPE", "gaussian_weights", "make_bundle"]
 
 EVICTIONS = ("lru", "none")
 INDEXES = ("grid", "brute")
@@ -113,6 +113,17 @@ class CaseArrays(structref.StructRefProxy):
 
 
 structref.define_proxy(CaseArrays, CaseArraysType, list(CASE_ARRAYS))
+
+
+def make_bundle(cls, names, source):
+    """A struct ``cls`` of ``source``'s arrays ``names``, which also carries them as
+    Python attributes (records as ``np.recarray`` views), so the kernels' plain-Python
+    twins (navbot.warmup) can run on it too."""
+    arrays = [getattr(source, name) for name in names]
+    proxy = cls(*arrays)
+    for name, arr in zip(names, arrays):
+        proxy.__dict__[name] = arr.view(np.recarray) if arr.dtype.names else arr
+    return proxy
 
 
 # -- numba kernels --------------------------------------------------------------------
@@ -545,7 +556,7 @@ class CaseBase:
 
     def _bundle(self) -> None:
         """(Re)build ``arrays``, the kernels' view of the current arrays."""
-        self.arrays = CaseArrays(*(getattr(self, name) for name in CASE_ARRAYS))
+        self.arrays = make_bundle(CaseArrays, CASE_ARRAYS, self)
 
     # -- storage ----------------------------------------------------------------------
     def _alloc(self, cap: int) -> None:

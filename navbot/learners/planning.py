@@ -35,6 +35,8 @@ import numpy as np
 from numba import njit, types
 from numba.experimental import structref
 
+from navbot.learners.casebase import make_bundle
+
 __all__ = ["MEMORY_META_DTYPE", "MemoryArrays", "PlanParams", "TransitionMemory"]
 
 
@@ -211,7 +213,7 @@ class TransitionMemory:
         for name, arr in new.items():
             setattr(self, name, arr)
         self.case_capacity = cap
-        self.arrays = MemoryArrays(*(getattr(self, name) for name in MEMORY_ARRAYS))
+        self.arrays = make_bundle(MemoryArrays, MEMORY_ARRAYS, self)
 
     def fit(self, case_capacity: int) -> None:
         """Grow with the case base (entries keep their indices)."""
@@ -272,4 +274,4 @@ class TransitionMemory:
         self.recent_stamp[:] = state["recent_stamp"]
         self.meta[:] = meta.view(MEMORY_META_DTYPE)
         self.rng[:] = np.asarray(state["rng"], dtype=np.uint64)
-        self.arrays = MemoryArrays(*(getattr(self, name) for name in MEMORY_ARRAYS))
+        self.arrays = make_bundle(MemoryArrays, MEMORY_ARRAYS, self)
