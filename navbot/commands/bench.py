@@ -15,6 +15,7 @@ BENCHES = {
     "sweep": "navbot.bench.sweep",
     "casebase": "navbot.bench.casebase",
     "learners": "navbot.bench.learners",
+    "serve": "navbot.bench.serve",
 }
 
 

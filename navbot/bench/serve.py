@@ -1,0 +1,426 @@
+"""navbot serve: act+reward round trips beside in-process NavBrain, throughput, fuzz.
+
+A ``navbot serve`` subprocess (defaults, except a 64 KiB line cap for the fuzz) hosts the
+brains; this process is the client. Figures, all measured in one run so that load from
+other processes hits them alike:
+
+- one Mountain-Car bot: p50/p99 wall time of ``act`` + ``reward`` (the world step is not
+  timed), in-process NavBrain against the server, the server both sequentially (two round
+  trips) and pipelined (the reward and the next act in one write: one round trip);
+- 100 bots per message: ``act_batch`` + ``reward_batch`` of 100 bots, the same three ways;
+- throughput with 1, 10 and 100 concurrent clients (asyncio connections from this
+  process, each a bot that acts, steps its own Mountain-Car and rewards, sharing one
+  brain), and the floor run: 100 clients x 10,000 ticks, checked against the stats:
+  no error reply, every act's transition learned, counters equal to what was sent;
+- the fuzz: 10,000 malformed lines (navbot.serve.fuzz), 0 crashes, hangs, state changes.
+
+Floors (issue 15): 1-bot p50 <= 150 us; 100-bot batch <= 3x in-process; the 100 x 10,000
+run clean; the fuzz clean.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+__all__ = ["add_arguments", "run"]
+
+OBS = {"low": [-1.2, -0.07], "high": [0.5, 0.07]}
+ACTS = {"n": 3}
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--ticks", type=int, default=5000, help="timed ticks per latency figure")
+    p.add_argument("--rounds", type=int, default=10, help="round-robin chunks per figure")
+    p.add_argument("--bots", type=int, default=100, help="bots per batch message")
+    p.add_argument("--batch-ticks", type=int, default=500, help="timed batch ticks")
+    p.add_argument("--clients", default="1,10,100", help="concurrent client counts")
+    p.add_argument("--client-ticks", type=int, default=1000, help="ticks per client (throughput)")
+    p.add_argument("--floor-clients", type=int, default=100)
+    p.add_argument("--floor-ticks", type=int, default=10_000, help="0: skip the floor run")
+    p.add_argument("--fuzz", type=int, default=10_000, help="malformed lines (0: skip)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", default=None, help="also write the figures to this JSON file")
+
+
+def _start_server(store: str) -> tuple[subprocess.Popen, int]:
+    cmd = [sys.executable, "-m", "navbot", "serve", "--port", "0", "--max-message-bytes", "65536"]
+    env = dict(os.environ)
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
+    cmd += ["--dir", store, "--autosave", "0"]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, env=env, text=True)
+    line = p.stdout.readline()
+    if "listening on" not in line:
+        p.kill()
+        raise RuntimeError(f"navbot serve did not start: {line!r}")
+    return p, int(line.split("listening on ")[1].split()[0].rsplit(":", 1)[1])
+
+
+class _Local:
+    """One bot ticking an in-process NavBrain."""
+
+    def __init__(self, seed: int):
+        from navbot.brain import NavBrain
+        from navbot.worlds import MountainCar
+
+        self.brain = NavBrain(OBS, ACTS, seed=seed)
+        self.world = MountainCar(max_episode_steps=200)
+        self.obs = self.world.reset(seed=seed)[0]
+
+    def run(self, ticks: int) -> np.ndarray:
+        pc, out = time.perf_counter_ns, np.empty(ticks, dtype=np.int64)
+        brain, world, obs = self.brain, self.world, self.obs
+        for t in range(ticks):
+            t0 = pc()
+            a = brain.act(obs)
+            t1 = pc()
+            nxt, r, term, trunc, _ = world.step(a)
+            t2 = pc()
+            brain.reward(r, terminal=term, truncated=trunc, final_obs=nxt if trunc else None)
+            out[t] = t1 - t0 + pc() - t2
+            obs = world.reset()[0] if term or trunc else nxt
+        self.obs = obs
+        return out
+
+
+class _Remote:
+    """One bot ticking a served brain: sequential (two round trips) or pipelined (one)."""
+
+    def __init__(self, port: int, name: str, seed: int, pipelined: bool):
+        from navbot.serve import Client
+        from navbot.worlds import MountainCar
+
+        self.c = Client(port=port, timeout=300)
+        self.c.create(name, OBS, ACTS, seed=seed)
+        self.world = MountainCar(max_episode_steps=200)
+        self.obs = self.world.reset(seed=seed)[0]
+        self.pipelined = pipelined
+        self.last = None  # pipelined: the reward message still to send with the next act
+
+    def run(self, ticks: int) -> np.ndarray:
+        pc, out = time.perf_counter_ns, np.empty(ticks, dtype=np.int64)
+        c, world, obs = self.c, self.world, self.obs
+        for t in range(ticks):
+            o = obs.tolist()
+            if self.pipelined:
+                t0 = pc()
+                if self.last is None:
+                    c.send({"op": "act", "obs": o})
+                else:
+                    c.send_many([self.last, {"op": "act", "obs": o}])
+                    c.check(c.receive())
+                a = c.check(c.receive())["action"]
+                t1 = t2 = pc()
+            else:
+                t0 = pc()
+                a = c.act(o)
+                t1 = pc()
+            nxt, r, term, trunc, _ = world.step(a)
+            msg = {"op": "reward", "r": r}
+            if term:
+                msg["terminal"] = True
+            if trunc:
+                msg["truncated"], msg["final_obs"] = True, nxt.tolist()
+            if self.pipelined:
+                self.last = msg
+                out[t] = t1 - t0
+            else:
+                t2 = pc()
+                c.check(c.request(msg))
+                out[t] = t1 - t0 + pc() - t2
+            obs = world.reset()[0] if term or trunc else nxt
+        self.obs = obs
+        return out
+
+
+class _LocalBatch:
+    def __init__(self, bots: int, seed: int):
+        from navbot.brain import NavBrain
+        from navbot.worlds import MountainCar
+
+        self.brain = NavBrain(OBS, ACTS, seed=seed)
+        self.world = MountainCar()
+        self.rng = np.random.default_rng(seed)
+        self.box = self.world.observation_space
+        self.S = self.rng.uniform(self.box.low, self.box.high, size=(bots, 2))
+        self.ids = [f"b{i}" for i in range(bots)]
+
+    def run(self, ticks: int) -> np.ndarray:
+        pc, out = time.perf_counter_ns, np.empty(ticks, dtype=np.int64)
+        R = np.full(len(self.S), -1.0)
+        for t in range(ticks):
+            t0 = pc()
+            A = self.brain.act_batch(self.S, agent_ids=self.ids)
+            t1 = pc()
+            S2, term = self.world.batch_step(self.S, A)
+            t2 = pc()
+            self.brain.reward_batch(R, terminal=term, agent_ids=self.ids)
+            out[t] = t1 - t0 + pc() - t2
+            fresh = self.rng.uniform(self.box.low, self.box.high, size=self.S.shape)
+            self.S = np.where(term[:, None], fresh, S2)
+        return out
+
+
+class _RemoteBatch(_LocalBatch):
+    def __init__(self, port: int, name: str, bots: int, seed: int, pipelined: bool):
+        super().__init__(bots, seed)
+        from navbot.serve import Client
+
+        self.c = Client(port=port, timeout=300)
+        self.c.create(name, OBS, ACTS, seed=seed)
+        self.pipelined = pipelined
+        self.last = None
+
+    def run(self, ticks: int) -> np.ndarray:
+        pc, out = time.perf_counter_ns, np.empty(ticks, dtype=np.int64)
+        c, rewards = self.c, [-1.0] * len(self.S)
+        for t in range(ticks):
+            act = {"op": "act_batch", "obs": self.S.tolist(), "agents": self.ids}
+            t0 = pc()
+            if self.pipelined:
+                if self.last is None:
+                    c.send(act)
+                else:
+                    c.send_many([self.last, act])
+                    c.check(c.receive())
+                A = np.array(c.check(c.receive())["actions"])
+                t1 = t2 = pc()
+            else:
+                A = np.array(c.check(c.request(act))["actions"])
+                t1 = pc()
+            S2, term = self.world.batch_step(self.S, A)
+            msg = {"op": "reward_batch", "rewards": rewards, "agents": self.ids}
+            msg["terminal"] = term.tolist()
+            if self.pipelined:
+                self.last = msg
+                out[t] = t1 - t0
+            else:
+                t2 = pc()
+                c.check(c.request(msg))
+                out[t] = t1 - t0 + pc() - t2
+            fresh = self.rng.uniform(self.box.low, self.box.high, size=self.S.shape)
+            self.S = np.where(term[:, None], fresh, S2)
+        return out
+
+
+def _round_robin(configs: dict, ticks: int, rounds: int) -> dict:
+    for bot in configs.values():  # warm-up: numba, caches, connections
+        bot.run(max(50, ticks // (10 * rounds)))
+    chunk = max(1, ticks // rounds)
+    samples: dict = {k: [] for k in configs}
+    for _ in range(rounds):
+        for name, bot in configs.items():
+            samples[name].append(bot.run(chunk))
+    return {k: np.concatenate(v) / 1000.0 for k, v in samples.items()}
+
+
+async def _client_bot(port: int, name: str, ticks: int, seed: int, counts: dict) -> None:
+    """One game client: connect, share the brain, tick its own Mountain-Car ``ticks`` times."""
+    from navbot.serve.protocol import PROTOCOL_VERSION
+    from navbot.worlds import MountainCar
+
+    reader, writer = await asyncio.open_connection("127.0.0.1", port, limit=1 << 20)
+
+    async def request(msg: dict) -> dict:
+        writer.write(json.dumps(msg, separators=(",", ":")).encode() + b"\n")
+        reply = json.loads(await reader.readline())
+        if not reply.get("ok"):
+            counts["errors"] += 1
+        return reply
+
+    await request({"op": "hello", "v": PROTOCOL_VERSION})
+    await request({"op": "load", "name": name})
+    world = MountainCar(max_episode_steps=200)
+    obs = world.reset(seed=seed)[0]
+    for t in range(ticks):
+        a = (await request({"op": "act", "obs": obs.tolist()}))["action"]
+        counts["acts"] += 1
+        nxt, r, term, trunc, _ = world.step(a)
+        last = t == ticks - 1
+        msg = {"op": "reward", "r": r}
+        if term or last:  # the last tick ends as terminal: nothing is left pending
+            msg["terminal"] = True
+            counts["terminals"] += 1
+        elif trunc:
+            msg["truncated"], msg["final_obs"] = True, nxt.tolist()
+            counts["truncations"] += 1
+        await request(msg)
+        obs = world.reset()[0] if term or trunc else nxt
+    writer.close()
+    await writer.wait_closed()
+
+
+def _throughput(port: int, name: str, clients: int, ticks: int, seed: int) -> dict:
+    from navbot.serve import Client
+
+    admin = Client(port=port, timeout=300)
+    admin.create(name, OBS, ACTS, seed=seed)
+    counts = {"acts": 0, "errors": 0, "terminals": 0, "truncations": 0}
+
+    async def main():
+        await asyncio.gather(
+            *(_client_bot(port, name, ticks, seed + 1 + i, counts) for i in range(clients))
+        )
+
+    t0 = time.perf_counter()
+    asyncio.run(main())
+    wall = time.perf_counter() - t0
+    st = admin.stats()["brain"]
+    admin.close()
+    sent = clients * ticks
+    ok = (
+        counts["errors"] == 0
+        and counts["acts"] == sent
+        and st["ticks"] == sent
+        and st["transitions"] == sent
+        and st["dropped"] == 0
+        and st["pending"] == 0
+        and st["abandoned"] == 0
+        and st["terminals"] == counts["terminals"]
+        and st["truncations"] == counts["truncations"]
+    )
+    return {
+        "clients": clients,
+        "ticks_per_client": ticks,
+        "sent_acts": counts["acts"],
+        "errors": counts["errors"],
+        "brain_ticks": st["ticks"],
+        "brain_transitions": st["transitions"],
+        "brain_dropped": st["dropped"],
+        "brain_pending": st["pending"],
+        "brain_terminals": st["terminals"],
+        "sent_terminals": counts["terminals"],
+        "brain_truncations": st["truncations"],
+        "sent_truncations": counts["truncations"],
+        "seconds": wall,
+        "ticks_per_s": sent / wall,
+        "stats_match": bool(ok),
+    }
+
+
+def _pct(x: np.ndarray) -> tuple[float, float]:
+    return float(np.percentile(x, 50)), float(np.percentile(x, 99))
+
+
+def run(args) -> int:
+    from navbot.io import atomic_write_json
+    from navbot.serve.fuzz import run_fuzz
+
+    clients = [int(s) for s in str(args.clients).split(",") if s.strip()]
+    if args.ticks < args.rounds or args.rounds < 1 or args.bots < 1 or not clients:
+        raise ValueError("--ticks must be >= --rounds >= 1, --bots >= 1, --clients non-empty")
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    store = tempfile.mkdtemp(prefix="navbot-bench-serve-")  # the fuzz saves its brain here
+    server, port = _start_server(store)
+    res: dict = {"load_average_start": load, "cores": os.cpu_count()}
+    try:
+        print(
+            f"navbot serve bench: server pid {server.pid} on 127.0.0.1:{port}; "
+            f"1-min load average {load:.1f} on {os.cpu_count()} cores"
+        )
+        one = _round_robin(
+            {
+                "in-process": _Local(args.seed),
+                "served": _Remote(port, "lat1", args.seed, pipelined=False),
+                "served, pipelined": _Remote(port, "lat1p", args.seed, pipelined=True),
+            },
+            args.ticks,
+            args.rounds,
+        )
+        print(f"  one bot, act+reward, {len(one['in-process'])} ticks (us, wall):")
+        base = _pct(one["in-process"])
+        for k, v in one.items():
+            p50, p99 = _pct(v)
+            res[f"one_{k}"] = {"p50_us": p50, "p99_us": p99}
+            print(
+                f"    {k:<18} p50 {p50:8.1f}  p99 {p99:8.1f}   ({p50 / base[0]:.1f}x in-process p50)"
+            )
+        p50 = res["one_served"]["p50_us"]
+        res["floor_one_bot_p50"] = p50 <= 150.0
+        print(f"    floor: served p50 {p50:.1f} us <= 150 us: {'met' if p50 <= 150 else 'MISSED'}")
+
+        bat = _round_robin(
+            {
+                "in-process": _LocalBatch(args.bots, args.seed),
+                "served": _RemoteBatch(port, "bat", args.bots, args.seed, pipelined=False),
+                "served, pipelined": _RemoteBatch(port, "batp", args.bots, args.seed, True),
+            },
+            args.batch_ticks,
+            args.rounds,
+        )
+        print(
+            f"  {args.bots} bots per message, act_batch+reward_batch, "
+            f"{len(bat['in-process'])} ticks (us, wall):"
+        )
+        base = _pct(bat["in-process"])
+        for k, v in bat.items():
+            p50, p99 = _pct(v)
+            res[f"batch_{k}"] = {"p50_us": p50, "p99_us": p99}
+            print(
+                f"    {k:<18} p50 {p50:8.1f}  p99 {p99:8.1f}   ({p50 / base[0]:.2f}x in-process p50)"
+            )
+        ratio = res["batch_served"]["p50_us"] / base[0]
+        res["batch_ratio"] = ratio
+        res["floor_batch"] = ratio <= 3.0
+        print(
+            f"    floor: served / in-process {ratio:.2f}x <= 3x: {'met' if ratio <= 3 else 'MISSED'}"
+        )
+
+        print(f"  throughput, clients sharing one brain, {args.client_ticks} ticks each:")
+        res["throughput"] = []
+        for n in clients:
+            t = _throughput(port, f"tp{n}", n, args.client_ticks, args.seed)
+            res["throughput"].append(t)
+            print(
+                f"    {n:>4} client(s): {t['ticks_per_s']:9,.0f} act+reward ticks/s "
+                f"({t['seconds']:.1f} s), stats match: {t['stats_match']}"
+            )
+        if args.floor_ticks > 0:
+            print(
+                f"  floor run: {args.floor_clients} clients x {args.floor_ticks} ticks ...",
+                flush=True,
+            )
+            t = _throughput(port, "floor", args.floor_clients, args.floor_ticks, args.seed)
+            res["floor_run"] = t
+            print(
+                f"    {t['sent_acts']:,} acts sent, brain ticks {t['brain_ticks']:,}, transitions "
+                f"{t['brain_transitions']:,}, dropped {t['brain_dropped']}, pending "
+                f"{t['brain_pending']}, errors {t['errors']}, terminals {t['brain_terminals']}/"
+                f"{t['sent_terminals']}, truncations {t['brain_truncations']}/"
+                f"{t['sent_truncations']}; {t['ticks_per_s']:,.0f} ticks/s over {t['seconds']:.0f} s"
+            )
+            print(f"    floor: no error, no lost transition, stats match: {t['stats_match']}")
+        if args.fuzz > 0:
+            f = run_fuzz(port, args.fuzz, seed=args.seed, max_bytes=65536)
+            res["fuzz"] = f
+            clean = (
+                f["error_replies"] == args.fuzz
+                and f["ok_replies"] == f["internal"] == f["hangs"] == f["crashes"] == 0
+                and f["state_changed"] == 0
+                and f["server_alive"]
+            )
+            res["floor_fuzz"] = clean
+            print(
+                f"  fuzz: {f['sent']:,} malformed lines, {f['error_replies']:,} error replies, "
+                f"{f['ok_replies']} accepted, {f['internal']} internal, {f['crashes']} crashes, "
+                f"{f['hangs']} hangs, {f['state_changed']} state changes ({f['seconds']:.1f} s): "
+                f"{'clean' if clean else 'NOT CLEAN'}"
+            )
+    finally:
+        server.terminate()
+        server.wait(60)
+        shutil.rmtree(store, ignore_errors=True)
+    res["load_average_end"] = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"  (1-min load average at the end {res['load_average_end']:.1f})")
+    if args.json:
+        atomic_write_json(args.json, res)
+    return 0
