@@ -212,15 +212,27 @@ class _RemoteBatch(_LocalBatch):
         return out
 
 
-def _round_robin(configs: dict, ticks: int, rounds: int) -> dict:
+def _server_cpu(bot) -> float:
+    return bot.c.stats()["server"]["cpu_seconds"] if hasattr(bot, "c") else 0.0
+
+
+def _round_robin(configs: dict, ticks: int, rounds: int) -> tuple[dict, dict]:
+    """Wall times (us) per tick, and CPU us per tick: (this process, the server)."""
     for bot in configs.values():  # warm-up: numba, caches, connections
         bot.run(max(50, ticks // (10 * rounds)))
     chunk = max(1, ticks // rounds)
     samples: dict = {k: [] for k in configs}
+    cpu = {k: [0.0, 0.0] for k in configs}
     for _ in range(rounds):
         for name, bot in configs.items():
+            s0, c0 = _server_cpu(bot), time.thread_time()
             samples[name].append(bot.run(chunk))
-    return {k: np.concatenate(v) / 1000.0 for k, v in samples.items()}
+            c1 = time.thread_time()
+            cpu[name][0] += c1 - c0
+            cpu[name][1] += _server_cpu(bot) - s0
+    n = chunk * rounds
+    per_tick = {k: (1e6 * v[0] / n, 1e6 * v[1] / n) for k, v in cpu.items()}
+    return {k: np.concatenate(v) / 1000.0 for k, v in samples.items()}, per_tick
 
 
 async def _client_bot(port: int, name: str, ticks: int, seed: int, counts: dict) -> None:
@@ -307,6 +319,23 @@ def _throughput(port: int, name: str, clients: int, ticks: int, seed: int) -> di
     }
 
 
+def _print_cpu(res: dict, key: str, cpu: dict) -> None:
+    local = cpu["in-process"][0]
+    parts = []
+    for k, (client, server) in cpu.items():
+        res[f"{key}_{k}"]["cpu_client_us"] = client
+        res[f"{key}_{k}"]["cpu_server_us"] = server
+        if k != "in-process":
+            parts.append(
+                f"{k}: server {server:.1f} + client {client:.1f} = {server + client:.1f} "
+                f"({(server + client) / local:.2f}x)"
+            )
+    print(
+        f"    CPU per tick (load-independent; the world step included): in-process {local:.1f}"
+        f" us; " + "; ".join(parts)
+    )
+
+
 def _pct(x: np.ndarray) -> tuple[float, float]:
     return float(np.percentile(x, 50)), float(np.percentile(x, 99))
 
@@ -327,7 +356,7 @@ def run(args) -> int:
             f"navbot serve bench: server pid {server.pid} on 127.0.0.1:{port}; "
             f"1-min load average {load:.1f} on {os.cpu_count()} cores"
         )
-        one = _round_robin(
+        one, one_cpu = _round_robin(
             {
                 "in-process": _Local(args.seed),
                 "served": _Remote(port, "lat1", args.seed, pipelined=False),
@@ -341,14 +370,13 @@ def run(args) -> int:
         for k, v in one.items():
             p50, p99 = _pct(v)
             res[f"one_{k}"] = {"p50_us": p50, "p99_us": p99}
-            print(
-                f"    {k:<18} p50 {p50:8.1f}  p99 {p99:8.1f}   ({p50 / base[0]:.1f}x in-process p50)"
-            )
+            print(f"    {k:<18} p50 {p50:8.1f}  p99 {p99:8.1f}   ({p50 / base[0]:.1f}x in-process)")
+        _print_cpu(res, "one", one_cpu)
         p50 = res["one_served"]["p50_us"]
         res["floor_one_bot_p50"] = p50 <= 150.0
         print(f"    floor: served p50 {p50:.1f} us <= 150 us: {'met' if p50 <= 150 else 'MISSED'}")
 
-        bat = _round_robin(
+        bat, bat_cpu = _round_robin(
             {
                 "in-process": _LocalBatch(args.bots, args.seed),
                 "served": _RemoteBatch(port, "bat", args.bots, args.seed, pipelined=False),
@@ -365,14 +393,14 @@ def run(args) -> int:
         for k, v in bat.items():
             p50, p99 = _pct(v)
             res[f"batch_{k}"] = {"p50_us": p50, "p99_us": p99}
-            print(
-                f"    {k:<18} p50 {p50:8.1f}  p99 {p99:8.1f}   ({p50 / base[0]:.2f}x in-process p50)"
-            )
+            print(f"    {k:<18} p50 {p50:8.1f}  p99 {p99:8.1f}   ({p50 / base[0]:.2f}x in-process)")
+        _print_cpu(res, "batch", bat_cpu)
         ratio = res["batch_served"]["p50_us"] / base[0]
         res["batch_ratio"] = ratio
         res["floor_batch"] = ratio <= 3.0
         print(
-            f"    floor: served / in-process {ratio:.2f}x <= 3x: {'met' if ratio <= 3 else 'MISSED'}"
+            f"    floor: served / in-process p50 {ratio:.2f}x <= 3x: "
+            f"{'met' if ratio <= 3 else 'MISSED'}"
         )
 
         print(f"  throughput, clients sharing one brain, {args.client_ticks} ticks each:")
@@ -396,7 +424,8 @@ def run(args) -> int:
                 f"{t['brain_transitions']:,}, dropped {t['brain_dropped']}, pending "
                 f"{t['brain_pending']}, errors {t['errors']}, terminals {t['brain_terminals']}/"
                 f"{t['sent_terminals']}, truncations {t['brain_truncations']}/"
-                f"{t['sent_truncations']}; {t['ticks_per_s']:,.0f} ticks/s over {t['seconds']:.0f} s"
+                f"{t['sent_truncations']}; {t['ticks_per_s']:,.0f} ticks/s over "
+                f"{t['seconds']:.0f} s"
             )
             print(f"    floor: no error, no lost transition, stats match: {t['stats_match']}")
         if args.fuzz > 0:

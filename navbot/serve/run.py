@@ -69,7 +69,7 @@ class ServerThread:
         self._error: BaseException | None = None
         self._thread = threading.Thread(target=self._run, daemon=True, name="navbot-serve")
         self._thread.start()
-        self._ready.wait(30)
+        self._ready.wait(900)  # the kernel warm-up may compile
         if self._error is not None:
             raise self._error
         self.port = self.server.port

@@ -289,6 +289,7 @@ class Server:
 
     # -- lifecycle ----------------------------------------------------------------------
     async def start(self) -> None:
+        _warm_kernels()  # before listening: no client's first act waits for numba
         loop = asyncio.get_running_loop()
         self._server = await loop.create_server(
             lambda: _Conn(self), self.config.host, self.config.port, reuse_address=True
@@ -644,6 +645,7 @@ class Server:
                 "requests": self.requests,
                 "errors": self.errors,
                 "internal_errors": self.internal_errors,
+                "cpu_seconds": time.process_time(),
             },
             "connection": {
                 "id": conn.cid,
@@ -679,6 +681,15 @@ class Server:
         hosted = self._hosted(conn, msg)
         n = self._detach(conn, hosted)
         return {"ok": True, "abandoned": n}
+
+
+def _warm_kernels() -> None:
+    """Compile (or load from the disk cache) the learners' kernels, where navbot can."""
+    try:
+        from navbot.warmup import warmup
+    except ImportError:
+        return
+    warmup(background=False)
 
 
 def _spaces(brain: NavBrain) -> dict:
