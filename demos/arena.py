@@ -2,11 +2,15 @@
 
     python demos/arena.py                      # a window; click: new goal for the nearest bot
                                                # o: toggle an obstacle / door, a: A*+steering
-    python demos/arena.py --headless --seconds 60 --png docs/img/arena.png --gif out.gif
+    python demos/arena.py --layout ice         # ice, slopes, currents, rink: the route
+    python demos/arena.py --layout rink --body car   # waypoint is on (green) for these
+    python demos/arena.py --headless --seconds 60 --png runs/arena.png --gif runs/arena.gif
 
 Keys: ``o`` toggles the next obstacle (a door in ``rooms``, a pillar in ``pillars``), ``a``
 switches between the learned policy and the A*+steering baseline, ``g`` greedy/exploring,
-``esc`` quits. Headless runs never sleep.
+``i`` turns the ground to ice (and back), ``e`` weakens the engine by 40 % (and back),
+``c`` reverses the conveyor belts, ``esc`` quits. ``--seconds`` is simulated time; headless
+runs never sleep.
 """
 
 from __future__ import annotations
@@ -20,10 +24,12 @@ import numpy as np
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--layout", default="pillars", choices=["open", "pillars", "rooms"])
+    layouts = ["open", "pillars", "rooms", "ice", "slopes", "currents", "rink"]
+    ap.add_argument("--layout", default="pillars", choices=layouts)
+    ap.add_argument("--body", default="disc", choices=["disc", "car"], help="bot body")
     ap.add_argument("--bots", type=int, default=4)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--hint", action="store_true", help="route hint (rooms)")
+    ap.add_argument("--hint", action="store_true", help="route waypoint (on for terrain)")
     ap.add_argument("--headless", action="store_true", help="no window, no sleeping")
     ap.add_argument("--seconds", type=float, default=0.0, help="stop after N simulated s")
     ap.add_argument("--png", default=None, help="save the last frame as PNG")
@@ -41,12 +47,15 @@ def main(argv=None) -> int:
     from navbot.render.arena_view import ArenaView
     from navbot.worlds.arena import Arena
 
+    terrain = args.layout in ("ice", "slopes", "currents", "rink") or args.body == "car"
+    extra = {"slopes": ["slope", "ahead"], "currents": ["current"]}.get(args.layout, ["grip"])
     world = Arena(
-        {"layout": args.layout, "n_bots": args.bots, "route_hint": args.hint,
-         "reward_collision": -4.0},
+        {"layout": args.layout, "n_bots": args.bots, "route_hint": args.hint or terrain,
+         "reward_collision": -4.0, "body": args.body, "extra_obs": extra if terrain else []},
         seed=args.seed,
     )  # fmt: skip
-    learner = {"tau_s": 0.6, "delta_s": 0.3, "sigma_s": 0.3, "gamma": 0.9, "action_bins": 5}
+    gamma = 0.95 if terrain else 0.9  # the scenarios' settings (scenarios/arena-*.toml)
+    learner = {"tau_s": 0.6, "delta_s": 0.3, "sigma_s": 0.3, "gamma": gamma, "action_bins": 5}
     if args.brain and os.path.exists(args.brain):
         brain = NavBrain.load(args.brain)
     else:
@@ -97,6 +106,18 @@ def main(argv=None) -> int:
                 elif ev.type == pygame.KEYDOWN and ev.key == pygame.K_g:
                     explore = not explore
                     view.status = "exploring" if explore else "greedy"
+                elif ev.type == pygame.KEYDOWN and ev.key == pygame.K_i:
+                    t0 = world.layout.get("terrain") or {}
+                    ice = t0.get("surface") == "ice"
+                    world.set_surface("ground" if ice else "ice")
+                    view.status = "ground" if ice else "ice!"
+                elif ev.type == pygame.KEYDOWN and ev.key == pygame.K_e:
+                    world.set_engine(1.0 if world.terrain.engine < 1.0 else 0.6)
+                    view.status = f"engine {world.terrain.engine:.0%}"
+                elif ev.type == pygame.KEYDOWN and ev.key == pygame.K_c:
+                    for cz in world.terrain.spec["currents"]:
+                        world.set_current(cz["name"])
+                    view.status = "currents reversed"
             if view.closed:
                 break
         if use_astar:

@@ -220,3 +220,19 @@ def test_bad_terrain_changes_are_refused(change, match):
 
     with pytest.raises(ValueError, match=match):
         ArenaRun(change=change)
+
+
+def test_view_draws_terrain_cars_and_waypoints(tmp_path):
+    from navbot.render.arena_view import ArenaView
+
+    w = Arena({"layout": "slopes", "n_bots": 2, "body": "car", "route_hint": True})
+    v = ArenaView(w, render_mode="rgb_array", scale=10)
+    frame = v.render()
+    assert frame.shape == (w.height * 10 + v.hud, w.width * 10, 3)
+    hill = v._pts([4.5, 3.5])[0].astype(int)  # a hill's top is shaded, not white
+    assert tuple(frame[hill[1], hill[0]]) != (255, 255, 255)
+    w.set_surface("ice")
+    ice = v.render()
+    corner = v._pts([0.5, 11.5])[0].astype(int)
+    assert tuple(ice[corner[1], corner[0]]) != tuple(frame[corner[1], corner[0]])
+    v.close()

@@ -1,10 +1,12 @@
 """Pygame view of the arena, through the shared ``navbot.render.view.View``.
 
-Draws walls, pillars, doors (closed: filled; open: outlined), goals with a line from each
-bot, bots with their velocity, the ray sensors to their hit points, trails, the route-hint
-waypoints and the player. ``render()`` returns an ``(h, w, 3)`` uint8 array in
-``"rgb_array"`` mode (headless) and shows a window in ``"human"`` mode; ``save_png`` and the
-View's ``frames_dir`` / ``keep_frames`` + ``save_gif`` record frames.
+Draws the terrain (ice blue, mud brown, hills and pits shaded by height, conveyor belts with
+arrows), walls, pillars, doors (closed: filled; open: outlined), goals with a line from each
+bot, bots with their velocity (cars also with their heading), the ray sensors to their hit
+points, trails, the route waypoint each bot steers for (green, with a line) and the player.
+``render()`` returns an ``(h, w, 3)`` uint8 array in ``"rgb_array"`` mode (headless) and
+shows a window in ``"human"`` mode; ``save_png`` and the View's ``frames_dir`` /
+``keep_frames`` + ``save_gif`` record frames.
 """
 
 from __future__ import annotations
@@ -24,7 +26,9 @@ GOAL = (235, 160, 40)
 RAY = (120, 170, 220)
 TRAIL = (170, 170, 175)
 PLAYER = (214, 69, 65)
-HINT = (70, 170, 90)
+HINT = (40, 160, 70)
+SURFACE = {"ice": (214, 236, 255), "mud": (226, 208, 185)}
+BELT = (222, 240, 214)
 BOT_COLORS = (
     (52, 120, 205),
     (140, 90, 180),
@@ -61,6 +65,8 @@ class ArenaView:
         self.max_bots_drawn = max_bots_drawn
         self.trails = [deque(maxlen=trail) for _ in world.bots]
         self.status = ""
+        self._terrain_key = None
+        self._terrain_img = None
 
     @property
     def closed(self) -> bool:
@@ -92,10 +98,60 @@ class ArenaView:
             if not self.trails[i] or np.any(self.trails[i][-1] != pos[i]):
                 self.trails[i].append(pos[i].copy())
 
+    def _terrain(self) -> pygame.Surface | None:
+        """The terrain layer (cached until the terrain table changes)."""
+        import json
+
+        t = self.world.layout.get("terrain")
+        key = json.dumps(t, sort_keys=True) if t else None
+        if key == self._terrain_key:
+            return self._terrain_img
+        self._terrain_key, self._terrain_img = key, None
+        if t is None:
+            return None
+        area = self._area()
+        img = pygame.Surface(area.size)
+        img.fill((255, 255, 255))
+        img.fill(SURFACE.get(t["surface"], (255, 255, 255)))
+        for p in t["patches"]:
+            r = self._rect(p["rect"]).move(0, -area.top)
+            img.fill(SURFACE.get(p["surface"], (255, 255, 255)), r)
+        for c in t["currents"]:
+            img.fill(BELT, self._rect(c["rect"]).move(0, -area.top))
+        if t["hills"]:
+            step = 4
+            xs = (np.arange(0, area.width, step) + step / 2) / area.width * self.world.width
+            ys = (area.height - np.arange(0, area.height, step) - step / 2) / area.height
+            X, Y = np.meshgrid(xs, ys * self.world.height)
+            h = self.world.terrain.height(np.stack([X.ravel(), Y.ravel()], axis=1))
+            h = h.reshape(X.shape)
+            top = max(float(np.abs(h).max()), 1e-9)
+            for (r, c), v in np.ndenumerate(h):
+                if abs(v) > 0.02 * top:
+                    k = int(90 * abs(v) / top)
+                    col = (
+                        (255 - k, 255 - k // 2, 255 - k) if v > 0 else (255 - k // 2, 255 - k, 255)
+                    )
+                    img.fill(col, pygame.Rect(c * step, r * step, step, step))
+        self._terrain_img = img
+        return img
+
     def draw(self) -> pygame.Surface:
         w = self.world
         surf = self.view.begin()
         s = self.scale
+        ter = self._terrain()
+        if ter is not None:
+            surf.blit(ter, self._area().topleft)
+            for c in w.layout["terrain"]["currents"]:
+                x0, y0, x1, y1 = c["rect"]
+                v = np.asarray(c["velocity"], dtype=float)
+                for y in np.linspace(y0 + 1, y1 - 1, 5):
+                    a, b = self._pts(
+                        [[(x0 + x1) / 2, y], [(x0 + x1) / 2 + 0.4 * v[0], y + 0.4 * v[1]]]
+                    )
+                    pygame.draw.line(surf, (110, 160, 90), a, b, 2)
+                    pygame.draw.circle(surf, (110, 160, 90), b, 3)
         pygame.draw.rect(surf, WALL, self._area(), 3)
         for item in w.layout["boxes"]:
             if not item.get("hidden"):
@@ -127,7 +183,9 @@ class ArenaView:
                 pygame.draw.line(surf, (225, 215, 190), p, g, 1)
                 pygame.draw.circle(surf, GOAL, g, w.config.goal_radius * s, 2)
                 if w.config.route_hint:
-                    pygame.draw.circle(surf, HINT, self._pts(w.hint_point(i))[0], 3)
+                    wp = self._pts(w.hint_point(i))[0]
+                    pygame.draw.line(surf, HINT, p, wp, 2)
+                    pygame.draw.circle(surf, HINT, wp, 5)
             if obs is not None and not b.idle:
                 ex, _ = w.frame_basis(i)
                 reach = obs[i, 3:] * w.config.ray_range + w.config.bot_radius
@@ -138,12 +196,17 @@ class ArenaView:
             pygame.draw.circle(surf, color, p, w.config.bot_radius * s)
             tip = self._pts(pos[i] + vel[i] * 0.25)[0]
             pygame.draw.line(surf, (250, 250, 250), p, tip, 2)
+            if w.config.body == "car":
+                ang = b.body.angle
+                nose = pos[i] + 1.3 * w.config.bot_radius * np.array([np.cos(ang), np.sin(ang)])
+                pygame.draw.line(surf, (20, 20, 20), p, self._pts(nose)[0], 3)
         if w.player_body is not None:
             pp = self._pts(np.array(w.player_body.position))[0]
             pygame.draw.circle(surf, PLAYER, pp, w.config.bot_radius * s)
         done = [r for r in w.records]
         reached = sum(r["reached"] for r in done)
-        text = f"t = {w.time:6.1f} s   goals reached {reached} / {len(done)}   {self.status}"
+        eng = "" if w.terrain.engine == 1.0 else f"   engine {w.terrain.engine:.0%}"
+        text = f"t = {w.time:6.1f} s   goals reached {reached} / {len(done)}{eng}   {self.status}"
         draw_text(surf, text, (6, 5), size=20)
         return surf
 
