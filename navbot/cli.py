@@ -23,8 +23,26 @@ COMMAND_MODULES = [
 ]
 
 
+class _Help(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows a default unless there is none (None, False) or the help text names it."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if action.default is None or action.default is False or "default" in text:
+            return text
+        return super()._get_help_string(action)
+
+
+class _Parser(argparse.ArgumentParser):
+    """Every subcommand's --help shows the defaults."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", _Help)
+        super().__init__(*args, **kwargs)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="navbot",
         description="Case-based continuous reinforcement learning for bot navigation.",
     )
@@ -39,6 +57,12 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
+    except BrokenPipeError:  # `navbot ... | head`: stop quietly, like other tools
+        import os
+
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141
     except (ValueError, MissingExtra) as exc:
         print(f"navbot {args.command}: error: {exc}", file=sys.stderr)
         return 2

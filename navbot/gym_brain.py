@@ -468,12 +468,14 @@ def train_gym(
     stop_when_solved: bool = False,
     make_kwargs: dict | None = None,
     progress=None,
+    threshold: float | None = None,
 ) -> GymRun:
     """Train a GymBrain on ``gymnasium.make(env_id)`` for ``steps`` env steps.
 
     The greedy policy is evaluated at step 0, every ``eval_every`` steps and at the end:
     the mean return over ``eval_episodes`` episodes with fixed seeds (the same episodes at
-    every evaluation). Deterministic for a given seed (wall times aside).
+    every evaluation). Deterministic for a given seed (wall times aside). ``threshold``:
+    the mean return that counts as solved (default: the env spec's ``reward_threshold``).
     """
     import gymnasium as gym
 
@@ -491,7 +493,10 @@ def train_gym(
         env = gym.make(env_id, **make_kwargs)
     except gym.error.Error as exc:  # unknown id, missing extra...: a clear error, not a trace
         raise ValueError(f"cannot make Gymnasium env {env_id!r}: {exc}") from exc
-    threshold = env.spec.reward_threshold if env.spec is not None else None
+    if threshold is None:
+        threshold = env.spec.reward_threshold if env.spec is not None else None
+    elif isinstance(threshold, bool) or not np.isfinite(threshold):
+        raise ValueError(f"threshold must be a finite number, got {threshold!r}")
     if isinstance(obs_bounds, str):
         if obs_bounds != "auto":
             raise ValueError(f"obs_bounds must be (low, high) or 'auto', got {obs_bounds!r}")

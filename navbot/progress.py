@@ -9,7 +9,12 @@ __all__ = ["Progress"]
 
 
 class Progress:
-    """``Progress(total, label)``; call ``update(done, **fields)``; ``close()`` ends the line."""
+    """``Progress(total, label, unit)``; ``update(done, **fields)``; ``close()`` ends the line.
+
+    ``per``: ``done`` counts ``1/per`` of a unit (the harness counts runs in thousandths).
+    On a terminal the line is redrawn in place; otherwise a line every 10 s, and only
+    when something changed.
+    """
 
     def __init__(
         self,
@@ -18,9 +23,14 @@ class Progress:
         stream=None,
         min_interval: float = 0.5,
         enabled: bool = True,
+        unit: str = "steps",
+        per: int = 1,
     ):
         self.total = max(int(total), 1)
         self.label = label
+        self.unit = unit
+        self.per = max(int(per), 1)
+        self._printed = None
         self.stream = stream or sys.stderr
         self.min_interval = min_interval
         self.enabled = enabled
@@ -34,21 +44,42 @@ class Progress:
         now = time.perf_counter()
         if not force and now - self._last < (self.min_interval if self._tty else 10.0):
             return
-        self._last = now
         frac = min(done / self.total, 1.0)
+        key = (round(1000 * frac), tuple(fields.items()))
+        if key == self._printed and not self._tty:
+            return  # nothing new to say
+        self._last, self._printed = now, key
         elapsed = now - self.t0
-        eta = elapsed / frac - elapsed if frac > 0 else float("nan")
+        if 0 < frac < 1:
+            eta = f", {_duration(elapsed / frac - elapsed)} left"
+        else:
+            eta = ""
         bar = "#" * int(frac * 20)
-        extra = " ".join(f"{k}={v}" for k, v in fields.items())
+        extra = "".join(f"  {k} {v}" for k, v in fields.items())
         line = (
-            f"{self.label} [{bar:<20}] {100 * frac:5.1f}% {done}/{self.total} "
-            f"{elapsed:6.1f}s eta {eta:6.1f}s {extra}"
+            f"{self.label} [{bar:<20}] {100 * frac:3.0f}%  {self._count(done)}/"
+            f"{self._count(self.total)} {self.unit}  {_duration(elapsed)}{eta}{extra}"
         )
-        self.stream.write(("\r" + line) if self._tty else (line + "\n"))
+        self.stream.write(("\r" + line + "\033[K") if self._tty else (line + "\n"))
         self.stream.flush()
+
+    def _count(self, n: int) -> str:
+        if self.per == 1:
+            return f"{int(n):,}"
+        v = n / self.per
+        return f"{v:.0f}" if v == int(v) else f"{v:.1f}"
 
     def close(self, **fields) -> None:
         self.update(self.total, force=True, **fields)
         if self.enabled and self._tty:
             self.stream.write("\n")
             self.stream.flush()
+
+
+def _duration(seconds: float) -> str:
+    seconds = max(0.0, seconds)
+    if seconds < 60:
+        return f"{seconds:.0f} s"
+    if seconds < 3600:
+        return f"{seconds // 60:.0f} min {seconds % 60:02.0f} s"
+    return f"{seconds // 3600:.0f} h {seconds % 3600 // 60:02.0f} min"

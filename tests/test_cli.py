@@ -101,3 +101,21 @@ def test_quick_run_writes_claims_md_and_judges_nothing(tmp_path, capsys, monkeyp
     summary["scenario"]["quick"] = False
     (out / "summary.json").write_text(json.dumps(summary))
     assert "| **no** |" in write_claims(out).read_text()
+
+
+def test_gym_threshold_option_and_no_threshold_wording(tmp_path, capsys):
+    pytest.importorskip("gymnasium")
+    base = ["gym", "Pendulum-v1", "--steps", "200", "--eval-every", "200", "--quiet"]
+    base += ["--eval-episodes", "2", "--set", "learner=tabular"]
+    assert main([*base, "--out", str(tmp_path / "a")]) == 0
+    out = capsys.readouterr().out
+    assert "no reward threshold" in out and "None" not in out
+    assert main([*base, "--threshold", "-5000", "--out", str(tmp_path / "b")]) == 0
+    assert "reward threshold -5000.0: reached at 0 env steps" in capsys.readouterr().out
+
+
+def test_help_shows_defaults(capsys):
+    with pytest.raises(SystemExit):
+        main(["train", "--help"])
+    text = capsys.readouterr().out
+    assert "(default: case-based)" in text and "(default: 100000)" in text

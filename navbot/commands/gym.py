@@ -31,7 +31,19 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="first run seed")
     p.add_argument("--seeds", type=positive_int, default=1, help="number of seeds (seed, seed+1..)")
     p.add_argument("--eval-every", type=positive_int, default=5000, help="env steps between evals")
-    p.add_argument("--eval-episodes", type=positive_int, default=100, help="episodes per eval")
+    p.add_argument(
+        "--eval-episodes",
+        type=positive_int,
+        default=20,
+        help="seeded episodes per greedy evaluation (the README's figures use 100)",
+    )
+    p.add_argument(
+        "--threshold",
+        type=float,
+        default=None,
+        help="mean return that counts as solved (default: the env spec's reward_threshold; "
+        "some envs, e.g. Pendulum-v1, have none)",
+    )
     p.add_argument(
         "--set",
         action="append",
@@ -118,6 +130,43 @@ def _fmt(v, budget: int | None = None) -> str:
     return f"{v:,.0f}"
 
 
+def _print_solve_lines(args, total: dict, runs: list, thr: float) -> None:
+    import numpy as np
+
+    s = total["steps_to_solve"]
+    print(
+        f"steps to reach {thr}: solved {s['solved']}/{s['seeds']} seeds within "
+        f"{args.steps:,}; median {_fmt(s['median'], args.steps)} (quartiles {_fmt(s['q25'])}.."
+        f"{_fmt(s['q75'])}, range {_fmt(s['min'])}..{_fmt(s['max'])}); eval every "
+        f"{args.eval_every:,} steps; {total['wall_seconds']:.0f} s wall, "
+        f"{total['cpu_seconds']:.0f} s CPU"
+    )
+    if args.stop_when_solved:
+        return
+    # "stays solved" only counts a seed whose run stayed solved over two or more evaluations
+    last = {r.seed: r.curve[-1]["env_steps"] for r in runs}
+    stay = [
+        r.stable_from for r in runs if r.stable_from is not None and r.stable_from < last[r.seed]
+    ]
+    only_last = sum(1 for r in runs if r.stable_from is not None and r.stable_from == last[r.seed])
+    line = f"stayed >= {thr} through the end of the run: {len(stay)}/{len(runs)} seeds"
+    if stay:
+        line += (
+            f", from a median of {np.median(stay):,.0f} env steps "
+            f"(range {min(stay):,}..{max(stay):,})"
+        )
+    if only_last:
+        line += f"; {only_last} more seed(s) solved at their last evaluation only"
+    print(line)
+    tails = np.array(total["tail_mean_return"])
+    fracs = [f for f in total["tail_solved_fraction"] if f is not None]
+    print(
+        f"second half of the run: greedy mean return {np.median(tails):.2f} median over "
+        f"seeds (range {tails.min():.2f}..{tails.max():.2f})"
+        + (f", {100 * np.mean(fracs):.0f}% of its evaluations >= {thr}" if fracs else "")
+    )
+
+
 def run(args) -> int:
     try:
         import gymnasium  # noqa: F401
@@ -127,8 +176,6 @@ def run(args) -> int:
             file=sys.stderr,
         )
         return 2
-    import numpy as np
-
     from navbot.gym_brain import train_gym
     from navbot.io import atomic_write_json
     from navbot.plots import plot_curves
@@ -154,6 +201,7 @@ def run(args) -> int:
             obs_bounds=bounds,
             stop_when_solved=args.stop_when_solved,
             progress=progress,
+            threshold=args.threshold,
         )
         wall = time.perf_counter() - t0
         progress.close(ret=f"{res.curve[-1]['mean_return']:.1f}")
@@ -166,13 +214,18 @@ def run(args) -> int:
         when = (
             f"reached at {res.solved_at:,} env steps"
             if res.solved_at is not None
-            else ("not reached" if thr is not None else "none in the env spec")
+            else "not reached"
+        )
+        goal = (
+            f"reward threshold {thr}: {when}"
+            if thr is not None
+            else "no reward threshold (none in the env spec; pass --threshold)"
         )
         print(
             f"seed {seed}: {res.curve[-1]['env_steps']:,} env steps "
             f"({res.curve[-1]['episodes']} episodes), greedy mean return "
             f"{res.curve[-1]['mean_return']:.2f} (best {summary['best_mean_return']:.2f}); "
-            f"reward threshold {thr}: {when}; {wall:.1f} s wall, {res.cpu_seconds:.1f} s CPU"
+            f"{goal}; {wall:.1f} s wall, {res.cpu_seconds:.1f} s CPU"
         )
     label = f"{cfg['learner']} NavBrain"
     thr = runs[0].reward_threshold
@@ -208,28 +261,8 @@ def run(args) -> int:
             "eval_episodes": args.eval_episodes,
         }
         atomic_write_json(out / "summary.json", total)
-        s = total["steps_to_solve"]
-        print(
-            f"steps to reach {thr}: solved {s['solved']}/{s['seeds']} seeds within "
-            f"{args.steps:,}; median {_fmt(s['median'], args.steps)} (quartiles {_fmt(s['q25'])}.."
-            f"{_fmt(s['q75'])}, range {_fmt(s['min'])}..{_fmt(s['max'])}); eval every "
-            f"{args.eval_every:,} steps; {total['wall_seconds']:.0f} s wall, "
-            f"{total['cpu_seconds']:.0f} s CPU"
-        )
-        if not args.stop_when_solved:
-            s = total["steps_to_stay_solved"]
-            print(
-                f"steps from which every later eval stays >= {thr}: {s['solved']}/{s['seeds']} "
-                f"seeds; median {_fmt(s['median'], args.steps)} (range {_fmt(s['min'])}.."
-                f"{_fmt(s['max'])})"
-            )
-            tails = np.array(total["tail_mean_return"])
-            fracs = [f for f in total["tail_solved_fraction"] if f is not None]
-            print(
-                f"second half of the run: greedy mean return {np.median(tails):.2f} median over "
-                f"seeds (range {tails.min():.2f}..{tails.max():.2f})"
-                + (f", {100 * np.mean(fracs):.0f}% of its evaluations >= {thr}" if fracs else "")
-            )
+        if thr is not None:
+            _print_solve_lines(args, total, runs, thr)
         print(f"wrote {out / 'summary.json'}")
     print(f"wrote {out}{'/seed*' if args.seeds > 1 else ''}/curve.csv")
     print(f"wrote {png}")

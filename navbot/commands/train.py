@@ -13,10 +13,20 @@ def register(sub) -> None:
     from navbot.worlds import WORLDS
 
     p = sub.add_parser("train", help="train one learner on one world and write its curve")
-    p.add_argument("world", choices=sorted(WORLDS))
-    p.add_argument("--learner", choices=sorted(LEARNERS), default="tabular")
+    p.add_argument(
+        "world",
+        choices=sorted(WORLDS),
+        metavar="WORLD",
+        help=f"the world to learn in: {', '.join(sorted(WORLDS))}",
+    )
+    p.add_argument(
+        "--learner",
+        choices=sorted(LEARNERS),
+        default="case-based",
+        help="learner (registry name): the paper's case-based one, or a baseline",
+    )
     p.add_argument("--steps", type=positive_int, default=100_000, help="learning steps")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="random seed (same seed, same curve)")
     p.add_argument(
         "--eval-every",
         type=positive_int,
@@ -29,7 +39,9 @@ def register(sub) -> None:
         metavar="KEY=VALUE",
         help="learner config override, repeatable (e.g. --set alpha=0.3)",
     )
-    p.add_argument("--out", type=Path, default=None, help="output folder (default runs/...)")
+    p.add_argument(
+        "--out", type=Path, default=None, help="output folder (default: runs/train-WORLD-...)"
+    )
     p.set_defaults(func=run)
 
 

@@ -127,7 +127,9 @@ def run_tasks(
     stream = stream or sys.stderr
     tasks = list(tasks)
     fractions: dict[str, float] = {}
-    progress = Progress(1000 * len(tasks), label=label, stream=stream, enabled=show_progress)
+    progress = Progress(
+        1000 * len(tasks), label, stream, enabled=show_progress, unit="runs", per=1000
+    )
     done = failed = 0
 
     def show(force: bool = False) -> None:
@@ -135,7 +137,7 @@ def run_tasks(
         progress.update(
             int(1000 * sum(fractions.values())),
             force=force,
-            runs=f"{done}/{len(tasks)}",
+            finished=done,
             running=running,
             failed=failed,
         )
@@ -161,7 +163,7 @@ def run_tasks(
                 )
             sink(res)
             show(force=True)
-    progress.close(runs=f"{done}/{len(tasks)}", running=0, failed=failed)
+    progress.close(finished=done, running=0, failed=failed)
     return failed
 
 
