@@ -6,7 +6,20 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["plot_curves"]
+__all__ = ["plot_curves", "plain_ticks"]
+
+
+def plain_ticks(ax, axis: str = "y") -> None:
+    """Plain numbers (50, 100, 200) on a log axis instead of 10^2-style labels."""
+    from matplotlib.ticker import FuncFormatter
+
+    def minor(v, _pos) -> str:
+        lead = f"{v:.0e}"[0]
+        return f"{v:g}" if lead in "235" else ""
+
+    target = ax.yaxis if axis == "y" else ax.xaxis
+    target.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:g}"))
+    target.set_minor_formatter(FuncFormatter(minor))
 
 
 def plot_curves(
@@ -33,7 +46,10 @@ def plot_curves(
         n = min(len(run) for run in runs)
         ys = np.array([[r[y] for r in run[:n]] for run in runs], dtype=float)
         med = np.median(ys, axis=0)
-        (line,) = ax.plot(xs[:n], med, label=f"{label} (median of {len(runs)})")
+        # markers at the evaluations: nothing was measured between them
+        (line,) = ax.plot(
+            xs[:n], med, marker="o", ms=3, lw=1.2, label=f"{label} (median of {len(runs)})"
+        )
         if len(runs) > 1:
             ax.fill_between(
                 xs[:n], ys.min(axis=0), ys.max(axis=0), alpha=0.2, color=line.get_color()
@@ -46,6 +62,7 @@ def plot_curves(
     ax.set_ylabel(f"greedy {y.replace('_', ' ')}")
     if logy:
         ax.set_yscale("log")
+        plain_ticks(ax)
     ax.set_title(title)
     ax.grid(alpha=0.3)
     ax.legend()

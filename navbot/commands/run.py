@@ -96,8 +96,12 @@ def run(args) -> int:
         print(line)
     refs = summary.get("references", {})
     if "optimum" in refs:
+        grid = refs["optimum"].get("grid")
+        note = f" on a {grid}x{grid} grid" if grid else ""
+        if scenario.quick and grid:
+            note += " (quick mode: a coarser grid than the full run's, so a little higher)"
         print(
-            f"  optimum {refs['optimum']['mean_at_a0']:.2f}, velocity heuristic "
+            f"  optimum {refs['optimum']['mean_at_a0']:.2f}{note}, velocity heuristic "
             f"{refs['heuristic']['mean_at_a0']:.2f} (at A0)"
         )
     if summary.get("missing_runs"):

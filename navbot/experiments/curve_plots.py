@@ -9,6 +9,7 @@ import numpy as np
 from navbot.experiments.curve_metrics import _change_points
 from navbot.experiments.scenario import Scenario
 from navbot.extras import require
+from navbot.plots import plain_ticks
 
 __all__ = ["plot_run"]
 
@@ -17,6 +18,13 @@ def _on_grid(runs: list[list[dict]], xs: np.ndarray, y: str = "mean_steps") -> n
     return np.array(
         [np.interp(xs, [r["learning_steps"] for r in rows], [r[y] for r in rows]) for rows in runs]
     )
+
+
+def _mark_evaluations(ax, runs: list[list[dict]], color) -> None:
+    """Markers at the evaluation points (the lines between them are interpolation)."""
+    ex = np.array([r["learning_steps"] for r in runs[0]], dtype=float)
+    ex = ex[ex <= min(r[-1]["learning_steps"] for r in runs)]
+    ax.plot(ex, np.median(_on_grid(runs, ex), axis=0), "o", ms=2.5, color=color)
 
 
 def plot_run(scenario: Scenario, run_dir: Path, curves: dict, refs: dict) -> list[str]:
@@ -54,6 +62,7 @@ def plot_run(scenario: Scenario, run_dir: Path, curves: dict, refs: dict) -> lis
         )
         if len(runs) > 1:
             ax.fill_between(xs, ys.min(axis=0), ys.max(axis=0), alpha=0.15, color=line.get_color())
+        _mark_evaluations(ax, runs, line.get_color())
     amps = refs.get("amplitudes")
     if drift and amps and first_runs:
         xs = np.linspace(0, end, 1500)
@@ -99,7 +108,8 @@ def plot_run(scenario: Scenario, run_dir: Path, curves: dict, refs: dict) -> lis
                 color="k",
                 ls="--",
                 lw=1,
-                label=f"optimum {refs['optimum']['mean_at_a0']:.1f}",
+                label=f"optimum {refs['optimum']['mean_at_a0']:.1f} "
+                f"(value iteration, {refs['optimum'].get('grid', '?')}² grid)",
             )
         ax.axhline(
             refs["heuristic"]["mean_at_a0"],
@@ -116,6 +126,7 @@ def plot_run(scenario: Scenario, run_dir: Path, curves: dict, refs: dict) -> lis
     ax.set_xlabel("learning steps")
     ax.set_ylabel(f"greedy mean steps ({spec['eval_grid']}² starts, cap {spec['eval_cap']})")
     ax.set_yscale("log")
+    plain_ticks(ax)
     ax.set_title(
         f"{scenario.name}" + (" (quick)" if scenario.quick else "") + ": median, min-max over seeds"
     )
@@ -147,6 +158,7 @@ def plot_run(scenario: Scenario, run_dir: Path, curves: dict, refs: dict) -> lis
         ax.set_xlabel("learning episodes after the reversal")
         ax.set_ylabel("greedy mean steps (median over seeds)")
         ax.set_yscale("log")
+        plain_ticks(ax)
         ax.set_title(
             f"{scenario.name}: recovery after each reversal "
             f"(eval every {spec['dense_eval']['every']} episodes)"

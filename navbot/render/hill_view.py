@@ -15,7 +15,14 @@ from __future__ import annotations
 import numpy as np
 import pygame
 
-from navbot.render.view import INK, View, draw_policy_map, draw_text, to_screen
+from navbot.render.view import (
+    ACTION_PALETTE,
+    INK,
+    View,
+    draw_policy_map,
+    draw_text,
+    to_screen,
+)
 
 __all__ = ["HillView"]
 
@@ -126,6 +133,7 @@ class HillView:
                 marker=world.state,
                 title="greedy policy: x across, v up",
             )
+            self._draw_key(s)
         # Figures at the top right.
         lines = list(lines if lines is not None else getattr(world, "info_lines", []))
         lines.append(f"x {x:+6.2f} m   v {v:+5.2f} m/s   A {world.amplitude:+.2f}")
@@ -133,6 +141,15 @@ class HillView:
         for k, text in enumerate(lines):
             draw_text(s, text, (right, 10 + 18 * k), 18)
         return self.view.present()
+
+    def _draw_key(self, s) -> None:
+        """The inset's colour key, under it: what each colour does."""
+        x, y = self.inset.left, self.inset.bottom + 5
+        for colour, name in zip(ACTION_PALETTE, ("push left", "coast", "push right")):
+            pygame.draw.rect(s, colour, pygame.Rect(x, y + 2, 12, 12))
+            pygame.draw.rect(s, INK, pygame.Rect(x, y + 2, 12, 12), 1)
+            draw_text(s, name, (x + 16, y), 15)
+            x += 20 + 7 * len(name)
 
     def save_png(self, path):
         return self.view.save_png(path)
