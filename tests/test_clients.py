@@ -20,10 +20,11 @@ from navbot.serve import ServeConfig, ServerThread
 
 ROOT = Path(__file__).resolve().parents[1]
 
-# Measured (3 seeds, 1500 frames of 16 cars, greedy mean steps from 50 uniform starts):
-# untrained 188.8 / 192.4 / 180.5, trained 75.1 / 63.8 / 59.2, gains 113.8 / 128.6 / 121.4.
-# Asserted: a gain of at least 55 steps, about half the smallest gain seen.
-GODOT_MARGIN = 55.0
+# Measured (3 seeds, 1500 frames of 16 cars, greedy mean steps from 50 uniform starts,
+# default "planning" preset): untrained 188.8 / 192.4 / 180.5, trained 64.5 / 54.5 / 50.7,
+# gains 124.4 / 137.9 / 129.8. Asserted: a gain of at least 60 steps, about half the
+# smallest gain seen.
+GODOT_MARGIN = 60.0
 
 
 def _godot() -> str:
@@ -44,6 +45,7 @@ def _godot() -> str:
     return found
 
 
+@pytest.mark.slow  # about 10-15 s: 24,000 transitions through a real Godot
 def test_godot_scene_learns_mountain_car(tmp_path):
     godot = _godot()
     project = tmp_path / "godot"

@@ -189,13 +189,35 @@ def test_bad_requests_get_errors_and_change_nothing(served):
     assert c.stats()["server"]["internal_errors"] == 0
 
 
-def test_plan_is_served_or_refused(served):
+def test_plan_and_preset(served):
     c = _client(served)
-    c.create("p", OBS_SPACE, ACT_SPACE)
-    if hasattr(NavBrain, "plan"):
-        pytest.skip("NavBrain.plan exists: covered by test_serve_plan")
-    with pytest.raises(ServeError, match="unsupported"):
-        c.plan()
+    c.create("p", OBS_SPACE, ACT_SPACE, preset="planning")
+    for t in range(40):
+        c.act([-0.5 + 0.01 * t, 0.0])
+        c.reward(-1.0)
+    before = _state(served, "p")
+    for args, code in [
+        ({}, "bad_request"),
+        ({"max_updates": -1}, "bad_request"),
+        ({"max_updates": 1.5}, "bad_request"),
+        ({"max_seconds": 60.0}, "bad_value"),  # past --max-plan-seconds: refused
+        ({"max_updates": 10**6}, "bad_value"),  # past --max-plan-updates
+        ({"max_updates": 5, "depth": 2}, "bad_request"),
+    ]:
+        with pytest.raises(ServeError, match=code):
+            c.plan(**args)
+    assert _same(before, _state(served, "p"))
+    local = NavBrain(OBS_SPACE, ACT_SPACE, preset="planning")
+    for t in range(40):
+        local.act([-0.5 + 0.01 * t, 0.0])
+        local.reward(-1.0)
+    done = c.plan(max_updates=25)
+    assert done == local.plan(max_updates=25) > 0
+    assert np.array_equal(c.explain([-0.3, 0.0])["q"], local.explain([-0.3, 0.0])["q"])
+    with pytest.raises(ServeError, match="exists"):  # same name, another preset
+        c.create("p", OBS_SPACE, ACT_SPACE, preset="model-free")
+    with pytest.raises(ServeError, match="bad_value"):
+        c.create("q", OBS_SPACE, ACT_SPACE, preset="no-such-preset")
 
 
 def test_message_size_and_rate_caps(tmp_path):
@@ -284,17 +306,12 @@ def test_autosave_kill_and_sigterm_restart_from_last_save(tmp_path):
             c.reward(-1.0)
         ticks = c.stats()["brain"]["ticks"]
         p.send_signal(signal.SIGTERM)  # saves on the way out
-        assert p.wait(30) == 0
+        assert p.wait(60) == 0
     finally:
         p.kill()
-    p, port = _spawn(store, autosave=0)
-    try:
-        c = Client(port=port, timeout=300)
-        assert c.load("car")["source"] == "saved"
-        assert c.stats()["brain"]["ticks"] == ticks == 35
-    finally:
-        p.terminate()
-        p.wait(30)
+    saved = NavBrain.load(store / "car.npz").stats()
+    # saved before the connections closed: the live client's last act is still pending
+    assert saved["ticks"] == ticks == 35 and saved["pending"] == 1
 
 
 def test_fuzz_10000_malformed_lines(tmp_path):

@@ -27,6 +27,12 @@ def register(sub) -> None:
     p.add_argument("--max-rate", type=float, default=50_000.0, help="requests/s per connection")
     p.add_argument("--burst", type=positive_int, default=50_000, help="token bucket size")
     p.add_argument("--max-brains", type=positive_int, default=64)
+    p.add_argument(
+        "--max-plan-seconds", type=float, default=0.05, help="cap of one plan's max_seconds"
+    )
+    p.add_argument(
+        "--max-plan-updates", type=positive_int, default=10_000, help="cap of its max_updates"
+    )
     p.set_defaults(func=run)
 
 
@@ -44,5 +50,7 @@ def run(args) -> int:
         max_rate=args.max_rate,
         burst=args.burst,
         max_brains=args.max_brains,
+        max_plan_seconds=args.max_plan_seconds,
+        max_plan_updates=args.max_plan_updates,
     )
     return serve(config, log=lambda text: print(text, flush=True))

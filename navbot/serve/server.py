@@ -56,17 +56,21 @@ class ServeConfig:
     """live brains at most"""
     max_agents: int = 100_000
     """distinct agent ids per connection and brain"""
+    max_plan_seconds: float = 0.05
+    """largest max_seconds of one plan request (every client waits meanwhile)"""
+    max_plan_updates: int = 10_000
+    """largest max_updates of one plan request"""
 
     def __post_init__(self) -> None:
         if not isinstance(self.port, int) or not 0 <= self.port <= 65535:
             raise ValueError(f"serve port must be an integer in 0..65535, got {self.port!r}")
-        for name in ("autosave", "max_rate"):
+        for name in ("autosave", "max_rate", "max_plan_seconds"):
             v = getattr(self, name)
             if not isinstance(v, int | float) or not np.isfinite(v) or v < 0:
                 raise ValueError(f"serve {name} must be a finite number >= 0, got {v!r}")
         if self.max_rate <= 0:
             raise ValueError(f"serve max_rate must be > 0, got {self.max_rate!r}")
-        for name in ("max_message_bytes", "burst", "max_brains", "max_agents"):
+        for name in ("max_message_bytes", "burst", "max_brains", "max_agents", "max_plan_updates"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"serve {name} must be an integer >= 1, got {v!r}")
@@ -462,10 +466,12 @@ class Server:
         for field in ("observation_space", "action_space"):
             if not isinstance(msg[field], dict):
                 raise ProtocolError("bad_request", f"{field} must be an object like {{'n': 3}}")
-        if preset is not None:
-            config = _preset_config(preset, config)
+        if preset is not None and not isinstance(preset, str):
+            raise ProtocolError("bad_request", f"preset must be a string, got {preset!r:.40}")
         try:  # build it first: validates spaces and config; used when the name is new
-            fresh = NavBrain(msg["observation_space"], msg["action_space"], config or None, seed)
+            fresh = NavBrain(
+                msg["observation_space"], msg["action_space"], config or None, seed, preset=preset
+            )
         except ValueError as exc:
             raise ProtocolError("bad_value", f"create {name}: {exc}") from None
         hosted = self.brains.get(name)
@@ -473,14 +479,14 @@ class Server:
         if hosted is None:
             saved = self._load_saved(name)
             if saved is not None:
-                _check_same(name, saved, fresh, bool(config))
+                _check_same(name, saved, fresh, bool(config) or preset is not None)
                 hosted = self._host(name, saved, "saved")
                 source = "saved"
             else:
                 hosted = self._host(name, fresh, "new")
                 source = "new"
         else:
-            _check_same(name, hosted.brain, fresh, bool(config))
+            _check_same(name, hosted.brain, fresh, bool(config) or preset is not None)
         self._attach(conn, hosted)
         return {"ok": True, "brain": name, "source": source, **_spaces(hosted.brain)}
 
@@ -616,13 +622,32 @@ class Server:
                 "unsupported", "this navbot's NavBrain has no plan(); nothing was changed"
             )
         args = P.optional_dict(msg.get("args"), "args")
+        P.check_fields({"op": "plan", **args}, frozenset({"op", "max_updates", "max_seconds"}))
+        cap = self.config.max_plan_seconds
+        mu, ms = args.get("max_updates"), args.get("max_seconds")
+        if mu is not None and (mu.__class__ is not int or mu < 0):
+            raise ProtocolError("bad_request", f"max_updates must be an int >= 0, got {mu!r:.40}")
+        if mu is not None and mu > self.config.max_plan_updates:
+            raise ProtocolError(
+                "bad_value",
+                f"max_updates must be <= {self.config.max_plan_updates} (--max-plan-updates)",
+            )
+        if ms is not None:
+            ms = P.number(ms, "max_seconds")
+            if not 0 <= ms <= cap:
+                raise ProtocolError(
+                    "bad_value", f"max_seconds must be in [0, {cap:g}] (--max-plan-seconds)"
+                )
+        if mu is None and ms is None:
+            raise ProtocolError("bad_request", "plan needs max_updates or max_seconds")
+        # one thread serves every client: both caps bound how long a plan blocks the others
         try:
-            result = plan(**args)
-        except TypeError as exc:
-            raise ProtocolError("bad_request", f"plan: {exc}") from None
+            done = plan(max_updates=mu, max_seconds=None if ms is None else float(ms))
         except ValueError as exc:
             raise ProtocolError("bad_value", f"plan: {exc}") from None
-        return {"ok": True, "plan": P.jsonable(_plain(result))}
+        if done:
+            hosted.dirty = True
+        return {"ok": True, "plan": P.jsonable(_plain(done))}
 
     def _explain(self, conn: _Conn, msg: dict) -> dict:
         P.check_fields(msg, _EXPLAIN, ("obs",))
@@ -713,28 +738,6 @@ def _check_same(name: str, brain: NavBrain, fresh: NavBrain, check_config: bool)
             f"brain {name!r} exists with another config: {brain.config.learner} "
             f"{dataclasses.asdict(brain.learner.config)}",
         )
-
-
-def _preset_config(preset, config: dict) -> dict:
-    """A config from a named preset (navbot.presets, when this navbot has one)."""
-    if not isinstance(preset, str):
-        raise ProtocolError("bad_request", f"preset must be a string, got {preset!r:.40}")
-    try:
-        from navbot import presets  # noqa: F401  (issue 11)
-    except ImportError:
-        raise ProtocolError("unsupported", "this navbot has no presets") from None
-    getter = getattr(presets, "preset_config", None) or getattr(presets, "get_preset", None)
-    if getter is None:
-        raise ProtocolError("unsupported", "this navbot's presets module has no lookup")
-    try:
-        base = getter(preset)
-    except (KeyError, ValueError) as exc:
-        raise ProtocolError("bad_value", f"preset {preset!r}: {exc}") from None
-    if dataclasses.is_dataclass(base):
-        base = dataclasses.asdict(base)
-    merged = dict(base)
-    merged.update(config)
-    return merged
 
 
 def _plain(result):

@@ -10,9 +10,9 @@ const SEED = Number(process.env.NAVBOT_SEED ?? 0);
 const FRAMES = Number(process.env.NAVBOT_FRAMES ?? 1500); // batch ticks of CARS cars each
 const CARS = 16;
 const STARTS = 50; // greedy evaluation from fixed uniform starts, at most 200 steps each
-// Margin set from measurement (3 seeds, 1500 frames of 16 cars): untrained 196.3 / 176.8 /
-// 180.7 greedy mean steps, trained 56.7 / 54.9 / 52.9, so at least 121.9 fewer. Asserted:
-// 60 fewer, half the smallest gain seen.
+// Margin set from measurement (3 seeds, 1500 frames of 16 cars, default "planning" preset):
+// untrained 196.3 / 176.8 / 180.7 greedy mean steps, trained 53.1 / 55.3 / 49.0, so at
+// least 121.5 fewer. Asserted: 60 fewer, about half the smallest gain seen.
 const MARGIN = 60;
 const OBS = { low: [-1.2, -0.07], high: [0.5, 0.07] };
 
