@@ -34,7 +34,6 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=0.0, help="stop after N simulated s")
     ap.add_argument("--png", default=None, help="save the last frame as PNG")
     ap.add_argument("--gif", default=None, help="save a GIF of the run (headless)")
-    ap.add_argument("--gif-every", type=int, default=6, help="control steps between GIF frames")
     ap.add_argument("--brain", default=None, help="load/save the brain at this .npz path")
     args = ap.parse_args(argv)
     if args.headless:
@@ -77,6 +76,12 @@ def main(argv=None) -> int:
     obs = world.observe()
     frames = []
     steps = int(args.seconds / world.control_dt) if args.seconds > 0 else None
+    if args.gif and steps is None:
+        ap.error("--gif needs --seconds")
+    if args.gif:  # clips from the start, middle and end, at the simulation's own speed
+        from navbot.render.view import gif_clips
+
+        keep_gif, gif_fps = gif_clips(steps, world.control_dt)
     t = 0
     while steps is None or t < steps:
         if not args.headless:
@@ -133,7 +138,7 @@ def main(argv=None) -> int:
         view.track()
         if not args.headless:
             view.render()
-        elif args.gif and t % args.gif_every == 0:
+        elif args.gif and keep_gif(t):
             frames.append(view.render())
         t += 1
     if args.png:
@@ -142,7 +147,7 @@ def main(argv=None) -> int:
     if args.gif and frames:
         from navbot.render.view import save_gif
 
-        save_gif(frames, args.gif, fps=max(int(1 / (world.control_dt * args.gif_every)), 1))
+        save_gif(frames, args.gif, fps=gif_fps)
         print(f"wrote {args.gif} ({len(frames)} frames)")
     if args.brain:
         brain.save(args.brain)

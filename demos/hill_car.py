@@ -5,12 +5,15 @@ are the episode, the learning steps, the number of cases, the last greedy evalua
 (mean steps to the flag from an n x n grid of starts) and the greedy policy as an inset.
 
     python demos/hill_car.py                      # window; Esc or close to stop
-    python demos/hill_car.py --headless --seconds 60 --out runs/hill-demo
-    python demos/hill_car.py --plot-run runs/hill-2026... --out hill-curve.png
+    python demos/hill_car.py --headless --seconds 3000 --gif    # into runs/hill-demo/
+    python demos/hill_car.py --plot-run runs/hill-2026... --out runs/hill-curve.png
 
-Headless runs draw nothing on screen and never sleep: they write a few PNG frames (and
-``hill.gif`` with ``--gif``), ``curve.csv`` and ``curve.png`` (greedy mean steps against
-learning steps, with this world's optimum when ``navbot optimum hill`` has been cached).
+``--seconds`` is simulated time (0.1 s per learning step), as in the other demos.
+Headless runs draw nothing on screen and never sleep: they write PNG frames spread over
+the whole run (and ``hill.gif`` with ``--gif``: clips from the start, middle and end at
+the simulation's own speed), ``curve.csv`` and ``curve.png`` (greedy mean steps against
+learning steps, with this world's optimum once ``navbot optimum hill`` has cached it; the
+plot says so when it has not).
 ``--plot-run`` draws the curves of a ``navbot run scenarios/hill.toml`` folder (median and
 range over seeds) against the optimum and the velocity heuristic, and writes one PNG.
 """
@@ -31,7 +34,9 @@ import numpy as np
 def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--headless", action="store_true", help="no window; write frames and a curve")
-    p.add_argument("--seconds", type=float, default=0.0, help="stop after this wall time (0: no)")
+    p.add_argument(
+        "--seconds", type=float, default=0.0, help="stop after this simulated time (0: no)"
+    )
     p.add_argument("--steps", type=int, default=0, help="stop after this many learning steps")
     p.add_argument("--learner", default="case-based", help="the brain's learner (registry name)")
     p.add_argument(
@@ -84,6 +89,9 @@ def optimum_mean() -> float | None:
     return best[1] if best else None
 
 
+NO_OPTIMUM = "no optimum line: `navbot optimum hill` (a few minutes, once) caches it"
+
+
 def plot_curve(rows: list[dict], path: Path, optimum: float | None) -> None:
     import matplotlib
 
@@ -94,6 +102,8 @@ def plot_curve(rows: list[dict], path: Path, optimum: float | None) -> None:
     ax.plot([r["steps"] for r in rows], [r["mean_steps"] for r in rows], "o-", label="greedy")
     if optimum:
         ax.axhline(optimum, color="k", ls="--", lw=1, label=f"optimum {optimum:.1f}")
+    else:
+        ax.text(0.01, 0.01, NO_OPTIMUM, transform=ax.transAxes, fontsize=7, color="gray")
     ax.set_xlabel("learning steps")
     ax.set_ylabel("mean steps to the flag")
     ax.set_title("NavBrain on the hill world")
@@ -128,6 +138,8 @@ def plot_run(run_dir: Path, out: Path) -> None:
     if opt:
         ax.axhline(opt, color="k", ls="--", lw=1, label=f"optimum {opt:.1f}")
         ax.axhline(1.15 * opt, color="k", ls=":", lw=1, label=f"1.15 x optimum {1.15 * opt:.1f}")
+    else:
+        ax.text(0.01, 0.01, NO_OPTIMUM, transform=ax.transAxes, fontsize=7, color="gray")
     world = HillWorld()
     heur = evaluate_policy(world, velocity_heuristic(world)).mean
     ax.axhline(heur, color="tab:red", ls="-.", lw=1, label=f"velocity heuristic {heur:.1f}")
@@ -153,8 +165,8 @@ def main(argv=None) -> int:
     from navbot.brain import NavBrain
     from navbot.evaluation import evaluate_policy
     from navbot.render.hill_view import HillView
-    from navbot.render.view import save_gif
-    from navbot.worlds.hill import HillWorld
+    from navbot.render.view import gif_clips, save_gif
+    from navbot.worlds.hill import CONTROL_DT, HillWorld
 
     world = HillWorld(max_episode_steps=args.episode_cap)
     brain = NavBrain(
@@ -166,11 +178,7 @@ def main(argv=None) -> int:
     out = Path(args.out)
     if args.headless:
         out.mkdir(parents=True, exist_ok=True)
-    view = HillView(
-        render_mode="rgb_array" if args.headless else "human",
-        fps=args.fps,
-        keep_frames=args.headless and args.gif,
-    )
+    view = HillView(render_mode="rgb_array" if args.headless else "human", fps=args.fps)
     policy = brain.learner.greedy_actions
     rows: list[dict] = []
     t0 = time.perf_counter()
@@ -202,11 +210,14 @@ def main(argv=None) -> int:
             f"greedy mean steps {greedy}",
         ]
 
-    deadline = t0 + args.seconds if args.seconds else None
+    # the run's length in steps: --steps, or --seconds of simulated time, whichever ends first
+    limits = [n for n in (args.steps, round(args.seconds / CONTROL_DT)) if n]
+    horizon = min(limits) if limits else None
     frame_every = None
-    if args.headless and args.frames:
-        horizon = args.steps or None
-        frame_every = max(1, (horizon or 20000) // args.frames)
+    if args.headless and args.frames and horizon:
+        frame_every = max(1, horizon // args.frames)  # frames spread over the whole run
+    keep_gif, gif_fps = gif_clips(horizon, CONTROL_DT) if args.gif and horizon else (None, 1)
+    gif_frames: list[np.ndarray] = []
     rng_seed = np.random.SeedSequence(args.seed).generate_state(1)[0]
     obs, _ = world.reset(seed=int(rng_seed))
     evaluate(0, 0)
@@ -222,15 +233,20 @@ def main(argv=None) -> int:
             view.draw(world, policy=policy, lines=lines(episodes, steps))
             if view.closed:
                 break
-        if frame_every and steps % frame_every == 0 and len(saved) < args.frames:
-            view.draw(world, policy=policy, lines=lines(episodes, steps))
-            saved.append(str(view.save_png(out / f"frame_{steps:07d}.png")))
+        png_due = frame_every and steps % frame_every == 0 and len(saved) < args.frames
+        gif_due = keep_gif is not None and keep_gif(steps - 1)
+        if args.headless and (png_due or gif_due):
+            frame = view.draw(world, policy=policy, lines=lines(episodes, steps))
+            if gif_due:
+                gif_frames.append(frame)
+            if png_due:
+                saved.append(str(view.save_png(out / f"frame_{steps:07d}.png")))
         if term or trunc:
             episodes += 1
             obs, _ = world.reset()
         if steps % args.eval_every == 0:
             evaluate(steps, episodes)
-        if (args.steps and steps >= args.steps) or (deadline and time.perf_counter() > deadline):
+        if horizon and steps >= horizon:
             break
     if not rows or rows[-1]["steps"] != steps:
         evaluate(steps, episodes)
@@ -242,8 +258,8 @@ def main(argv=None) -> int:
             w.writeheader()
             w.writerows(rows)
         plot_curve(rows, out / "curve.png", optimum_mean())
-        if args.gif and view.frames:
-            save_gif(view.frames, out / "hill.gif", fps=4)
+        if gif_frames:
+            save_gif(gif_frames, out / "hill.gif", fps=gif_fps)
         print(f"wrote {len(saved)} frames, curve.csv and curve.png to {out}")
     view.close()
     return 0

@@ -21,6 +21,7 @@ A world view subclasses nothing: it owns a ``View`` and draws on ``view.surface`
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -34,6 +35,7 @@ __all__ = [
     "RENDER_MODES",
     "View",
     "init_display",
+    "gif_clips",
     "surface_to_array",
     "draw_text",
     "draw_policy_map",
@@ -272,6 +274,36 @@ class View:
             pygame.display.quit()
             self._window = None
         self.closed = True
+
+
+def gif_clips(
+    total_steps: int,
+    step_seconds: float,
+    clips: int = 3,
+    clip_seconds: float = 3.0,
+    max_fps: int = 20,
+):
+    """Which steps a GIF keeps so that it plays at the simulation's own speed.
+
+    ``clips`` clips of ``clip_seconds`` simulated seconds, spread evenly from the start to
+    the end of a run of ``total_steps`` steps of ``step_seconds`` each (the whole run if it
+    is shorter). Returns ``(keep, fps)``: ``keep(t)`` is True for the steps to draw.
+    """
+    if total_steps < 1 or step_seconds <= 0:
+        raise ValueError(f"gif_clips needs steps >= 1 and a step time > 0, got {total_steps}")
+    every = max(1, math.ceil(1.0 / (step_seconds * max_fps)))
+    fps = max(1, round(1.0 / (step_seconds * every)))
+    length = max(1, round(clip_seconds / step_seconds))
+    if total_steps <= clips * length:
+        starts = [0]
+        length = total_steps
+    else:
+        starts = [round(k * (total_steps - length) / max(clips - 1, 1)) for k in range(clips)]
+
+    def keep(t: int) -> bool:
+        return any(s <= t < s + length and (t - s) % every == 0 for s in starts)
+
+    return keep, fps
 
 
 def save_gif(
