@@ -331,11 +331,14 @@ def test_bench_brain_runs_small(tmp_path, capsys):
 
     out = tmp_path / "bench.json"
     argv = ["bench", "brain", "--sizes", "50,200", "--ticks", "40", "--rounds", "2"]
+    argv += ["--tile-train", "100"]
     assert main([*argv, "--batch", "20", "--bots", "4", "--json", str(out)]) == 0
     text = capsys.readouterr().out
     assert "ratio 200/50 cases" in text and "x tabular" in text and "states/s" in text
+    assert "x tile coding" in text
     res = json.loads(out.read_text())
     assert res["ticks"] == 40 and res["tick_us_200"] > 0 and res["bytes_per_case_50"] > 0
+    assert res["tile_coding_tick_us"] > 0 and res["ratio_tile_coding_50"] > 0
 
 
 def _write_npz(path, **arrays):

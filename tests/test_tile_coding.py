@@ -8,7 +8,10 @@ import numpy as np
 import pytest
 
 from navbot import NavBrain
+from navbot.experiments.curve_table import curve_table
+from navbot.experiments.curve_table import main as curve_table_main
 from navbot.experiments.loop import train_run
+from navbot.experiments.runner import curve_csv_bytes
 from navbot.io import atomic_write_npz, load_npz
 from navbot.learners import make_learner
 from navbot.learners.tile_coding import TileCodingConfig, TileCodingSarsa
@@ -92,6 +95,14 @@ def test_sarsa_acts_the_action_it_bootstrapped_on():
         a2 = int(tc.get_state()["next_action"][0, 1])
         assert tc.act(s2) == a2
         assert tc.act(s2.copy()) == a2  # by value, not identity
+    # the fused tick gives the same actions and weights as learn + act
+    t1, t2 = learner(epsilon=0.3, seed=4), learner(epsilon=0.3, seed=4)
+    for i in range(30):
+        s, a, s2 = rng.random(2), int(rng.integers(3)), rng.random(2)
+        t1.learn(s, a, -1.0, s2, False)
+        explore = i % 5 != 4
+        assert t1.act(s2, explore) == t2.learn_act(s, a, -1.0, s2, explore)
+    np.testing.assert_array_equal(t1.w, t2.w)
     # the greedy query draws nothing and takes the first best action
     before = tc.get_state()["rng"].copy()
     tc.w[:] = 0.0
@@ -265,3 +276,29 @@ def test_navbrain_keeps_one_trace_per_agent(tmp_path):
     assert acts[0] == acts[1]
     np.testing.assert_array_equal(brain.learner.w, other.learner.w)
     assert brain.stats()["learner"] == "tile-coding"
+
+
+def test_bench_learners_prints_the_tile_coding_ratio(capsys):
+    from navbot.cli import main
+
+    argv = ["bench", "learners", "--learners", "case-based,tile-coding"]
+    assert main([*argv, "--steps", "300", "--ticks", "60"]) == 0
+    text = capsys.readouterr().out
+    assert "tile-coding" in text and "case-based tick / tile-coding tick:" in text
+
+
+def test_curve_table_medians_and_steps_to_levels(tmp_path, capsys):
+    (tmp_path / "curves").mkdir()
+    base = {"episodes": 0, "amplitude": 1.0, "median_steps": 0.0, "max_steps": 0.0}
+    base.update(success=1.0, items=0)
+    for seed, means in enumerate([[400, 70, 58, 54], [400, 90, 61, 59], [400, 80, 59, 51]]):
+        rows = [dict(base, learning_steps=5000 * i, mean_steps=m) for i, m in enumerate(means)]
+        (tmp_path / "curves" / f"tiles-seed{seed}.csv").write_bytes(curve_csv_bytes(rows))
+    table = curve_table(tmp_path, [5000, 15000], [60.0, 55.0])
+    # medians 80 and 54; first <= 60 at 10k / 15k / 10k; first <= 55 at 15k / never / 15k
+    assert "| tiles | 3 | 80.0 | 54.0 | 10k | 15k |" in table
+    assert "| tiles | 2 | 80.0 | 56.5 | 12.5k | never |" in curve_table(
+        tmp_path, [5000, 15000], [60.0, 55.0], seeds=2
+    )
+    assert curve_table_main([str(tmp_path / "nowhere")]) == 2
+    assert "no curves/ folder" in capsys.readouterr().err

@@ -34,6 +34,13 @@ def add_arguments(p) -> None:
     p.add_argument("--fixed-radius", action="store_true", help="same tau_s at every size")
     p.add_argument("--batch", type=int, default=10000, help="states per batch greedy call")
     p.add_argument("--bots", type=int, default=500, help="bots in the batch tick")
+    p.add_argument(
+        "--tile-train",
+        type=int,
+        default=20000,
+        help="learning ticks of the tile-coding brain before timing (its tick depends on "
+        "the episode length through its live traces; default 20000)",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", default=None, help="also write the figures to this JSON file")
 
@@ -235,6 +242,7 @@ def run(args) -> int:
     if args.ticks < args.rounds or args.rounds < 1:
         raise ValueError(f"--ticks ({args.ticks}) must be >= --rounds ({args.rounds}) >= 1")
     rng = np.random.default_rng(args.seed)
+    box = MountainCar.observation_space
     configs: dict[str, _Bot] = {}
     brains = {}
     for n in sizes:
@@ -247,6 +255,10 @@ def run(args) -> int:
     configs[f"learner {n_big}"] = _Bot(bare, MountainCar(), args.seed, bare=True)
     tab = NavBrain(MountainCar.observation_space, {"n": 3}, {"learner": "tabular"}, args.seed)
     configs["tabular"] = _Bot(tab, MountainCar(), args.seed, bare=False)
+    if "tile-coding" in LEARNERS:  # the classical peer: issue 11 compares ticks against it
+        tiles = NavBrain(box, {"n": 3}, {"learner": "tile-coding"}, args.seed)
+        configs["tile-coding"] = _Bot(tiles, MountainCar(), args.seed, bare=False)
+        configs["tile-coding"].run(max(0, args.tile_train))
 
     for bot in configs.values():  # warm-up: numba compilation, caches
         bot.run(1000)
@@ -260,7 +272,6 @@ def run(args) -> int:
         k: (float(np.median(np.concatenate(v))) - 2 * timer) / 1000.0 for k, v in samples.items()
     }
 
-    box = MountainCar.observation_space
     res: dict = {"ticks": chunk * args.rounds, "sizes": sizes, "fixed_radius": args.fixed_radius}
     print(
         f"NavBrain act+reward tick, Mountain-Car, 3 actions, median of {chunk * args.rounds} "
@@ -279,10 +290,14 @@ def run(args) -> int:
         probes = rng.uniform(box.low, box.high, size=(200, box.dim))
         active = np.mean([len(brains[n].explain(x)["case_ids"]) for x in probes])
         per_case = st["bytes"] / max(st["cases"], 1)
+        vs_tiles = ""
+        if "tile-coding" in med:
+            res[f"ratio_tile_coding_{n}"] = med[f"brain {n}"] / med["tile-coding"]
+            vs_tiles = f", {res[f'ratio_tile_coding_{n}']:.2f}x tile coding"
         print(
             f"  {n:>7} cases (now {st['cases']}, tau_s {cfg.tau_s:.4f}, ~{active:.0f} active): "
-            f"{med[f'brain {n}']:7.2f} us   ({med[f'brain {n}'] / med['tabular']:.2f}x tabular)"
-            f"   {per_case:.0f} bytes/case allocated"
+            f"{med[f'brain {n}']:7.2f} us   ({med[f'brain {n}'] / med['tabular']:.2f}x tabular"
+            f"{vs_tiles})   {per_case:.0f} bytes/case allocated"
         )
         res[f"tick_us_{n}"] = med[f"brain {n}"]
         res[f"ratio_tabular_{n}"] = med[f"brain {n}"] / med["tabular"]
@@ -299,6 +314,12 @@ def run(args) -> int:
         f"{sc_lo:.2f} us at {lo}, {sc_hi:.2f} us at {hi} cases, ratio {sc_hi / sc_lo:.2f}"
     )
     print(f"  tabular (100x100 cells) tick: {med['tabular']:.2f} us")
+    if "tile-coding" in med:
+        res["tile_coding_tick_us"] = med["tile-coding"]
+        print(
+            f"  tile-coding Sarsa(lambda) (8 tilings of 8x8, trained {args.tile_train} ticks) "
+            f"tick: {med['tile-coding']:.2f} us (issue 11 floor: case-based <= 1.5x this)"
+        )
     overhead = med[f"brain {hi}"] - med[f"learner {hi}"]
     print(
         f"  bare case-based learner at {hi} cases (learn+act, no NavBrain): "

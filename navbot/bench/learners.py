@@ -2,8 +2,9 @@
 
 Every learner is trained on Mountain-Car (discrete actions, the paper's learning episodes:
 random starts, at most 200 steps) for the same ``--steps`` budget, without evaluations.
-Then ``--ticks`` further learning ticks (one ``act`` + one ``learn``) are timed for all
-learners side by side, in interleaved blocks, so machine load affects them alike. Memory is
+Then ``--ticks`` further learning ticks (one ``act`` + one ``learn``; the world's step is
+not timed) are timed for all learners side by side, in interleaved blocks, so machine load
+affects them alike. Memory is
 the learner's own ``stats()``: ``items`` stored (cases, points, cells) and ``bytes`` of
 stored values. Ratios are to "case-based" when it is registered and among the learners.
 """
@@ -51,18 +52,27 @@ class _Runner:
         )
         self.obs, _ = self.world.reset(seed=world_seed)
 
-    def ticks(self, n: int) -> None:
+    def ticks(self, n: int) -> float:
+        """Run ``n`` ticks; return the seconds spent in the learner (the world not timed)."""
         world, learner = self.world, self.learner
+        pc = time.perf_counter_ns
         obs = self.obs
+        spent = 0
         for _ in range(n):
+            t0 = pc()
             a = learner.act(obs, explore=True)
+            t1 = pc()
             nxt, r, term, trunc, _ = world.step(a)
+            t2 = pc()
             learner.learn(obs, a, r, nxt, term)
-            obs = nxt
             if term or trunc:
                 learner.end_episode()
+            spent += t1 - t0 + pc() - t2
+            obs = nxt
+            if term or trunc:
                 obs, _ = world.reset()
         self.obs = obs
+        return spent * 1e-9
 
 
 def run(args) -> int:
@@ -103,9 +113,7 @@ def run(args) -> int:
     while left > 0:
         n = min(block, left)
         for r in runners:
-            t0 = time.perf_counter()
-            r.ticks(n)
-            spent[r.name] += time.perf_counter() - t0
+            spent[r.name] += r.ticks(n)
         left -= n
     rows = []
     for r in runners:
@@ -149,6 +157,12 @@ def run(args) -> int:
         print(f"({REFERENCE!r} is not among the learners: no ratios)")
     else:
         print(f"ratios (x) are to {REFERENCE}, measured in this run")
+        tiles = next((row for row in rows if row["learner"] == "tile-coding"), None)
+        if tiles and tiles["tick_us"]:
+            print(
+                f"{REFERENCE} tick / tile-coding tick: {ref['tick_us'] / tiles['tick_us']:.2f} "
+                "(issue 11 floor for the model-free case-based learner: <= 1.5)"
+            )
     if args.out:
         clean = [
             {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in r.items()}

@@ -474,6 +474,15 @@ class TileCodingSarsa(Learner):
         self.updates += 1
         return delta
 
+    def learn_act(self, state, action, reward, next_state, explore: bool = True):
+        """``learn(state, action, reward, next_state, False)`` then ``act(next_state,
+        explore)`` (NavBrain's fused tick): exploring, the action is the a' that learn drew.
+        """
+        self.learn(state, action, reward, next_state, False)
+        if explore:
+            return self._action(int(self._mem.mem[1]))
+        return self.act(next_state, False)
+
     def q_values(self, states) -> np.ndarray:
         S = self.observation_space.check_batch("states", states)
         S = np.ascontiguousarray(S)
