@@ -32,6 +32,10 @@ _MISSING = dataclasses.MISSING
 class ConfigError(ValueError):
     """A config value of the wrong type or out of its bounds; names field and form."""
 
+    def __init__(self, field: str, detail: str):
+        super().__init__(f"{field}: {detail}" if field else detail)
+        self.field, self.detail = field, detail
+
 
 def setting(
     default: Any = _MISSING,
@@ -41,12 +45,14 @@ def setting(
     lo_open: bool = False,
     choices: tuple | None = None,
     max_items: int | None = None,
+    min_items: int | None = None,
     default_factory: Any = _MISSING,
 ) -> Any:
     """A dataclass field with its bounds: ``lo <= v <= hi`` (``lo < v`` with ``lo_open``),
-    one of ``choices``, at most ``max_items`` array items (each item within the bounds)."""
-    meta = {"lo": lo, "hi": hi, "lo_open": lo_open, "choices": choices, "max_items": max_items}
-    meta = {k: v for k, v in meta.items() if v not in (None, False)}
+    one of ``choices``, ``min_items`` to ``max_items`` array items (each within the bounds)."""
+    meta = {"lo": lo, "hi": hi, "lo_open": lo_open, "choices": choices}
+    meta |= {"max_items": max_items, "min_items": min_items}
+    meta = {k: v for k, v in meta.items() if v is not None and v is not False}
     if default_factory is not _MISSING:
         return dataclasses.field(default_factory=default_factory, metadata=meta)
     return dataclasses.field(default=default, metadata=meta)
@@ -67,15 +73,19 @@ def _is_num(v: Any) -> bool:
     return isinstance(v, int | float) and not isinstance(v, bool)
 
 
+def _n(v: float) -> str:
+    return str(v) if _is_int(v) else f"{v:g}"
+
+
 def _bounds_text(meta: dict) -> str:
     lo, hi = meta.get("lo"), meta.get("hi")
     op = ">" if meta.get("lo_open") else ">="
     if lo is not None and hi is not None:
-        return f" in {'(' if meta.get('lo_open') else '['}{lo:g}, {hi:g}]"
+        return f" in {'(' if meta.get('lo_open') else '['}{_n(lo)}, {_n(hi)}]"
     if lo is not None:
-        return f" {op} {lo:g}"
+        return f" {op} {_n(lo)}"
     if hi is not None:
-        return f" <= {hi:g}"
+        return f" <= {_n(hi)}"
     return ""
 
 
@@ -87,8 +97,7 @@ def expected(hint: Any, meta: dict | None = None) -> str:
     origin, args = typing.get_origin(hint), typing.get_args(hint)
     if origin in (typing.Union, types.UnionType):
         inner = [a for a in args if a is not type(None)]
-        text = " or ".join(expected(a, meta) for a in inner)
-        return text + (" (or omit it)" if type(None) in args else "")
+        return " or ".join(expected(a, meta) for a in inner)
     if origin is typing.Literal:
         return f"one of {list(args)}"
     if hint is bool:
@@ -96,14 +105,15 @@ def expected(hint: Any, meta: dict | None = None) -> str:
     if hint is int:
         return "an integer" + _bounds_text(meta)
     if hint is float:
-        return "a finite number" + _bounds_text(meta)
+        return "a number" + _bounds_text(meta)
     if hint is str:
         return "a string"
     if origin in (tuple, list) or hint in (tuple, list):
         inner = args[0] if args and args[0] is not Ellipsis else Any
-        n = f" of at most {meta['max_items']}" if meta.get("max_items") else ""
-        what = expected(inner, {k: v for k, v in meta.items() if k != "max_items"})
-        return f"an array{n} of {what.removeprefix('a ').removeprefix('an ')}s"
+        lo_n, hi_n = meta.get("min_items"), meta.get("max_items")
+        n = f"{lo_n or 0} to {hi_n} " if hi_n else f"at least {lo_n} " if lo_n else ""
+        what = expected(inner, {k: v for k, v in meta.items() if not k.endswith("_items")})
+        return f"an array of {n}items, each {what}"
     if origin is dict or hint is dict:
         return "a table"
     if dataclasses.is_dataclass(hint):
@@ -145,7 +155,11 @@ def _in_bounds(v: Any, meta: dict) -> bool:
     if isinstance(v, list | tuple):
         if meta.get("max_items") is not None and len(v) > meta["max_items"]:
             return False
-        return all(_in_bounds(x, {k: m for k, m in meta.items() if k != "max_items"}) for x in v)
+        if meta.get("min_items") is not None and len(v) < meta["min_items"]:
+            return False
+        return all(
+            _in_bounds(x, {k: m for k, m in meta.items() if not k.endswith("_items")}) for x in v
+        )
     if not _is_num(v):
         return True
     lo, hi = meta.get("lo"), meta.get("hi")
@@ -157,7 +171,7 @@ def _in_bounds(v: Any, meta: dict) -> bool:
 def check_value(hint: Any, meta: dict, v: Any, where: str) -> None:
     """Raise ``ConfigError`` unless ``v`` has type ``hint`` and lies within ``meta``."""
     if not _type_ok(hint, v) or (v is not None and not _in_bounds(v, meta)):
-        raise ConfigError(f"{where}: expected {expected(hint, meta)}, got {_show(v)}")
+        raise ConfigError(where, f"expected {expected(hint, meta)}, got {_show(v)}")
 
 
 def _fields(cls: type) -> dict[str, tuple[dataclasses.Field, Any]]:
@@ -170,12 +184,12 @@ def read(cls: type, table: Any, where: str) -> Any:
     first (nested dataclass fields are read from nested tables); ``where`` is the dotted
     name of the table in messages. The class's own ``__post_init__`` checks run last."""
     if not isinstance(table, dict):
-        raise ConfigError(f"{where}: expected a table, got {_show(table)}")
+        raise ConfigError(where, f"expected a table, got {_show(table)}")
     fields = _fields(cls)
     unknown = sorted(set(table) - set(fields))
     if unknown:
         raise ConfigError(
-            f"{_j(where, unknown[0])}: expected one of the keys {sorted(fields)} (unknown key)"
+            _j(where, unknown[0]), f"expected one of the keys {sorted(fields)} (unknown key)"
         )
     kwargs = {}
     for name, value in table.items():
@@ -184,14 +198,29 @@ def read(cls: type, table: Any, where: str) -> Any:
             kwargs[name] = read(hint, value, _j(where, name))
             continue
         check_value(hint, dict(f.metadata), value, _j(where, name))
-        kwargs[name] = tuple(value) if typing.get_origin(hint) is tuple else value
+        kwargs[name] = _plain(hint, value)
     for name, (f, _) in fields.items():
         if name not in kwargs and f.default is _MISSING and f.default_factory is _MISSING:
-            raise ConfigError(f"{_j(where, name)}: expected {expected(fields[name][1])} (missing)")
+            raise ConfigError(_j(where, name), f"expected {expected(fields[name][1])} (missing)")
     try:
         return cls(**kwargs)
     except (TypeError, ValueError) as exc:
-        raise ConfigError(f"{where}: {exc}") from None
+        raise ConfigError(where, str(exc)) from None
+
+
+def _plain(hint: Any, value: Any) -> Any:
+    """Integers where a float is declared become floats; arrays of a tuple field, tuples."""
+    if value is None:
+        return None
+    inner = [a for a in typing.get_args(hint) if a is not type(None)]
+    if typing.get_origin(hint) in (typing.Union, types.UnionType) and len(inner) == 1:
+        hint = inner[0]
+    if hint is float:
+        return float(value)
+    if typing.get_origin(hint) is tuple:
+        args = typing.get_args(hint)
+        return tuple(_plain(args[0], v) for v in value) if args else tuple(value)
+    return value
 
 
 def check(obj: Any, where: str = "") -> None:
@@ -216,24 +245,24 @@ def parse_text(hint: Any, text: str, where: str) -> Any:
     elif hint is bool:
         if text.lower() in ("true", "false"):
             return text.lower() == "true"
-        raise ConfigError(f"{where}={text!r}: expected true or false")
+        raise ConfigError(f"{where}={text!r}", "expected true or false")
     elif hint is int:
         try:
             return int(text)
         except ValueError:
-            raise ConfigError(f"{where}={text!r}: expected an integer") from None
+            raise ConfigError(f"{where}={text!r}", "expected an integer") from None
     elif hint is float:
         try:
             v = float(text)
         except ValueError:
-            raise ConfigError(f"{where}={text!r}: expected a number") from None
+            raise ConfigError(f"{where}={text!r}", "expected a number") from None
         if not math.isfinite(v):
-            raise ConfigError(f"{where}={text!r}: expected a finite number")
+            raise ConfigError(f"{where}={text!r}", "expected a finite number")
         return v
     elif hint is str:
         quoted = len(text) >= 2 and text[0] == text[-1] and text[0] in "'\""
         return text[1:-1] if quoted else text
-    raise ConfigError(f"{where}: has a type ({hint}) that cannot be given as text")
+    raise ConfigError(where, f"has a type ({hint}) that cannot be given as text")
 
 
 def _j(where: str, key: str) -> str:

@@ -156,7 +156,7 @@ steps = 1000
         (BASE + "config = { alpha = 7.0 }\n", "learners.tabular.config: expected valid tabular"),
         (BASE + "stepz = 3\n", "x.toml: learners.tabular.stepz: expected one of the keys"),
         ("stpes = 1\n" + BASE, "x.toml: stpes: expected one of the keys"),
-        ("seeds = 0\n" + BASE, "x.toml: seeds: expected an integer >= 1, got 0"),
+        ("seeds = 0\n" + BASE, "x.toml: seeds: expected an integer count in [1, 10000]"),
         (
             'eval_every = "often"\n' + BASE,
             'x.toml: eval_every: expected an integer >= 1, got "often"',
@@ -166,7 +166,10 @@ steps = 1000
         ('schedule = { kind = "reversal", every = 0 }\n' + BASE, "x.toml: schedule:"),
         ("[learners.tabular]\n", "x.toml: learners.tabular.steps: expected a budget"),
         ("steps = 10\n", "x.toml: learners: expected a table of learners"),
-        (BASE + "[quick]\nsteps = -1\n", "x.toml: quick.steps: expected an integer >= 1, got -1"),
+        (
+            BASE + "[quick]\nsteps = -1\n",
+            "x.toml: quick.steps: expected an integer in [1, 10000000000], got -1",
+        ),
         (
             BASE + "[expect]\nlearner.tabluar.final_mean_steps_below = 1\n",
             "x.toml: expect.learner.tabluar: expected a learner label of this scenario",

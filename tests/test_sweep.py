@@ -132,7 +132,7 @@ def test_sweep_table_in_the_scenario(tmp_path):
     _, st = load_sweep(write(tmp_path, TINY + '[sweep]\nmetric = "steps_to_level"\nlevel = 55\n'))
     assert st == SweepSettings("steps_to_level", 55)
     for bad, word in [
-        ('[sweep]\nmetric = "best"\n', "'best'"),
+        ('[sweep]\nmetric = "best"\n', 'sweep.metric: expected one of .*"best"'),
         ("[sweep]\nlevel = -1\n", "-1"),
         ("[sweep]\ngrid = 1\n", "sweep.grid"),
     ]:

@@ -16,6 +16,7 @@ BENCHES = {
     "casebase": "navbot.bench.casebase",
     "learners": "navbot.bench.learners",
     "serve": "navbot.bench.serve",
+    "scenario-fuzz": "navbot.bench.scenario_fuzz",
 }
 
 

@@ -140,6 +140,29 @@ def _check_change(ch: dict) -> None:
         raise ValueError(f"arena change kind 'engine' needs factor = a number, got {f!r}")
 
 
+MAX_EVAL_GOALS = 1000
+MAX_EVAL_BOTS = 256
+
+
+def _fits(ctx, w: str, lt: dict, arena: Arena, change, minutes: float, eval_goals: int) -> None:
+    """What would fail only mid-run, checked on the built arena before anything starts: the
+    change names a door or obstacle of the layout, at a time within the budget, and the
+    layout holds ``eval_goals`` evaluation pairs."""
+    where = f"{w}.change" if "change" in lt else "change"
+    if change is not None:
+        if change["at_minutes"] >= minutes:
+            ctx.fail(f"{where}.at_minutes", f"a time before the budget's end ({minutes} min)",
+                     change["at_minutes"])  # fmt: skip
+        try:
+            apply_change(arena, change)
+        except (ValueError, TypeError, KeyError, IndexError) as exc:
+            ctx.fail(where, f"a change this layout can make ({exc})", show_got=False)
+    try:
+        eval_pairs(arena, eval_goals, 0)
+    except ValueError as exc:
+        ctx.fail("eval_goals", f"as many pairs as the layout holds ({exc})", eval_goals)
+
+
 def apply_change(world: Arena, ch: dict) -> None:
     kind = ch["kind"]
     if kind == "door":
@@ -540,15 +563,7 @@ class ArenaKind(RunKind):
         from navbot.learners import LEARNERS
 
         ctx.only(raw, "", ARENA_KEYS)
-        seeds_raw = raw.get("seeds", 1)
-        if isinstance(seeds_raw, list):
-            if not seeds_raw or not all(
-                isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds_raw
-            ):
-                ctx.fail("seeds", "an integer count >= 1 or an array of integers >= 0", seeds_raw)
-            seeds = list(seeds_raw)
-        else:
-            seeds = list(range(ctx.int(raw, "seeds", "", default=1)))
+        seeds = ctx.seeds(raw)  # bounded count, distinct
         world = ctx.table(raw, "world", "", allowed={f for f in ArenaConfig.__dataclass_fields__})
         try:
             config_from_dict(ArenaConfig, world, "world")
@@ -564,8 +579,8 @@ class ArenaKind(RunKind):
         base = {
             "minutes": ctx.number(raw, "minutes", "", lo=1e-6, default=30.0),
             "eval_every": ctx.number(raw, "eval_every", "", lo=1e-6, default=5.0),
-            "eval_goals": ctx.int(raw, "eval_goals", "", default=40),
-            "eval_bots": ctx.int(raw, "eval_bots", "", default=8),
+            "eval_goals": ctx.int(raw, "eval_goals", "", default=40, maximum=MAX_EVAL_GOALS),
+            "eval_bots": ctx.int(raw, "eval_bots", "", default=8, maximum=MAX_EVAL_BOTS),
             "floor_success": ctx.number(raw, "floor_success", "", lo=0, hi=1, default=0.95),
             "floor_efficiency": ctx.number(raw, "floor_efficiency", "", lo=1, default=1.5),
             "baselines": ctx.bool(raw, "baselines", "", True),
@@ -574,6 +589,7 @@ class ArenaKind(RunKind):
             "after_every": ctx.number(raw, "after_every", "", lo=1e-6, optional=True),
             "change": change,
         }
+        _fits(ctx, "", {}, Arena(dict(world), seed=0), change, base["minutes"], base["eval_goals"])
         learners_raw = raw.get("learners")
         if not isinstance(learners_raw, dict) or not learners_raw:
             ctx.fail("learners", "a table of learners, e.g. [learners.case-based]", learners_raw)
@@ -597,14 +613,16 @@ class ArenaKind(RunKind):
                 own[key] = ctx.number(lt, key, w, lo=0, default=base[key])
             try:
                 ArenaRun(**{**own, "world": wcfg, "learner": name, "learner_config": config})
-                Arena(dict(wcfg), seed=0)
+                arena = Arena(dict(wcfg), seed=0)
             except ValueError as exc:
                 ctx.fail(f"{w}.world", f"valid arena options ({exc})", show_got=False)
+            minutes = ctx.number(lt, "minutes", w, lo=1e-6, default=base["minutes"])
+            _fits(ctx, w, lt, arena, own["change"], minutes, base["eval_goals"])
             learners[label] = {
                 "learner": name,
                 "config": config,
                 "world": wcfg,
-                "minutes": ctx.number(lt, "minutes", w, lo=1e-6, default=base["minutes"]),
+                "minutes": minutes,
                 "change": own["change"],
                 "floor_success": own["floor_success"],
                 "floor_efficiency": own["floor_efficiency"],

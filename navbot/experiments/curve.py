@@ -8,11 +8,14 @@ arrives. Metrics and references are in ``curve_metrics``, plots in ``curve_plots
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
+from navbot.config import setting
 from navbot.experiments.curve_metrics import CURVE_METRICS, curve_metrics, references
 from navbot.experiments.harness import RunKind
 from navbot.experiments.loop import CURVE_FIELDS
@@ -64,7 +67,92 @@ CURVE_KEYS = {
     "optimum",
     "learners",
 }
-LEARNER_KEYS = {"learner", "config", "steps", "episodes", "eval_every"}
+
+
+MAX_STEPS = 10**10
+"""a learner's budget in learning steps, at most (a typo must not run for a year)"""
+
+
+@dataclass(frozen=True)
+class CurveSettings:
+    """The curve kind's scalar keys at the top of a scenario file."""
+
+    world: str = "mountain-car"
+    """the world, a name of ``navbot.worlds.WORLDS``"""
+    steps: int | None = setting(None, lo=1, hi=MAX_STEPS)
+    """default budget in learning steps (a learner's own overrides it)"""
+    episodes: int | None = setting(None, lo=1, hi=MAX_STEPS)
+    """default budget in learning episodes"""
+    eval_every: int = setting(5000, lo=1)
+    """learning steps between greedy evaluations"""
+    episode_cap: int = setting(200, lo=1, hi=1_000_000)
+    """steps before a learning episode is cut (a respawn)"""
+    eval_grid: int = setting(50, lo=1, hi=1000)
+    """evaluation starts per axis (eval_grid**2 starts; 1000 is a million)"""
+    eval_cap: int = setting(500, lo=1, hi=1_000_000)
+    """steps before an evaluation episode counts as failed"""
+    level: float = setting(60.0, lo=0)
+    """greedy mean steps of ``steps_to_level``"""
+    final_fraction: float = setting(0.1, lo=0, hi=1)
+    """the last fraction of a run that ``final_mean_steps`` averages"""
+    level_at_steps: int | None = setting(None, lo=1)
+    """a common budget at which ``level_at_steps`` compares learners"""
+    stationary_baseline: bool = False
+    """also run each learner under a constant engine (drift ratio)"""
+    drift_from_episode: int = setting(0, lo=0)
+    """the episode from which the drift ratio is averaged"""
+
+
+_SCALARS = tuple(f.name for f in dataclasses.fields(CurveSettings))
+
+
+@dataclass(frozen=True)
+class DenseEval:
+    """Dense evaluation after each reversal (``dense_eval`` table)."""
+
+    after: int = setting(lo=1, hi=1_000_000)
+    """learning episodes after the reversal that are evaluated densely"""
+    every: int = setting(lo=1, hi=1_000_000)
+    """learning episodes between those evaluations"""
+
+
+@dataclass(frozen=True)
+class Optimum:
+    """The value-iteration reference (``optimum`` table)."""
+
+    enabled: bool = True
+    """solve (or load from the cache) the optimum"""
+    grid: int = setting(1201, lo=11, hi=4001)
+    """value-iteration cells per axis"""
+    amplitudes: tuple[float, ...] | None = setting(
+        None, lo=0, lo_open=True, min_items=1, max_items=64
+    )
+    """engine amplitudes at which to solve it (default: from the schedule)"""
+
+
+@dataclass(frozen=True)
+class LearnerRun:
+    """A ``[learners.<label>]`` table's own keys (its ``config`` is the learner's)."""
+
+    learner: str | None = None
+    """the learner registry name (default: the label)"""
+    steps: int | None = setting(None, lo=1, hi=MAX_STEPS)
+    """budget in learning steps"""
+    episodes: int | None = setting(None, lo=1, hi=MAX_STEPS)
+    """budget in learning episodes"""
+    eval_every: int | None = setting(None, lo=1)
+    """learning steps between greedy evaluations (default: the top-level one)"""
+
+
+def _learner_tables(ctx: Ctx, learners: object) -> dict[str, dict]:
+    if not isinstance(learners, dict) or not learners:
+        ctx.fail("learners", "a table of learners, e.g. [learners.tabular]", learners)
+    for label, lt in learners.items():
+        if not isinstance(lt, dict):
+            ctx.fail(
+                f"learners.{label}", "a table (learner, config, steps, episodes, eval_every)", lt
+            )
+    return learners
 
 
 class _Reporter:
@@ -87,15 +175,15 @@ class CurveKind(RunKind):
 
     # -- parsing ---------------------------------------------------------------------
     def parse(self, raw: dict, ctx: Ctx) -> tuple[dict, list[str]]:
-        from navbot.learners import LEARNERS
         from navbot.schedules import schedule_from_dict
         from navbot.worlds import WORLDS
 
         ctx.only(raw, "", CURVE_KEYS)
-        world = ctx.str(raw, "world", "", default="mountain-car", choices=set(WORLDS))
-        world_options = ctx.table(
-            raw, "world_options", "", allowed=set(raw.get("world_options", {}))
-        )
+        scalars = {k: raw[k] for k in _SCALARS if k in raw}
+        top = ctx.read(CurveSettings, scalars, "")
+        if top.world not in WORLDS:
+            ctx.fail("world", f"one of {sorted(WORLDS)}", top.world)
+        world_options = ctx.table(raw, "world_options", "", allowed=None)
         sched_raw = raw.get("schedule", {"kind": "constant"})
         if not isinstance(sched_raw, dict):
             ctx.fail("schedule", 'a table like {kind = "reversal", every = 5000}', sched_raw)
@@ -103,99 +191,73 @@ class CurveKind(RunKind):
             schedule = schedule_from_dict(sched_raw)
         except (ValueError, TypeError) as exc:
             ctx.fail("schedule", f"a valid schedule ({exc})", show_got=False)
-        seeds_raw = raw.get("seeds", 1)
-        if isinstance(seeds_raw, list):
-            if not seeds_raw or not all(
-                isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds_raw
-            ):
-                ctx.fail("seeds", "an integer count >= 1 or an array of integers >= 0", seeds_raw)
-            if len(set(seeds_raw)) != len(seeds_raw):
-                ctx.fail("seeds", "distinct seeds", seeds_raw)
-            seeds = list(seeds_raw)
-        else:
-            seeds = list(range(ctx.int(raw, "seeds", "", default=1)))
-        top_steps = ctx.int(raw, "steps", "", optional=True)
-        top_episodes = ctx.int(raw, "episodes", "", optional=True)
-        eval_every = ctx.int(raw, "eval_every", "", default=5000)
-        dense = ctx.table(raw, "dense_eval", "", allowed={"after", "every"})
-        dense_eval = None
-        if dense:
-            dense_eval = {
-                "after": ctx.int(dense, "after", "dense_eval"),
-                "every": ctx.int(dense, "every", "dense_eval"),
-            }
-        opt = ctx.table(raw, "optimum", "", allowed={"enabled", "grid", "amplitudes"})
-        amps = opt.get("amplitudes")
-        if amps is not None and (
-            not isinstance(amps, list)
-            or not amps
-            or not all(isinstance(a, int | float) and not isinstance(a, bool) for a in amps)
-        ):
-            ctx.fail("optimum.amplitudes", "a non-empty array of numbers", amps)
-        optimum = {
-            "enabled": ctx.bool(opt, "enabled", "optimum", True),
-            "grid": ctx.int(opt, "grid", "optimum", minimum=11, default=1201),
-            "amplitudes": [float(a) for a in amps] if amps else None,
+        dense = ctx.table(raw, "dense_eval", "", allowed=None)
+        dense_eval = dataclasses.asdict(ctx.read(DenseEval, dense, "dense_eval")) if dense else None
+        opt = ctx.read(Optimum, ctx.table(raw, "optimum", "", allowed=None), "optimum")
+        learners = {
+            label: self._learner(ctx, label, lt, top)
+            for label, lt in _learner_tables(ctx, raw.get("learners")).items()
         }
-        learners_raw = raw.get("learners")
-        if not isinstance(learners_raw, dict) or not learners_raw:
-            ctx.fail("learners", "a table of learners, e.g. [learners.tabular]", learners_raw)
-        learners = {}
-        for label, lt in learners_raw.items():
-            w = f"learners.{label}"
-            if not isinstance(lt, dict):
-                ctx.fail(w, "a table (learner, config, steps, episodes, eval_every)", lt)
-            ctx.only(lt, w, LEARNER_KEYS)
-            name = lt.get("learner", label)
-            if not isinstance(name, str):
-                ctx.fail(f"{w}.learner", "a learner registry name (string)", name)
-            if name not in LEARNERS:
-                raise _missing(ctx, f"{w}.learner" if "learner" in lt else w, name, LEARNERS)
-            _, cfg_cls = LEARNERS[name]
-            config = check_config(ctx, cfg_cls, lt.get("config", {}), f"{w}.config", name)
-            steps = ctx.int(lt, "steps", w, optional=True)
-            episodes = ctx.int(lt, "episodes", w, optional=True)
-            if steps is None and episodes is None:
-                steps, episodes = top_steps, top_episodes
-            if steps is None and episodes is None:
-                ctx.fail(
-                    f"{w}.steps", "a budget: steps or episodes, here or at the top", show_got=False
-                )
-            learners[label] = {
-                "learner": name,
-                "config": config,
-                "steps": steps,
-                "episodes": episodes,
-                "eval_every": ctx.int(lt, "eval_every", w, default=eval_every),
-            }
         spec = {
-            "world": world,
+            "world": top.world,
             "world_options": dict(world_options),
             "schedule": schedule.to_dict(),
-            "seeds": seeds,
-            "episode_cap": ctx.int(raw, "episode_cap", "", default=200),
-            "eval_grid": ctx.int(raw, "eval_grid", "", default=50),
-            "eval_cap": ctx.int(raw, "eval_cap", "", default=500),
-            "level": ctx.number(raw, "level", "", lo=0, default=60.0),
-            "final_fraction": ctx.number(raw, "final_fraction", "", lo=0, hi=1, default=0.1),
-            "level_at_steps": ctx.int(raw, "level_at_steps", "", optional=True),
+            "seeds": ctx.seeds(raw),
+            "episode_cap": top.episode_cap,
+            "eval_grid": top.eval_grid,
+            "eval_cap": top.eval_cap,
+            "level": top.level,
+            "final_fraction": top.final_fraction,
+            "level_at_steps": top.level_at_steps,
             "dense_eval": dense_eval,
-            "stationary_baseline": ctx.bool(raw, "stationary_baseline", "", False),
-            "drift_from_episode": ctx.int(raw, "drift_from_episode", "", minimum=0, default=0),
-            "optimum": optimum,
+            "stationary_baseline": top.stationary_baseline,
+            "drift_from_episode": top.drift_from_episode,
+            "optimum": {
+                "enabled": opt.enabled,
+                "grid": opt.grid,
+                "amplitudes": list(opt.amplitudes) if opt.amplitudes else None,
+            },
             "learners": learners,
         }
-        if spec["stationary_baseline"] and spec["schedule"]["kind"] == "constant":
+        if top.stationary_baseline and spec["schedule"]["kind"] == "constant":
             ctx.fail(
                 "stationary_baseline", "false with a constant schedule (nothing to compare)", True
             )
         try:
             from navbot.worlds import make_world
 
-            make_world(world, **world_options)
+            make_world(top.world, **world_options)
         except (TypeError, ValueError) as exc:
-            ctx.fail("world_options", f"options accepted by world {world!r} ({exc})", world_options)
+            ctx.fail(
+                "world_options", f"options accepted by world {top.world!r} ({exc})", world_options
+            )
         return spec, list(learners)
+
+    def _learner(self, ctx: Ctx, label: str, lt: dict, top: CurveSettings) -> dict:
+        from navbot.learners import LEARNERS
+
+        w = f"learners.{label}"
+        name = lt.get("learner", label)
+        if not isinstance(name, str):
+            ctx.fail(f"{w}.learner", "a learner registry name (string)", name)
+        if name not in LEARNERS:
+            raise _missing(ctx, f"{w}.learner" if "learner" in lt else w, name, LEARNERS)
+        own = ctx.read(LearnerRun, {k: v for k, v in lt.items() if k != "config"}, w)
+        config = check_config(ctx, LEARNERS[name][1], lt.get("config", {}), f"{w}.config", name)
+        steps, episodes = own.steps, own.episodes
+        if steps is None and episodes is None:
+            steps, episodes = top.steps, top.episodes
+        if steps is None and episodes is None:
+            ctx.fail(
+                f"{w}.steps", "a budget: steps or episodes, here or at the top", show_got=False
+            )
+        return {
+            "learner": name,
+            "config": config,
+            "steps": steps,
+            "episodes": episodes,
+            "eval_every": own.eval_every if own.eval_every is not None else top.eval_every,
+        }
 
     # -- tasks -----------------------------------------------------------------------
     def tasks(self, scenario: Scenario) -> list[tuple[str, dict]]:

@@ -65,6 +65,10 @@ def _show(value: Any) -> str:
         return repr(value)
 
 
+#: the most runs per learner a scenario may ask for
+MAX_SEEDS = 10_000
+
+
 class Ctx:
     """Error reporting for one file; fields that came from ``[quick]`` are named so."""
 
@@ -86,12 +90,41 @@ class Ctx:
             msg += f", got {_show(got)}"
         raise ScenarioError(msg)
 
+    def read(self, cls: type, table: Any, where: str):
+        """``navbot.config.read`` with this file's naming (``quick.`` fields, the path)."""
+        from navbot.config import ConfigError, read
+
+        try:
+            return read(cls, table, where)
+        except ConfigError as exc:
+            raise ScenarioError(f"{self.path}: {self.name(exc.field)}: {exc.detail}") from None
+
+    def seeds(self, raw: dict) -> list[int]:
+        """``seeds``: a count (0 .. n-1) or an array of distinct seeds; bounded, so that a
+        typo cannot ask for 2**62 runs."""
+        v = raw.get("seeds", 1)
+        form = f"an integer count in [1, {MAX_SEEDS}] or an array of distinct integers >= 0"
+        if isinstance(v, list):
+            ok = 0 < len(v) <= MAX_SEEDS and all(
+                isinstance(s, int) and not isinstance(s, bool) and 0 <= s < 2**32 for s in v
+            )
+            if not ok:
+                self.fail("seeds", form + " (below 2**32)", v)
+            if len(set(v)) != len(v):
+                self.fail("seeds", "distinct seeds", v)
+            return list(v)
+        if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= MAX_SEEDS:
+            self.fail("seeds", form, v)
+        return list(range(v))
+
     # -- typed getters -----------------------------------------------------------------
-    def table(self, d: dict, key: str, where: str, allowed: set[str], default=None) -> dict:
+    def table(self, d: dict, key: str, where: str, allowed: set[str] | None, default=None) -> dict:
+        """A sub-table with keys from ``allowed`` (None: any string keys)."""
         v = d.get(key, default if default is not None else {})
         if not isinstance(v, dict):
             self.fail(_j(where, key), "a table", v)
-        self.only(v, _j(where, key), allowed)
+        if allowed is not None:
+            self.only(v, _j(where, key), allowed)
         return v
 
     def only(self, d: dict, where: str, allowed: set[str]) -> None:
@@ -103,16 +136,32 @@ class Ctx:
                 show_got=False,
             )
 
-    def int(self, d: dict, key: str, where: str, minimum: int = 1, default=None, optional=False):
+    def int(
+        self,
+        d: dict,
+        key: str,
+        where: str,
+        minimum: int = 1,
+        default=None,
+        optional=False,
+        maximum: int | None = None,
+    ):
+        form = (
+            f"an integer >= {minimum}"
+            if maximum is None
+            else f"an integer in [{minimum}, {maximum}]"
+        )
         if key not in d:
             if optional:
                 return default
             if default is None:
-                self.fail(_j(where, key), f"an integer >= {minimum} (missing)", show_got=False)
+                self.fail(_j(where, key), f"{form} (missing)", show_got=False)
             return default
         v = d[key]
         if isinstance(v, bool) or not isinstance(v, int) or v < minimum:
-            self.fail(_j(where, key), f"an integer >= {minimum}", v)
+            self.fail(_j(where, key), form, v)
+        if maximum is not None and v > maximum:
+            self.fail(_j(where, key), form, v)
         return v
 
     def number(self, d: dict, key: str, where: str, lo=None, hi=None, default=None, optional=False):
@@ -314,6 +363,10 @@ def _parse_mode(raw: dict, path: str, quick: bool) -> Scenario:
     body = {k: v for k, v in raw.items() if k not in COMMON_KEYS}
     if quick:
         body = _merge(body, {k: v for k, v in quick_table.items() if k != "expect"})
+    if "sweep" in raw:  # navbot sweep's table: checked with the file, not when a sweep starts
+        from navbot.experiments.sweep import SweepSettings
+
+        Ctx(path).read(SweepSettings, raw["sweep"], "sweep")
     kind_name = Ctx(path).str(raw, "kind", "", default="curve", choices=set(KINDS))
     kind = get_kind(kind_name)
     spec, labels = kind.parse(body, ctx)
@@ -355,6 +408,22 @@ def _parse_mode(raw: dict, path: str, quick: bool) -> Scenario:
     return Scenario(path, name, kind_name, quick, description, spec, labels, expect, claims)
 
 
+def read_toml(path: Path) -> dict:
+    """The TOML table of ``path``; any reading or parsing problem is a ScenarioError."""
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ScenarioError(f"{path}: no such scenario file") from None
+    except IsADirectoryError:
+        raise ScenarioError(f"{path}: expected a scenario file, got a directory") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"{path}: cannot read the file ({exc})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path}: not valid TOML ({exc})") from None
+    except RecursionError:
+        raise ScenarioError(f"{path}: not valid TOML (nested too deeply)") from None
+
+
 def load_scenario(path: str | Path, quick: bool = False, seeds: int | None = None) -> Scenario:
     """Read and validate a scenario file (both modes are checked); return the chosen mode.
 
@@ -362,12 +431,7 @@ def load_scenario(path: str | Path, quick: bool = False, seeds: int | None = Non
     """
     path = Path(path)
     shown = str(path)
-    try:
-        raw = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ScenarioError(f"{shown}: no such scenario file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{shown}: not valid TOML ({exc})") from None
+    raw = read_toml(path)
     if seeds is not None:
         if not isinstance(seeds, int) or seeds < 1:
             raise ScenarioError(f"--seeds: expected an integer >= 1, got {seeds!r}")
@@ -384,6 +448,7 @@ def check_config(ctx: Ctx, cfg_cls: type, config: Any, where: str, learner: str)
     dataclass's own range checks run; returns the plain dict."""
     import dataclasses
 
+    from navbot.config import ConfigError, check_value
     from navbot.learners.base import config_from_dict
 
     if not isinstance(config, dict):
@@ -392,43 +457,12 @@ def check_config(ctx: Ctx, cfg_cls: type, config: Any, where: str, learner: str)
     ctx.only(config, where, set(fields))
     hints = typing.get_type_hints(cfg_cls)
     for key, val in config.items():
-        expected, ok = _type_ok(hints.get(key), val)
-        if not ok:
-            ctx.fail(f"{where}.{key}", expected, val)
+        try:
+            check_value(hints.get(key), dict(fields[key].metadata), val, f"{where}.{key}")
+        except ConfigError as exc:
+            raise ScenarioError(f"{ctx.path}: {ctx.name(exc.field)}: {exc.detail}") from None
     try:
         config_from_dict(cfg_cls, config, where=f"{learner} config")
     except ValueError as exc:
         ctx.fail(where, f"valid {learner} settings ({exc})", show_got=False)
     return dict(config)
-
-
-def _type_ok(hint: Any, val: Any) -> tuple[str, bool]:
-    if hint is None or hint is Any:
-        return "a value", True
-    origin = typing.get_origin(hint)
-    args = typing.get_args(hint)
-    if origin in (typing.Union, getattr(__import__("types"), "UnionType", None)):
-        results = [_type_ok(a, val) for a in args]
-        if any(ok for _, ok in results):
-            return "", True
-        return " or ".join(e for e, _ in results), False
-    if hint is type(None):
-        return "nothing (omit the key)", False
-    if hint is bool:
-        return "true or false", isinstance(val, bool)
-    if hint is int:
-        return "an integer", isinstance(val, int) and not isinstance(val, bool)
-    if hint is float:
-        return "a number", isinstance(val, int | float) and not isinstance(val, bool)
-    if hint is str:
-        return "a string", isinstance(val, str)
-    if origin in (tuple, list) or hint in (tuple, list):
-        if not isinstance(val, list):
-            return "an array", False
-        inner = args[0] if args and args[0] is not Ellipsis else None
-        for v in val:
-            e, ok = _type_ok(inner, v)
-            if not ok:
-                return f"an array of {e.removeprefix('a ').removeprefix('an ')}s", False
-        return "an array", True
-    return "a value", True

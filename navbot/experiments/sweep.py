@@ -36,8 +36,6 @@ import math
 import shutil
 import sys
 import time
-import tomllib
-import types
 import typing
 from collections.abc import Sequence
 from datetime import datetime
@@ -46,6 +44,7 @@ from typing import Any
 
 import numpy as np
 
+from navbot.config import ConfigError, check, parse_text, setting
 from navbot.experiments import metrics as M
 from navbot.experiments import scenario as S
 from navbot.io import atomic_write_bytes, atomic_write_json
@@ -70,27 +69,20 @@ SWEEP_METRICS = {
 SWEEP_KEYS = {"metric", "level"}
 
 
-@dataclasses.dataclass
+@dataclasses.dataclass(frozen=True)
 class SweepSettings:
     """How a sweep ranks its configurations (the scenario's ``[sweep]`` table)."""
 
-    metric: str = "auc"
+    metric: str = setting("auc", choices=tuple(SWEEP_METRICS))
     """ranking metric, one of SWEEP_METRICS (median over seeds, lower is better)"""
-    level: float | None = None
+    level: float | None = setting(None, lo=0, lo_open=True)
     """level of "steps_to_level" in greedy mean steps (None: the scenario's ``level``)"""
 
     def __post_init__(self) -> None:
-        if self.metric not in SWEEP_METRICS:
-            raise ValueError(
-                f"sweep metric must be one of {sorted(SWEEP_METRICS)}, got {self.metric!r}"
-            )
-        if self.level is not None and (
-            isinstance(self.level, bool)
-            or not isinstance(self.level, int | float)
-            or not math.isfinite(self.level)
-            or self.level <= 0
-        ):
-            raise ValueError(f"sweep level must be a number > 0, got {self.level!r}")
+        try:
+            check(self, "sweep")
+        except ConfigError as exc:
+            raise ValueError(f"sweep {exc.field.removeprefix('sweep.')} {exc.detail}") from None
 
 
 # -- the grid ------------------------------------------------------------------------------
@@ -125,34 +117,13 @@ def parse_grid(text: str) -> list[tuple[str, list[str]]]:
 
 
 def _parse_value(key: str, text: str, hint: Any) -> Any:
-    origin, args = typing.get_origin(hint), typing.get_args(hint)
-    if origin in (typing.Union, types.UnionType):
-        if type(None) in args and text.lower() in ("none", "null"):
-            return None
-        inner = [a for a in args if a is not type(None)]
-        if len(inner) == 1:
-            return _parse_value(key, text, inner[0])
-        raise ValueError(f"--grid: key {key!r} has a type ({hint}) that a grid cannot sweep")
-    if hint is bool:
-        if text.lower() in ("true", "false"):
-            return text.lower() == "true"
-        raise ValueError(f"--grid: {key}={text!r}: expected true or false")
-    if hint is int:
-        try:
-            return int(text)
-        except ValueError:
-            raise ValueError(f"--grid: {key}={text!r}: expected an integer") from None
-    if hint is float:
-        try:
-            v = float(text)
-        except ValueError:
-            raise ValueError(f"--grid: {key}={text!r}: expected a number") from None
-        if not math.isfinite(v):
-            raise ValueError(f"--grid: {key}={text!r}: expected a finite number")
-        return v
-    if hint is str:
-        return text[1:-1] if len(text) >= 2 and text[0] == text[-1] and text[0] in "'\"" else text
-    raise ValueError(f"--grid: key {key!r} has a type ({hint}) that a grid cannot sweep")
+    try:
+        return parse_text(hint, text, f"--grid: {key}")
+    except ConfigError as exc:
+        if "cannot be given as text" in exc.detail:
+            msg = f"--grid: key {key!r} has a type ({hint}) that a grid cannot sweep"
+            raise ValueError(msg) from None
+        raise ValueError(str(exc)) from None
 
 
 def typed_grid(
@@ -188,25 +159,7 @@ def load_sweep(
 ) -> tuple[S.Scenario, SweepSettings]:
     """Load a scenario and its ``[sweep]`` settings (defaults when the table is absent)."""
     path = Path(path)
-    try:
-        raw = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise S.ScenarioError(f"{path}: no such scenario file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise S.ScenarioError(f"{path}: not valid TOML ({exc})") from None
-    table = raw.get("sweep", {})
-    if not isinstance(table, dict):
-        raise S.ScenarioError(f"{path}: sweep: expected a table ([sweep]), got {table!r}")
-    unknown = sorted(set(table) - SWEEP_KEYS)
-    if unknown:
-        raise S.ScenarioError(
-            f"{path}: sweep.{unknown[0]}: expected one of the keys {sorted(SWEEP_KEYS)} "
-            "(unknown key)"
-        )
-    try:
-        settings = SweepSettings(**table)
-    except ValueError as exc:
-        raise S.ScenarioError(f"{path}: sweep: {exc}") from None
+    settings = S.Ctx(str(path)).read(SweepSettings, S.read_toml(path).get("sweep", {}), "sweep")
     scenario = S.load_scenario(path, quick=quick, seeds=seeds)  # it ignores [sweep]
     if scenario.kind != "curve":
         raise S.ScenarioError(f'{path}: kind: a sweep needs kind "curve", got {scenario.kind!r}')
