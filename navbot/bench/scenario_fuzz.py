@@ -96,7 +96,7 @@ _ARENA = [
     ("world-options-key", "world_options", "{}"),
     ("change-int", "change", "5"),
     ("change-door-name", "change", '{ at_minutes = 0.5, kind = "door", name = "no" }'),
-    ("change-move-name", "change", '{ at_minutes = 1, kind = "move", name = "no", center = [1,1] }'),
+    ("change-move-name", "change", '{ at_minutes = 1, kind = "move", name = "x", center = [1,1] }'),
     ("change-after-budget", "change", '{ at_minutes = 100000, kind = "door", name = "nope" }'),
     ("change-kind", "change", '{ at_minutes = 0.5, kind = "melt", name = "a" }'),
     ("change-no-name", "change", '{ at_minutes = 0.5, kind = "door" }'),
