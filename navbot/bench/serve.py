@@ -35,6 +35,7 @@ __all__ = ["add_arguments", "run"]
 
 OBS = {"low": [-1.2, -0.07], "high": [0.5, 0.07]}
 ACTS = {"n": 3}
+PRESET = {"preset": "model-free"}  # set by run()
 
 
 def add_arguments(p) -> None:
@@ -47,6 +48,12 @@ def add_arguments(p) -> None:
     p.add_argument("--floor-clients", type=int, default=100)
     p.add_argument("--floor-ticks", type=int, default=10_000, help="0: skip the floor run")
     p.add_argument("--fuzz", type=int, default=10_000, help="malformed lines (0: skip)")
+    p.add_argument(
+        "--preset",
+        default="model-free",
+        help="the brains' preset; model-free: the tick without planning replays, so the "
+        "figures show the cost of serving (planning adds the same replays on both sides)",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", default=None, help="also write the figures to this JSON file")
 
@@ -72,7 +79,7 @@ class _Local:
         from navbot.brain import NavBrain
         from navbot.worlds import MountainCar
 
-        self.brain = NavBrain(OBS, ACTS, seed=seed)
+        self.brain = NavBrain(OBS, ACTS, seed=seed, preset=PRESET["preset"])
         self.world = MountainCar(max_episode_steps=200)
         self.obs = self.world.reset(seed=seed)[0]
 
@@ -100,7 +107,7 @@ class _Remote:
         from navbot.worlds import MountainCar
 
         self.c = Client(port=port, timeout=300)
-        self.c.create(name, OBS, ACTS, seed=seed)
+        self.c.create(name, OBS, ACTS, seed=seed, preset=PRESET["preset"])
         self.world = MountainCar(max_episode_steps=200)
         self.obs = self.world.reset(seed=seed)[0]
         self.pipelined = pipelined
@@ -147,7 +154,7 @@ class _LocalBatch:
         from navbot.brain import NavBrain
         from navbot.worlds import MountainCar
 
-        self.brain = NavBrain(OBS, ACTS, seed=seed)
+        self.brain = NavBrain(OBS, ACTS, seed=seed, preset=PRESET["preset"])
         self.world = MountainCar()
         self.rng = np.random.default_rng(seed)
         self.box = self.world.observation_space
@@ -176,7 +183,7 @@ class _RemoteBatch(_LocalBatch):
         from navbot.serve import Client
 
         self.c = Client(port=port, timeout=300)
-        self.c.create(name, OBS, ACTS, seed=seed)
+        self.c.create(name, OBS, ACTS, seed=seed, preset=PRESET["preset"])
         self.pipelined = pipelined
         self.last = None
 
@@ -275,7 +282,7 @@ def _throughput(port: int, name: str, clients: int, ticks: int, seed: int) -> di
     from navbot.serve import Client
 
     admin = Client(port=port, timeout=300)
-    admin.create(name, OBS, ACTS, seed=seed)
+    admin.create(name, OBS, ACTS, seed=seed, preset=PRESET["preset"])
     counts = {"acts": 0, "errors": 0, "terminals": 0, "truncations": 0}
 
     async def main():
@@ -347,14 +354,15 @@ def run(args) -> int:
     clients = [int(s) for s in str(args.clients).split(",") if s.strip()]
     if args.ticks < args.rounds or args.rounds < 1 or args.bots < 1 or not clients:
         raise ValueError("--ticks must be >= --rounds >= 1, --bots >= 1, --clients non-empty")
+    PRESET["preset"] = args.preset
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     store = tempfile.mkdtemp(prefix="navbot-bench-serve-")  # the fuzz saves its brain here
     server, port = _start_server(store)
-    res: dict = {"load_average_start": load, "cores": os.cpu_count()}
+    res: dict = {"load_average_start": load, "cores": os.cpu_count(), "preset": args.preset}
     try:
         print(
             f"navbot serve bench: server pid {server.pid} on 127.0.0.1:{port}; "
-            f"1-min load average {load:.1f} on {os.cpu_count()} cores"
+            f"preset {args.preset}; 1-min load average {load:.1f} on {os.cpu_count()} cores"
         )
         one, one_cpu = _round_robin(
             {

@@ -179,7 +179,12 @@ def agents(value, n: int, field: str = "agents") -> list:
         raise ProtocolError("bad_request", f"{field} must be a list of ids, got {_kind(value)}")
     if len(value) != n:
         raise ProtocolError("bad_request", f"{field} has {len(value)} ids for {n} entries")
-    return [agent(a, field) for a in value]
+    classes = set(map(type, value))
+    if classes <= _INT or (
+        classes <= _ID and all(len(a) <= _MAX_AGENT_CHARS for a in value if a.__class__ is str)
+    ):
+        return value
+    return [agent(a, field) for a in value]  # raises, naming the first bad id
 
 
 def flag(value, field: str):
@@ -188,45 +193,66 @@ def flag(value, field: str):
     raise ProtocolError("bad_request", f"{field} must be true or false, got {value!r:.80}")
 
 
-def _is_num(x) -> bool:
-    c = x.__class__
-    return c is float or c is int
+_NUM = frozenset({int, float})
+_INT = frozenset({int})
+_ID = frozenset({int, str})
 
 
-def vector(value, field: str) -> list:
-    """A flat list of finite numbers (JSON booleans are not numbers)."""
+def _bad_number(values, field: str):
+    for x in values:
+        if x.__class__ not in _NUM:
+            raise ProtocolError("bad_request", f"{field} must hold numbers, got {x!r:.80}")
+    raise ProtocolError("bad_request", f"{field} must hold finite numbers, got {values!r:.80}")
+
+
+def _floats(value, field: str) -> np.ndarray:
+    try:
+        arr = np.array(value, dtype=np.float64)
+    except (OverflowError, ValueError):  # an integer too large for a float
+        _bad_number([], field)
+    if not np.isfinite(arr).all():  # 1e999 parses as inf
+        raise ProtocolError("bad_request", f"{field} must hold finite numbers, got {value!r:.80}")
+    return arr
+
+
+def vector(value, field: str) -> np.ndarray:
+    """A flat non-empty list of finite numbers (JSON booleans are not numbers), as float64."""
     if value.__class__ is not list or not value:
         raise ProtocolError(
             "bad_request", f"{field} must be a non-empty list of numbers, got {value!r:.80}"
         )
-    for x in value:
-        if not _is_num(x) or (x.__class__ is float and not math.isfinite(x)):
-            raise ProtocolError("bad_request", f"{field} must hold finite numbers, got {x!r:.80}")
-    return value
+    if not set(map(type, value)) <= _NUM:
+        _bad_number(value, field)
+    return _floats(value, field)
 
 
-def matrix(value, field: str) -> list:
-    """A non-empty list of equally long number lists."""
+def matrix(value, field: str) -> np.ndarray:
+    """A non-empty list of equally long, non-empty number lists, as an (n, d) float64 array."""
     if value.__class__ is not list or not value:
         raise ProtocolError(
             "bad_request", f"{field} must be a non-empty list of number lists, got {value!r:.80}"
         )
-    width = None
     for i, row in enumerate(value):
-        vector(row, f"{field}[{i}]")
-        if width is None:
-            width = len(row)
-        elif len(row) != width:
+        if row.__class__ is not list or not row:
             raise ProtocolError(
-                "bad_request", f"{field} rows differ in length ({width}, {len(row)})"
+                "bad_request", f"{field}[{i}] must be a non-empty list of numbers, got {row!r:.80}"
             )
-    return value
+    width = len(value[0])
+    if any(len(row) != width for row in value):
+        raise ProtocolError("bad_request", f"{field} rows differ in length")
+    if not {x.__class__ for row in value for x in row} <= _NUM:
+        _bad_number([x for row in value for x in row], field)
+    return _floats(value, field)
 
 
 def number(value, field: str) -> float:
-    if not _is_num(value) or (value.__class__ is float and not math.isfinite(value)):
-        raise ProtocolError("bad_request", f"{field} must be a finite number, got {value!r:.80}")
-    return value
+    """A finite number (JSON booleans are not numbers), as a float."""
+    if value.__class__ is float:
+        if math.isfinite(value):
+            return value
+    elif value.__class__ is int and -(2**1023) < value < 2**1023:
+        return float(value)
+    raise ProtocolError("bad_request", f"{field} must be a finite number, got {value!r:.80}")
 
 
 def flags(value, n: int, field: str):
