@@ -54,6 +54,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from navbot.checks import (
+    _ID_MAX,
+    _ID_MIN,
+    REWARD_LIMIT,
+    _check_agent_id,
+    _check_flag,
+    _check_reward,
+    _check_sum,
+    _inside_check,
+    as_space,
+)
 from navbot.learners import LEARNERS, make_learner
 from navbot.learners.base import config_from_dict
 from navbot.persistence import FORMAT, VERSION, load_brain, save_brain
@@ -61,41 +72,8 @@ from navbot.spaces import Box, Discrete, check_array, real_array
 
 __all__ = ["BrainConfig", "NavBrain", "as_space", "FORMAT", "VERSION", "REWARD_LIMIT"]
 
-#: rewards, and an agent's reward summed between two acts, stay within +-REWARD_LIMIT:
-#: far beyond any game's scale, far below where the learners' arithmetic would overflow
-REWARD_LIMIT = 1e100
-
 _OUT_OF_BOX = ("clip", "raise")
 _F64 = np.dtype(np.float64)
-
-
-def _inside_check(low: np.ndarray, high: np.ndarray):
-    """A fast ``x -> low <= x <= high`` (False on NaN) for one float64 vector.
-
-    Up to 3-D the test runs unrolled on Python floats, cheaper than numpy calls on tiny
-    arrays; it runs on every tick.
-    """
-    lo, hi = low.tolist(), high.tolist()
-    if len(lo) == 1:
-        (l0,), (h0,) = lo, hi
-        return lambda x: l0 <= x.item() <= h0
-    if len(lo) == 2:
-        (l0, l1), (h0, h1) = lo, hi
-
-        def inside2(x: np.ndarray) -> bool:
-            x0, x1 = x.tolist()
-            return l0 <= x0 <= h0 and l1 <= x1 <= h1
-
-        return inside2
-    if len(lo) == 3:
-        (l0, l1, l2), (h0, h1, h2) = lo, hi
-
-        def inside3(x: np.ndarray) -> bool:
-            x0, x1, x2 = x.tolist()
-            return l0 <= x0 <= h0 and l1 <= x1 <= h1 and l2 <= x2 <= h2
-
-        return inside3
-    return lambda x: bool(np.all(x >= low)) and bool(np.all(x <= high))
 
 
 @dataclass
@@ -159,88 +137,6 @@ def _brain_config(config) -> BrainConfig:
     raise ValueError(f"brain config must be None, a dict or a dataclass, got {config!r}")
 
 
-def as_space(desc, what: str = "space") -> Box | Discrete:
-    """A navbot space from a Box/Discrete, a plain dict, or a Gymnasium-like space object.
-
-    Dicts: ``{"low": [...], "high": [...], "names": [...]}`` (a box) or
-    ``{"n": 3, "values": [...]}`` (discrete actions 0..n-1); ``"kind"`` may be given. A
-    bare int ``n`` means ``{"n": n}``.
-    """
-    if isinstance(desc, Box | Discrete):
-        return desc
-    if isinstance(desc, int | np.integer) and not isinstance(desc, bool | np.bool_):
-        desc = {"n": int(desc)}  # a bare action count
-    try:
-        if isinstance(desc, Mapping):
-            d = dict(desc)
-            is_discrete = "n" in d or d.get("kind") == "discrete"
-            allowed = {"kind", "n", "values"} if is_discrete else {"kind", "low", "high", "names"}
-            unknown = sorted(set(d) - allowed)
-            if unknown:
-                raise ValueError(f"unknown key(s) {unknown}; expected some of {sorted(allowed)}")
-            if is_discrete:
-                if d.get("kind", "discrete") != "discrete":
-                    raise ValueError(f"kind {d['kind']!r} does not fit the key 'n'")
-                return Discrete(d["n"], tuple(float(v) for v in d.get("values", ())))
-            if d.get("kind", "box") != "box" or "low" not in d or "high" not in d:
-                raise ValueError("a box needs 'low' and 'high' (a discrete space needs 'n')")
-            return Box(
-                check_array("low", d["low"]),
-                check_array("high", d["high"]),
-                tuple(str(n) for n in d.get("names", ())),
-            )
-        # Gymnasium-like objects, by duck typing (navbot does not import gymnasium here)
-        if hasattr(desc, "n") and not hasattr(desc, "low"):
-            if int(getattr(desc, "start", 0)) != 0:
-                raise ValueError("a discrete space must start at 0")
-            return Discrete(int(desc.n))
-        if hasattr(desc, "low") and hasattr(desc, "high"):
-            return Box(check_array("low", desc.low), check_array("high", desc.high))
-    except (KeyError, TypeError, ValueError) as exc:
-        raise ValueError(f"bad {what} {desc!r}: {exc}") from exc
-    raise ValueError(
-        f"bad {what} {desc!r}: expected a navbot Box/Discrete or a dict like "
-        "{'low': [...], 'high': [...]} or {'n': 3}"
-    )
-
-
-def _check_agent_id(agent_id):
-    if isinstance(agent_id, np.integer):
-        return int(agent_id)
-    if isinstance(agent_id, bool) or not isinstance(agent_id, int | str):
-        raise ValueError(f"agent_id must be an int or a str, got {agent_id!r}")
-    if isinstance(agent_id, str) and len(agent_id) > 1000:
-        raise ValueError(f"agent_id strings are at most 1000 characters, got {len(agent_id)}")
-    return agent_id
-
-
-def _check_flag(name: str, value) -> bool:
-    if value is True or value is False or isinstance(value, np.bool_):
-        return bool(value)
-    raise ValueError(f"{name} must be a bool, got {value!r}")
-
-
-def _check_reward(r) -> float:
-    if isinstance(r, bool) or not isinstance(r, int | float | np.integer | np.floating):
-        raise ValueError(f"reward must be a real number, got {r!r}")
-    try:
-        r = float(r)
-    except OverflowError as exc:
-        raise ValueError(f"reward {str(r)[:20]}... is too large for a float") from exc
-    if not math.isfinite(r):
-        raise ValueError(f"reward must be finite, got {r!r}")
-    return r
-
-
-def _check_sum(agent_id, total: float, r: float) -> None:
-    """Refuse a reward that would push the agent's summed reward out of range."""
-    if not -REWARD_LIMIT <= total <= REWARD_LIMIT:
-        raise ValueError(
-            f"reward {r!r} for agent {agent_id!r} would make its summed reward {total!r}, "
-            f"beyond +-{REWARD_LIMIT:g}; nothing was added"
-        )
-
-
 class NavBrain:
     """A learner behind the per-tick calls of a game loop; see the module docstring."""
 
@@ -277,6 +173,10 @@ class NavBrain:
             self.config.learner_config = cfg_cls.with_default_preset(
                 self.config.learner_config, self.config.preset
             )
+        if self.config.learner == "case-based":
+            # a game plays for ever: bound the case values unless told otherwise (the
+            # learner's own default keeps the paper's unbounded update for the experiments)
+            self.config.learner_config.setdefault("value_bound", True)
         self.observation_space = obs_space
         self.action_space = act_space
         self.seed = int(seed)
@@ -344,7 +244,11 @@ class NavBrain:
     def _check_ids(self, agent_ids, n: int) -> list:
         if agent_ids is None:
             return list(range(n))
-        if isinstance(agent_ids, str) or not isinstance(agent_ids, Sequence | np.ndarray):
+        if (
+            isinstance(agent_ids, str)
+            or not isinstance(agent_ids, Sequence | np.ndarray)
+            or np.ndim(agent_ids) != 1
+        ):
             raise ValueError(f"agent_ids must be a sequence of {n} ids, got {agent_ids!r}")
         ids = [_check_agent_id(a) for a in agent_ids]
         if len(ids) != n:
@@ -362,7 +266,7 @@ class NavBrain:
         Returns an ``int`` (discrete actions) or a float array of shape ``(k,)``.
         """
         s, clipped = self._check_obs(obs)
-        if agent_id.__class__ is not int:
+        if agent_id.__class__ is not int or not _ID_MIN <= agent_id <= _ID_MAX:
             agent_id = _check_agent_id(agent_id)
         if explore is not True and explore is not False:
             explore = _check_flag("explore", explore)
@@ -413,7 +317,7 @@ class NavBrain:
             terminal = _check_flag("terminal", terminal)
         if truncated is not False:
             truncated = _check_flag("truncated", truncated)
-        if agent_id.__class__ is not int:
+        if agent_id.__class__ is not int or not _ID_MIN <= agent_id <= _ID_MAX:
             agent_id = _check_agent_id(agent_id)
         p = self._pending.get(agent_id)
         if p is None:
@@ -570,6 +474,8 @@ class NavBrain:
         comes first. Only ``max_updates`` is deterministic (``max_seconds`` depends on the
         machine). Returns the replays done; 0 for a learner that does not plan.
         """
+        if isinstance(max_updates, int | np.integer) and max_updates > 2**31:
+            raise ValueError(f"max_updates must be at most 2**31 per call, got {max_updates!r}")
         if hasattr(self.learner, "plan"):
             return int(self.learner.plan(max_updates=max_updates, max_seconds=max_seconds))
         if max_updates is None and max_seconds is None:

@@ -23,7 +23,7 @@ import numpy as np
 from navbot.io import MAX_BYTES, atomic_write_npz, load_npz
 from navbot.spaces import space_from_dict
 
-__all__ = ["FORMAT", "VERSION", "load_brain", "save_brain"]
+__all__ = ["FORMAT", "VERSION", "brain_arrays", "load_brain", "save_brain"]
 
 FORMAT = "navbot-brain"
 VERSION = 2
@@ -34,10 +34,18 @@ HEADER_KEYS = (
     "agents", "rewarded",
 )  # fmt: skip
 MAX_HEADER = 1 << 20
+#: the largest magnitude a learner's float array may hold in a file (the largest value a
+#: learner reaches is about REWARD_LIMIT / (1 - gamma), far below)
+VALUE_LIMIT = 1e150
 
 
 def save_brain(brain, path: str | os.PathLike) -> None:
     """Write the whole brain to ``path`` (.npz, no pickle), atomically."""
+    atomic_write_npz(path, **brain_arrays(brain))
+
+
+def brain_arrays(brain) -> dict[str, np.ndarray]:
+    """The arrays ``save_brain`` writes, header included (the brain's whole state)."""
     pending = brain._pending
     ids = list(pending)
     header = {
@@ -70,7 +78,7 @@ def save_brain(brain, path: str | os.PathLike) -> None:
         arrays[f"learner.{key}"] = np.asarray(value)
     header["arrays"] = {k: [v.dtype.str, list(v.shape)] for k, v in arrays.items()}
     arrays["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
-    atomic_write_npz(path, **arrays)
+    return arrays
 
 
 def load_brain(path: str | os.PathLike, cls=None, max_bytes: int = MAX_BYTES):
@@ -185,12 +193,20 @@ def _check_arrays(brain, header: dict, arrays: dict) -> dict:
                 )
         if arr.dtype.kind == "f" and np.isnan(arr).any():
             raise ValueError(f"array {key!r} holds NaN")
+        # values far below float64's end, so learning on from them cannot overflow
+        if arr.dtype.kind == "f" and key.startswith("learner."):
+            finite = np.abs(arr[np.isfinite(arr)])
+            if finite.size and finite.max() > VALUE_LIMIT:
+                raise ValueError(f"array {key!r} holds a value beyond {VALUE_LIMIT:g}")
+        # signed counters and indices: far from int64's ends, so counting on cannot overflow
+        if arr.dtype.kind == "i" and arr.size and np.abs(arr).max(initial=0) > 2**62:
+            raise ValueError(f"array {key!r} holds an integer beyond 2**62")
     prefix = "learner."
     return {k[len(prefix) :]: v for k, v in arrays.items() if k.startswith(prefix)}
 
 
 def _from_saved(cls, header: dict, arrays: dict):
-    from navbot.brain import REWARD_LIMIT, _check_agent_id
+    from navbot.checks import REWARD_LIMIT, _check_agent_id
 
     config = header["config"]
     if not isinstance(config, dict):

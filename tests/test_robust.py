@@ -264,3 +264,57 @@ def test_sarsa_lambda_keeps_one_trace_per_agent(tmp_path):
         brain.reward(-1.0, agent_id=agent, terminal=t % 7 == 0)
         loaded.reward(-1.0, agent_id=agent, terminal=t % 7 == 0)
     np.testing.assert_array_equal(brain.learner.q, loaded.learner.q)
+
+
+# -- long play ------------------------------------------------------------------------
+def test_value_bound_clips_case_values_to_the_discounted_reward_range(tmp_path):
+    from navbot.learners.case_based import BOUND_EVERY
+
+    brain = NavBrain(OBS, 3, seed=0, warmup="now")
+    rng = np.random.default_rng(0)
+    lo, hi = np.array(OBS["low"]), np.array(OBS["high"])
+    for _ in range(50):
+        brain.act(rng.uniform(lo, hi))
+        brain.reward(-1.0)
+    cb = brain.learner.cases
+    cb.Q[: cb.n] *= 50.0  # drift far outside [-1 / (1 - gamma), 0] = [-100, 0]
+    cb.Q[0] = 77.0
+    for _ in range(BOUND_EVERY):
+        brain.act(rng.uniform(lo, hi))
+        brain.reward(-1.0)
+        if brain.learner._bound_in == BOUND_EVERY:  # this tick clipped
+            break
+    q = cb.Q[: cb.n]
+    assert q.min() >= -100.0 and q.max() <= 0.0
+    brain.save(tmp_path / "b.npz")  # the bound's state is saved: both continue alike
+    loaded = NavBrain.load(tmp_path / "b.npz")
+    for _ in range(2 * BOUND_EVERY):
+        x = rng.uniform(lo, hi)
+        assert brain.act(x) == loaded.act(x)
+        brain.reward(-1.0)
+        loaded.reward(-1.0)
+    n = brain.learner.cases.n
+    np.testing.assert_array_equal(brain.learner.cases.Q[:n], loaded.learner.cases.Q[:n])
+    off = NavBrain(OBS, 3, {"learner_config": {"value_bound": False}})
+    off.act(X)
+    off.reward(-1.0)
+    off.act(X)
+    off.learner.cases.Q[:] = 500.0
+    for _ in range(BOUND_EVERY + 1):
+        off.act(X)
+    assert off.learner.cases.Q.max() > 400.0
+
+
+def test_a_cap_below_the_natural_size_warns_with_the_measured_size():
+    from navbot.worlds import MountainCar
+
+    game = MountainCar(max_episode_steps=200)
+    config = {"learner_config": {"max_cases": 40, "tau_s": 0.2, "delta_s": 0.06}}
+    brain = NavBrain(game.observation_space, game.action_space, config, seed=0)
+    obs = game.reset(seed=0)[0]
+    with pytest.warns(RuntimeWarning, match=r"max_cases=40 .* touch (\d+) Delta_s-cells"):
+        for _ in range(3000):
+            obs2, r, goal, time_up, _ = game.step(brain.act(obs))
+            brain.reward(r, terminal=goal, truncated=time_up)
+            obs = game.reset()[0] if goal or time_up else obs2
+    assert brain.stats()["learner_stats"]["evicted"] >= 40

@@ -17,6 +17,8 @@ BENCHES = {
     "learners": "navbot.bench.learners",
     "serve": "navbot.bench.serve",
     "scenario-fuzz": "navbot.bench.scenario_fuzz",
+    "soak": "navbot.bench.soak",
+    "fuzz": "navbot.bench.fuzz",
 }
 
 

@@ -53,6 +53,7 @@ import dataclasses
 import itertools
 import math
 import time
+import warnings
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -96,6 +97,7 @@ __all__ = [
 ]
 
 UPDATES = ("direct", "residual", "baird")
+BOUND_EVERY = 256  # updates between two clips of the case values (value_bound)
 #: bounds that keep an accepted config from hanging, overflowing or exhausting memory
 WIDTHS = (1e-6, 1e6)  # tau_s, delta_s, sigma_s, sigma_a, state weights
 MAX_CASES = 10**9
@@ -188,6 +190,10 @@ class CaseBasedConfig:
     differs from a new one's by more than this (normalized state units; 0: off)"""
     surprise_reward: float = 0.0
     """planning: ... or whose reward differs by more than this (0: off)"""
+    value_bound: bool = False
+    """every 256 updates clip the case values into [min(0, r_min), max(0, r_max)] /
+    (1 - gamma) from the rewards seen (the range of any discounted return), so long play
+    cannot drift them; off when gamma = 1 (NavBrain turns it on by default)"""
 
     def __post_init__(self) -> None:
         if self.preset != "" and self.preset not in PRESETS:
@@ -252,6 +258,10 @@ class CaseBasedConfig:
             raise ValueError(
                 f"case-based replay_recent ({self.replay_recent}) must not exceed replay "
                 f"({self.replay}): the recent replays are part of the tick's budget"
+            )
+        if not isinstance(self.value_bound, bool):
+            raise ValueError(
+                f"case-based value_bound must be true or false, got {self.value_bound!r}"
             )
         if not isinstance(self.frba, bool):
             raise ValueError(f"case-based frba must be true or false, got {self.frba!r}")
@@ -680,6 +690,16 @@ class CaseBasedLearner(Learner):
             else c.action_bins**action_space.dim
         )
         c.check_sizes(d, n_grid)
+        # the value bound: reward range seen, and updates until the next clip (-1: never)
+        self._r_lo, self._r_hi = math.inf, -math.inf
+        self._q_lo = self._q_hi = 0.0
+        self._bound_in = BOUND_EVERY if c.value_bound and c.gamma < 1 else -1
+        # a cap below the natural size: the Delta_s-cells that insertions touched, which
+        # estimate the cases an uncapped base would hold (about one per cell; 756 cases in
+        # 737 cells on Mountain-Car); warned after max_cases evictions, then 4x, 16x, ...
+        self._cap_cells: set | None = set() if c.max_cases else None
+        self._cap_inserted = 0
+        self._cap_warn_at = c.max_cases  # after one full turnover
         self.discrete = isinstance(action_space, Discrete)
         if self.discrete:
             n = action_space.n
@@ -862,6 +882,8 @@ class CaseBasedLearner(Learner):
             reward = float(check_array("reward", reward, ()))
         elif not math.isfinite(reward):
             raise ValueError(f"reward must be finite, got {reward!r}")
+        if not self._r_lo <= reward <= self._r_hi:
+            self._widen(reward)
         cb = self.cases
         if cb.n + 1 > cb.capacity:
             self._grow()
@@ -878,6 +900,11 @@ class CaseBasedLearner(Learner):
             )  # fmt: skip
         if code:
             self._raise_nonfinite(code, s, s2)
+        self._bound_in -= 1
+        if self._bound_in == 0:
+            self._clip_values()
+        if self._cap_cells is not None:
+            self._watch_cap(s)
         return delta
 
     def _grow(self) -> None:
@@ -931,6 +958,45 @@ class CaseBasedLearner(Learner):
                 left -= got
         return done
 
+    def _watch_cap(self, s: np.ndarray) -> None:
+        m = self.cases.meta[0]
+        inserted = int(m["inserted"])
+        if inserted == self._cap_inserted:
+            return
+        self._cap_inserted = inserted
+        cb = self.cases
+        if len(self._cap_cells) < 100 * cb.max_cases:
+            z = (s - cb.low) * cb.factor
+            self._cap_cells.add(tuple(np.floor(z / self.config.delta_s).astype(np.int64).tolist()))
+        evicted = int(m["evicted"])
+        if evicted >= self._cap_warn_at:
+            self._cap_warn_at *= 4
+            need = len(self._cap_cells)
+            warnings.warn(
+                f"case base is full at max_cases={cb.max_cases} and evicting ({evicted} "
+                f"evictions in {int(m['updates'])} updates); the states visited so far touch "
+                f"{need} Delta_s-cells, and an uncapped base holds about one case per such "
+                f"cell: raise max_cases to about {need}, or expect a worse policy",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+
+    def _widen(self, reward: float) -> None:
+        """A reward outside the range seen so far: widen it and the value bound."""
+        self._r_lo, self._r_hi = min(self._r_lo, reward), max(self._r_hi, reward)
+        c = self.config
+        if c.gamma < 1:
+            span = 1.0 / (1.0 - c.gamma)
+            self._q_lo = min(0.0, self._r_lo * span, c.q_init, c.q_default)
+            self._q_hi = max(0.0, self._r_hi * span, c.q_init, c.q_default)
+
+    def _clip_values(self) -> None:
+        """Project every case value into the value bound; bounds long-play drift."""
+        n = self.cases.n
+        q = self.cases.Q[:n]
+        np.clip(q, self._q_lo, self._q_hi, out=q)
+        self._bound_in = BOUND_EVERY
+
     @staticmethod
     def _raise_nonfinite(code: int, s, s2):
         if code == 1:
@@ -950,6 +1016,8 @@ class CaseBasedLearner(Learner):
             reward = float(check_array("reward", reward, ()))
         elif not math.isfinite(reward):
             raise ValueError(f"reward must be finite, got {reward!r}")
+        if not self._r_lo <= reward <= self._r_hi:
+            self._widen(reward)
         cb = self.cases
         if cb.n + 1 > cb.capacity:
             self._grow()
@@ -965,6 +1033,11 @@ class CaseBasedLearner(Learner):
             )  # fmt: skip
         if code:
             self._raise_nonfinite(code, s, s2)
+        self._bound_in -= 1
+        if self._bound_in == 0:
+            self._clip_values()
+        if self._cap_cells is not None:
+            self._watch_cap(s)
         return self._finish_act(b, self.buf[_BEST], explore)
 
     def _finish_act(self, idx: int, an: np.ndarray, explore: bool):
@@ -1029,6 +1102,7 @@ class CaseBasedLearner(Learner):
         if self.memory is not None:
             mem = self.memory.get_state(self.cases.n)
             st.update({f"memory_{k}": v for k, v in mem.items()})
+        st["value_bound"] = np.array([self._r_lo, self._r_hi, float(self._bound_in)])
         return st
 
     def set_state(self, state) -> None:
@@ -1050,4 +1124,21 @@ class CaseBasedLearner(Learner):
                 self.memory.set_state(mem, self.cases.n, self.cases.capacity)
             except KeyError as exc:
                 raise ValueError(f"saved planning memory lacks {exc}") from exc
+        if "value_bound" in state:
+            vb = np.asarray(state["value_bound"], dtype=np.float64)
+            on = self._bound_in > 0
+            if vb.shape != (3,) or np.isnan(vb).any() or not (1 <= vb[2] <= BOUND_EVERY or not on):
+                raise ValueError(f"saved value_bound must be [r_lo, r_hi, countdown], got {vb}")
+            r_lo, r_hi = float(vb[0]), float(vb[1])
+            if any(math.isfinite(r) and abs(r) > 1e100 for r in (r_lo, r_hi)):
+                raise ValueError(f"saved value_bound reward range is out of range: {vb}")
+            self._bound_in = int(vb[2]) if on else -1
+        else:  # saved before the bound existed: take the values' own range as the bound
+            q = self.cases.Q[: self.cases.n]
+            span = 1.0 - self.config.gamma
+            r_lo, r_hi = (float(q.min()) * span, float(q.max()) * span) if q.size else (0, 0)
+        self._r_lo, self._r_hi = math.inf, -math.inf
+        for r in (r_lo, r_hi):
+            if math.isfinite(r):
+                self._widen(r)
         self.rng = rng_from_state_array(state["rng"])

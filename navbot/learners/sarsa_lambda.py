@@ -466,6 +466,12 @@ class SarsaLambda(Learner):
         e_q = check_array("sarsa-lambda agent_e_q", state["agent_e_q"], (A * n, self.n_actions))
         e_Q = check_array("sarsa-lambda agent_e_Q", state["agent_e_Q"], (A * n,))
         nxt = check_array("sarsa-lambda agent_next", state["agent_next"], (A, 1 + d + ka))
+        c = self.config
+        top = 1.0 / (1.0 - c.gamma * c.lam) if c.gamma * c.lam < 1 else 1e6
+        if min(e_q.min(initial=0), e_Q.min(initial=0)) < 0 or max(
+            e_q.max(initial=0), e_Q.max(initial=0)
+        ) > top * (1 + 1e-9):
+            raise ValueError(f"sarsa-lambda agent traces must lie in [0, {top:g}]")
         self._agents = {}
         for i, key in enumerate(others):
             tq, tQ = np.zeros((cap, self.n_actions)), np.zeros(cap)
@@ -509,12 +515,19 @@ class SarsaLambda(Learner):
             new = np.zeros((cap,) + arr.shape[1:])
             new[:n] = arr
             setattr(self, name, new)
+        c = self.config
+        top = 1.0 / (1.0 - c.gamma * c.lam) if c.gamma * c.lam < 1 else 1e6
+        for name in ("e_q", "e_Q"):  # traces lie in [0, 1 / (1 - gamma lambda)]
+            e = getattr(self, name)
+            if e.min(initial=0.0) < 0 or e.max(initial=0.0) > top * (1 + 1e-9):
+                raise ValueError(f"sarsa-lambda state {name!r} must lie in [0, {top:g}]")
         self.updates = int(counters[0])
         self._wcache = None
         if counters[1]:
-            a = np.asarray(state["next_action"], dtype=np.float64)
-            a2 = int(a[0]) if self.action_grid is None else a.copy()
-            self._next = (np.asarray(state["next_state"], dtype=np.float64).copy(), a2)
+            a = check_array("sarsa-lambda next_action", state["next_action"])
+            a2 = self._check_action(int(a[0]) if self.action_grid is None else a.copy())
+            s2 = check_array("sarsa-lambda next_state", state["next_state"], (self._scale.size,))
+            self._next = (s2.copy(), a2)
         else:
             self._next = None
         if "agents" in state:

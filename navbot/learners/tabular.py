@@ -148,5 +148,8 @@ class TabularQ(Learner):
         if Q.shape != self.Q.shape:
             raise ValueError(f"saved Q table has shape {Q.shape}, expected {self.Q.shape}")
         self.Q = Q.copy()
-        self.updates = int(state["updates"])
+        updates = np.asarray(state["updates"])
+        if updates.shape != () or updates.dtype.kind not in "iu" or not 0 <= updates < 2**62:
+            raise ValueError(f"saved tabular updates must be an integer >= 0, got {updates!r}")
+        self.updates = int(updates)
         self.rng = rng_from_state_array(state["rng"])
