@@ -95,8 +95,9 @@ def _kernel_modules() -> list[types.ModuleType]:
 
 
 def _twins_supported(modules) -> bool:
-    """Plain-Python twins need plain arguments: numba structs (structref) only exist
-    compiled, so kernels taking them cannot run as Python."""
+    """Plain-Python twins need their arguments readable from Python: a numba struct
+    (structref) passed to a kernel must carry its fields as Python attributes too
+    (``make_bundle`` in the learners does). Checked on the structs' classes by a flag."""
     try:
         from numba.experimental.structref import StructRefProxy
     except ImportError:
@@ -104,7 +105,8 @@ def _twins_supported(modules) -> bool:
     for m in modules:
         for v in vars(m).values():
             if isinstance(v, type) and issubclass(v, StructRefProxy):
-                return False
+                if not getattr(m, "make_bundle", None):
+                    return False
     return True
 
 
