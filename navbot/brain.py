@@ -394,10 +394,8 @@ class NavBrain:
                 learner.select_agent(agent_id)
                 A.append(learner.act(x, True))
             A = np.array(A)
-        elif hasattr(learner, "act_batch"):
-            A = np.asarray(learner.act_batch(X, explore=True))
         else:
-            A = np.array([learner.act(x, True) for x in X])
+            A = np.asarray(learner.act_batch(X, explore=True))
         if self._discrete:
             A = A.astype(np.int64).reshape(len(X))
         else:
@@ -476,11 +474,7 @@ class NavBrain:
         """
         if isinstance(max_updates, int | np.integer) and max_updates > 2**31:
             raise ValueError(f"max_updates must be at most 2**31 per call, got {max_updates!r}")
-        if hasattr(self.learner, "plan"):
-            return int(self.learner.plan(max_updates=max_updates, max_seconds=max_seconds))
-        if max_updates is None and max_seconds is None:
-            raise ValueError("plan needs max_updates or max_seconds (or both)")
-        return 0
+        return int(self.learner.plan(max_updates=max_updates, max_seconds=max_seconds))
 
     # -- readability ------------------------------------------------------------------
     def explain(self, obs) -> dict:
@@ -491,10 +485,7 @@ class NavBrain:
         ``learner``. Changes nothing.
         """
         s, _ = self._check_obs(obs)
-        if hasattr(self.learner, "explain"):
-            out = dict(self.learner.explain(s))
-        else:
-            out = _explain_fallback(self.learner, s)
+        out = dict(self.learner.explain(s))
         out["observation"] = s
         out["learner"] = self.learner.name
         return out
@@ -549,19 +540,3 @@ class NavBrain:
         A missing file raises the usual OSError. Nothing in the file is executed.
         """
         return load_brain(path, cls)
-
-
-def _explain_fallback(learner, s: np.ndarray) -> dict:
-    """explain() for learners without one; the tabular cell is its one active 'case'."""
-    q = np.asarray(learner.q_values(s[None])[0], dtype=np.float64)
-    out: dict = {"q": q, "best_action": learner.greedy_actions(s[None])[0]}
-    if hasattr(learner, "cells"):
-        box, bins = learner.observation_space, learner.config.bins
-        cell = int(learner.cells(s[None])[0])
-        idx = np.array(np.unravel_index(cell, learner.shape))
-        out["case_ids"] = np.array([cell])
-        out["centres"] = (box.low + (idx + 0.5) * box.span / bins)[None]
-        out["weights"] = np.array([1.0])
-        out["q_cases"] = q[None]
-        out["action_grid"] = getattr(learner, "action_grid", None)
-    return out

@@ -166,8 +166,6 @@ def test_bad_continuous_action_and_constructor_arguments():
         HillWorld(max_episode_steps=0)
     with pytest.raises(ValueError, match="substeps"):
         HillWorld(substeps=0)
-    with pytest.raises(ValueError, match="render_mode"):
-        HillWorld(render_mode="window")
     with pytest.raises(ValueError, match="amplitude"):
         HillWorld(amplitude=float("nan"))
 

@@ -93,7 +93,8 @@ def test_bad_view_arguments_raise(make, match):
 
 
 def test_hill_world_renders_headless_and_shows_the_car_moving():
-    world = HillWorld(render_mode="rgb_array")
+    world = HillWorld()
+    world.attach_view(HillView())  # the caller attaches the view; the world builds none
     world.reset(options={"state": (-10.0, 0.0)})
     world.policy = by_velocity
     first = world.render()
@@ -102,7 +103,7 @@ def test_hill_world_renders_headless_and_shows_the_car_moving():
     second = world.render()
     assert not np.array_equal(first, second)
     world.close()
-    assert HillWorld().render() is None  # render_mode None draws nothing
+    assert HillWorld().render() is None  # no view, nothing drawn
 
 
 def test_hill_view_draws_a_given_policy_and_lines(tmp_path):

@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from navbot.experiments.harness import RunKind
+from navbot.experiments.kinds import RunKind
 from navbot.learners.base import config_from_dict
 from navbot.worlds.arena import Arena, ArenaConfig
 from navbot.worlds.arena_layouts import clearance

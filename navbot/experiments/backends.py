@@ -239,8 +239,10 @@ class LocalBackend(Backend):
 
 
 #: backend name -> class; each takes ``(fn, workers=..., retries=...)``.
-BACKENDS: dict[str, type[Backend]] = {
+#: backend name -> its class, or "module:Class" imported when first built (Ray is optional)
+BACKENDS: dict[str, type[Backend] | str] = {
     "local": LocalBackend,
+    "ray": "navbot.experiments.ray_backend:RayBackend",
 }
 
 
@@ -248,8 +250,10 @@ def make_backend(name: str, fn: TaskFn, workers: int = 2, retries: int = 1) -> B
     """Build backend ``name``; unknown names raise a ValueError listing the known."""
     if name not in BACKENDS:
         raise ValueError(f"unknown backend {name!r}; expected one of {sorted(BACKENDS)}")
-    return BACKENDS[name](fn, workers=workers, retries=retries)
+    cls = BACKENDS[name]
+    if isinstance(cls, str):
+        import importlib
 
-
-# registers "ray" in BACKENDS; Ray itself is imported only when a RayBackend is built
-import navbot.experiments.ray_backend  # noqa: E402, F401
+        module, attr = cls.split(":")
+        cls = getattr(importlib.import_module(module), attr)
+    return cls(fn, workers=workers, retries=retries)

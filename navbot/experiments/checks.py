@@ -3,11 +3,41 @@
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Callable
+from dataclasses import dataclass
 
-from navbot.experiments.scenario import Check
+__all__ = ["Check", "evaluate_check", "metric_value"]
 
-__all__ = ["evaluate_check", "metric_value"]
+_REF = re.compile(
+    r"^(?:(?P<scn>[A-Za-z0-9_.-]+):)?(?P<label>[A-Za-z0-9_-]+)(?:\*(?P<f>[0-9.eE+-]+))?$"
+)
+
+
+@dataclass(frozen=True)
+class Check:
+    """``label.metric`` below/above ``bound`` (a number, or another learner's same metric)."""
+
+    label: str
+    metric: str
+    op: str
+    """'below' or 'above'"""
+    bound: float | None
+    """the bound when it is a number"""
+    ref_label: str | None = None
+    """the other learner whose metric is the bound"""
+    ref_scenario: str | None = None
+    """another scenario (its latest run), for cross-scenario claims"""
+    factor: float = 1.0
+    """the other learner's metric is multiplied by this"""
+
+    def describe(self) -> str:
+        if self.ref_label is None:
+            rhs = f"{self.bound:g}"
+        else:
+            rhs = (f"{self.ref_scenario}:" if self.ref_scenario else "") + self.ref_label
+            rhs += "" if self.factor == 1.0 else f" x {self.factor:g}"
+        return f"{self.label}.{self.metric} {'<' if self.op == 'below' else '>'} {rhs}"
 
 
 def metric_value(results: dict, label: str, metric: str) -> float | None:

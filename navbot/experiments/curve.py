@@ -17,7 +17,7 @@ from pathlib import Path
 
 from navbot.config import setting
 from navbot.experiments.curve_metrics import CURVE_METRICS, curve_metrics, references
-from navbot.experiments.harness import RunKind
+from navbot.experiments.kinds import RunKind
 from navbot.experiments.loop import CURVE_FIELDS
 from navbot.experiments.scenario import Ctx, MissingLearnerError, Scenario, check_config
 from navbot.io import atomic_write_bytes

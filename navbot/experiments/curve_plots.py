@@ -7,7 +7,6 @@ from pathlib import Path
 import numpy as np
 
 from navbot.experiments.curve_metrics import _change_points
-from navbot.experiments.scenario import Scenario
 from navbot.extras import require
 from navbot.plots import plain_ticks
 
@@ -27,7 +26,7 @@ def _mark_evaluations(ax, runs: list[list[dict]], color) -> None:
     ax.plot(ex, np.median(_on_grid(runs, ex), axis=0), "o", ms=2.5, color=color)
 
 
-def plot_run(scenario: Scenario, run_dir: Path, curves: dict, refs: dict) -> list[str]:
+def plot_run(scenario, run_dir: Path, curves: dict, refs: dict) -> list[str]:
     """``curves.png`` (median and min-max over seeds vs learning steps, optimum, heuristic);
     ``recovery.png`` for reversals (greedy steps vs episodes after each reversal)."""
     matplotlib = require("matplotlib", "plots")

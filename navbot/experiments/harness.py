@@ -32,45 +32,12 @@ from pathlib import Path
 
 import numpy as np
 
+from navbot.experiments.kinds import RunKind, execute_task, get_kind
 from navbot.extras import require
 from navbot.io import atomic_write_json
 from navbot.progress import Progress
 
 __all__ = ["RunKind", "run_tasks", "run_scenario", "resumable", "default_run_dir", "versions"]
-
-
-class RunKind:
-    """What an experiment kind provides to the loader and the harness.
-
-    ``parse``, ``tasks`` and ``execute`` are required; the defaults of the others keep a
-    task's value in its record, recover nothing and report nothing."""
-
-    #: metric names usable in assertions
-    metrics: set[str] = set()
-
-    def parse(self, raw: dict, ctx) -> tuple[dict, list[str]]:
-        """Validate the kind's keys of ``raw``; return (spec, learner labels)."""
-        raise NotImplementedError
-
-    def tasks(self, scenario) -> list[tuple[str, dict]]:
-        """(task id, plain-data task) for every run of the experiment."""
-        raise NotImplementedError
-
-    def execute(self, task: dict, report: Callable[[float], None]) -> dict:
-        """Run one task (in a worker); return plain data."""
-        raise NotImplementedError
-
-    def write_result(self, run_dir: Path, task_id: str, task: dict, value: dict) -> dict:
-        """Write a finished task's files; return what its record keeps (plain data)."""
-        return dict(value)
-
-    def recover(self, run_dir: Path, task_id: str, task: dict) -> dict | None:
-        """A record rebuilt from a task's files when the summary has none (else None)."""
-        return None
-
-    def report(self, scenario, run_dir: Path, records: list[dict], make_plots: bool = True) -> dict:
-        """Metrics (and plots) from the run folder: merged into ``summary.json``."""
-        return {}
 
 
 def versions() -> dict:
@@ -122,7 +89,6 @@ def run_tasks(
     Prints a progress line (runs done, running, failed) and each failure's error; returns
     the number of failed tasks."""
     from navbot.experiments.backends import make_backend
-    from navbot.experiments.scenario import execute_task
 
     stream = stream or sys.stderr
     tasks = list(tasks)
@@ -249,7 +215,6 @@ def run_scenario(
     status is then "partial" if some runs are missing.
     """
     from navbot.experiments.checks import evaluate_check
-    from navbot.experiments.scenario import get_kind
 
     resume = resume or report_only
     kind = get_kind(scenario.kind)

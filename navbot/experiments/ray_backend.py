@@ -26,7 +26,7 @@ import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
-from navbot.experiments.backends import BACKENDS, Backend, TaskFn, TaskResult
+from navbot.experiments.backends import Backend, TaskFn, TaskResult
 
 __all__ = ["RayBackend", "RayUnavailableError"]
 
@@ -229,6 +229,3 @@ def _describe(exc: Exception) -> str:
     if isinstance(exc, _import_ray().exceptions.RayTaskError):
         return f"Traceback (in a Ray worker):\n{text}"
     return f"{type(exc).__name__}: {text}"
-
-
-BACKENDS["ray"] = RayBackend

@@ -25,17 +25,17 @@ The metric value is the median over seeds.
 from __future__ import annotations
 
 import copy
-import importlib
 import json
 import re
 import tomllib
 import typing
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from navbot.experiments.harness import RunKind
+from navbot.config import ConfigError, check, setting
+from navbot.experiments.checks import _REF, Check
+from navbot.experiments.kinds import KINDS, RunKind, execute_task, get_kind
 
 __all__ = [
     "Scenario",
@@ -208,37 +208,6 @@ def _range(what: str, lo, hi) -> str:
 
 
 # -- assertions ---------------------------------------------------------------------------
-_REF = re.compile(
-    r"^(?:(?P<scn>[A-Za-z0-9_.-]+):)?(?P<label>[A-Za-z0-9_-]+)(?:\*(?P<f>[0-9.eE+-]+))?$"
-)
-
-
-@dataclass(frozen=True)
-class Check:
-    """``label.metric`` below/above ``bound`` (a number, or another learner's same metric)."""
-
-    label: str
-    metric: str
-    op: str
-    """'below' or 'above'"""
-    bound: float | None
-    """the bound when it is a number"""
-    ref_label: str | None = None
-    """the other learner whose metric is the bound"""
-    ref_scenario: str | None = None
-    """another scenario (its latest run), for cross-scenario claims"""
-    factor: float = 1.0
-    """the other learner's metric is multiplied by this"""
-
-    def describe(self) -> str:
-        if self.ref_label is None:
-            rhs = f"{self.bound:g}"
-        else:
-            rhs = (f"{self.ref_scenario}:" if self.ref_scenario else "") + self.ref_label
-            rhs += "" if self.factor == 1.0 else f" x {self.factor:g}"
-        return f"{self.label}.{self.metric} {'<' if self.op == 'below' else '>'} {rhs}"
-
-
 def parse_checks(
     ctx: Ctx, table: Any, where: str, labels: set[str], metrics: set[str], cross: bool
 ) -> list[Check]:
@@ -285,28 +254,33 @@ def parse_checks(
     return out
 
 
-# -- experiment kinds ---------------------------------------------------------------------
 #: what a kind of experiment provides to the loader and the harness
 ExperimentKind = RunKind
 
 
-#: experiment kind -> "module:attribute" of its ExperimentKind (imported on first use)
-KINDS: dict[str, str] = {
-    "curve": "navbot.experiments.curve:CURVE",
-    "arena": "navbot.experiments.arena:ARENA",
+# -- navbot sweep's table ------------------------------------------------------------
+#: metric name -> what it measures (all: lower is better)
+SWEEP_METRICS = {
+    "auc": "time-averaged greedy mean steps (area under the curve / its length)",
+    "final": "greedy mean steps over the last final_fraction of the run",
+    "steps_to_level": "first learning step with greedy mean steps <= level",
 }
 
 
-def get_kind(name: str) -> ExperimentKind:
-    if name not in KINDS:
-        raise ValueError(f"unknown experiment kind {name!r}; expected one of {sorted(KINDS)}")
-    module, attr = KINDS[name].split(":")
-    return getattr(importlib.import_module(module), attr)
+@dataclass(frozen=True)
+class SweepSettings:
+    """How a sweep ranks its configurations (the scenario's ``[sweep]`` table)."""
 
+    metric: str = setting("auc", choices=tuple(SWEEP_METRICS))
+    """ranking metric, one of SWEEP_METRICS (median over seeds, lower is better)"""
+    level: float | None = setting(None, lo=0, lo_open=True)
+    """level of "steps_to_level" in greedy mean steps (None: the scenario's ``level``)"""
 
-def execute_task(task: dict, report: Callable[[float], None]) -> dict:
-    """The backends' task function: dispatch a plain task to its experiment kind."""
-    return get_kind(task["kind"]).execute(task, report)
+    def __post_init__(self) -> None:
+        try:
+            check(self, "sweep")
+        except ConfigError as exc:
+            raise ValueError(f"sweep {exc.field.removeprefix('sweep.')} {exc.detail}") from None
 
 
 # -- the scenario -------------------------------------------------------------------------
@@ -364,8 +338,6 @@ def _parse_mode(raw: dict, path: str, quick: bool) -> Scenario:
     if quick:
         body = _merge(body, {k: v for k, v in quick_table.items() if k != "expect"})
     if "sweep" in raw:  # navbot sweep's table: checked with the file, not when a sweep starts
-        from navbot.experiments.sweep import SweepSettings
-
         Ctx(path).read(SweepSettings, raw["sweep"], "sweep")
     kind_name = Ctx(path).str(raw, "kind", "", default="curve", choices=set(KINDS))
     kind = get_kind(kind_name)

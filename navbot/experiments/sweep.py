@@ -44,7 +44,7 @@ from typing import Any
 
 import numpy as np
 
-from navbot.config import ConfigError, check, parse_text, setting
+from navbot.config import ConfigError, parse_text
 from navbot.experiments import metrics as M
 from navbot.experiments import scenario as S
 from navbot.io import atomic_write_bytes, atomic_write_json
@@ -60,29 +60,7 @@ __all__ = [
     "run_sweep",
 ]
 
-#: metric name -> what it measures (all: lower is better)
-SWEEP_METRICS = {
-    "auc": "time-averaged greedy mean steps (area under the curve / its length)",
-    "final": "greedy mean steps over the last final_fraction of the run",
-    "steps_to_level": "first learning step with greedy mean steps <= level",
-}
-SWEEP_KEYS = {"metric", "level"}
-
-
-@dataclasses.dataclass(frozen=True)
-class SweepSettings:
-    """How a sweep ranks its configurations (the scenario's ``[sweep]`` table)."""
-
-    metric: str = setting("auc", choices=tuple(SWEEP_METRICS))
-    """ranking metric, one of SWEEP_METRICS (median over seeds, lower is better)"""
-    level: float | None = setting(None, lo=0, lo_open=True)
-    """level of "steps_to_level" in greedy mean steps (None: the scenario's ``level``)"""
-
-    def __post_init__(self) -> None:
-        try:
-            check(self, "sweep")
-        except ConfigError as exc:
-            raise ValueError(f"sweep {exc.field.removeprefix('sweep.')} {exc.detail}") from None
+SWEEP_METRICS, SweepSettings = S.SWEEP_METRICS, S.SweepSettings  # [sweep] is in the file
 
 
 # -- the grid ------------------------------------------------------------------------------

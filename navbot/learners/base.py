@@ -18,6 +18,10 @@ One-step learners ignore agents.
 Persistence: ``get_state()`` returns a flat ``dict[str, np.ndarray]`` of plain dtypes
 (rng state included), ``set_state(d)`` restores it exactly, so a restored learner continues
 bit-for-bit. ``config`` is a dataclass whose fields are JSON-serializable.
+
+Optional abilities have defaults here, so callers (NavBrain) never probe with hasattr:
+``act_batch`` (one ``act`` per state), ``explain`` (Q and the greedy action), ``plan``
+(no planning: 0 replays). A learner overrides what it does better.
 """
 
 from __future__ import annotations
@@ -80,6 +84,27 @@ class Learner(ABC):
     def q_values(self, states: np.ndarray) -> np.ndarray:
         """Q over the learner's action grid for a batch of states, shape (n, N), if defined."""
         raise NotImplementedError(f"{self.name} does not expose a Q grid")
+
+    # -- optional abilities: defaults here, a learner overrides what it does faster -------
+    def act_batch(self, states: np.ndarray, explore: bool = True) -> np.ndarray:
+        """Actions for a batch of states, one ``act`` each in order (a learner with a
+        vectorized path overrides this; it must draw the same random numbers)."""
+        return np.array([self.act(s, explore) for s in np.asarray(states)])
+
+    def explain(self, state: np.ndarray) -> dict:
+        """Why the greedy action for ``state``: at least ``q`` (Q over the action grid) and
+        ``best_action``; learners with cases add ``case_ids``, ``centres``, ``weights``,
+        ``q_cases`` and ``action_grid``. Changes nothing."""
+        s = np.asarray(state, dtype=np.float64)
+        q = np.asarray(self.q_values(s[None])[0], dtype=np.float64)
+        return {"q": q, "best_action": self.greedy_actions(s[None])[0]}
+
+    def plan(self, max_updates: int | None = None, max_seconds: float | None = None) -> int:
+        """Spend idle time on planning; returns the replays done (0: this learner does not
+        plan). At least one of the two limits must be given."""
+        if max_updates is None and max_seconds is None:
+            raise ValueError("plan needs max_updates or max_seconds (or both)")
+        return 0
 
     def stats(self) -> dict:
         """Size and counters: at least ``items`` (stored cases/points/cells) and ``bytes``."""

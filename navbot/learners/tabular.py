@@ -91,6 +91,20 @@ class TabularQ(Learner):
         i = np.clip(u.astype(np.int64), 0, self.config.bins - 1)
         return i @ self._strides
 
+    def explain(self, state) -> dict:
+        """The base explanation plus the state's cell as its one active 'case'."""
+        out = super().explain(state)
+        s = np.asarray(state, dtype=np.float64)
+        box, bins = self.observation_space, self.config.bins
+        cell = int(self.cells(s[None])[0])
+        idx = np.array(np.unravel_index(cell, self.shape))
+        out["case_ids"] = np.array([cell])
+        out["centres"] = (box.low + (idx + 0.5) * box.span / bins)[None]
+        out["weights"] = np.array([1.0])
+        out["q_cases"] = out["q"][None]
+        out["action_grid"] = self.action_grid
+        return out
+
     def _index(self, action) -> int:
         if self.action_grid is None:
             return int(action)

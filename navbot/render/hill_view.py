@@ -73,6 +73,10 @@ class HillView:
         self.inset = pygame.Rect(16, 28, min(220, w // 3), min(150, h // 3))
 
     @property
+    def render_mode(self) -> str:
+        return self.view.render_mode
+
+    @property
     def frames(self) -> list[np.ndarray]:
         return self.view.frames
 

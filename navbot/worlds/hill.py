@@ -282,7 +282,7 @@ class HillWorld(CarWorld):
     name = "hill"
     x_min, goal_x, v_max = X_MIN, GOAL_X, V_MAX
     observation_space = Box(np.array([X_MIN, -V_MAX]), np.array([GOAL_X, V_MAX]), ("x", "v"))
-    metadata = {"render_modes": [None, "human", "rgb_array"], "render_fps": 10}
+    metadata = {"render_fps": 10}
 
     def __init__(
         self,
@@ -290,16 +290,11 @@ class HillWorld(CarWorld):
         amplitude: float = 1.0,
         max_episode_steps: int = 200,
         substeps: int = SUBSTEPS,
-        render_mode: str | None = None,
     ):
         if not isinstance(max_episode_steps, int) or max_episode_steps < 1:
             raise ValueError(f"max_episode_steps must be an integer >= 1, got {max_episode_steps}")
         if not isinstance(substeps, int) or substeps < 1:
             raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
-        if render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
-                f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}"
-            )
         self.continuous = bool(continuous)
         self.action_space: Box | Discrete = (
             Box(np.array([-1.0]), np.array([1.0]), ("push",))
@@ -309,7 +304,6 @@ class HillWorld(CarWorld):
         self.amplitude = float(check_array("amplitude", amplitude, ()))
         self.max_episode_steps = max_episode_steps
         self.substeps = substeps
-        self.render_mode = render_mode
         self.np_random = np.random.default_rng()
         self.state = np.zeros(2)
         self.last_push = 0.0
@@ -319,7 +313,7 @@ class HillWorld(CarWorld):
         self._elapsed = 0
         self._lanes: list[_Lane] = []
         self._single: _Lane | None = None  # one car alone: step() and batches of one
-        self._view = None
+        self.view = None  # attached by the caller (attach_view); the world never builds one
 
     # -- the physics, vectorized ------------------------------------------------------
     def pushes(self, actions) -> np.ndarray:
@@ -409,8 +403,7 @@ class HillWorld(CarWorld):
     def _after_reset(self) -> None:
         self.last_push = 0.0
         self.wheel_angle = 0.0
-        if self.render_mode == "human":
-            self.render()
+        self._draw_live()
 
     def step(self, action):
         action = self.check_action(action)
@@ -424,22 +417,25 @@ class HillWorld(CarWorld):
         self._elapsed += 1
         terminated = bool(term[0])
         truncated = (not terminated) and self._elapsed >= self.max_episode_steps
-        if self.render_mode == "human":
-            self.render()
+        self._draw_live()
         return self.state.copy(), -1.0, terminated, truncated, {"amplitude": self.amplitude}
 
-    # -- drawing (pygame is imported only inside navbot.render) -----------------------
-    def render(self):
-        """Draw the current state: a frame array (rgb_array), a window (human), or None."""
-        if self.render_mode is None:
-            return None
-        if self._view is None:
-            from navbot.render.hill_view import HillView
+    # -- drawing: a view (navbot.render.hill_view.HillView) is attached by the caller ----
+    def attach_view(self, view) -> None:
+        """Draw through ``view`` (anything with ``draw(world)`` and ``close()``); a view in
+        "human" mode is drawn after every reset and step."""
+        self.view = view
 
-            self._view = HillView(render_mode=self.render_mode, fps=self.metadata["render_fps"])
-        return self._view.draw(self)
+    def _draw_live(self) -> None:
+        if self.view is not None and getattr(self.view, "render_mode", None) == "human":
+            self.view.draw(self)
+
+    def render(self):
+        """Draw the current state through the attached view (a frame or None); None
+        without a view."""
+        return None if self.view is None else self.view.draw(self)
 
     def close(self) -> None:
-        if self._view is not None:
-            self._view.close()
-            self._view = None
+        if self.view is not None:
+            self.view.close()
+            self.view = None
