@@ -141,3 +141,14 @@ def test_headless_demo_writes_frames_and_a_curve(tmp_path):
     ]
     rows = (tmp_path / "curve.csv").read_text().splitlines()
     assert rows[0].startswith("steps,episodes,mean_steps") and len(rows) == 4
+
+
+def test_gif_clips_play_at_the_simulation_rate_and_span_the_run():
+    from navbot.render.view import gif_clips
+
+    keep, fps = gif_clips(30000, 0.1, clips=3, clip_seconds=3.0)
+    kept = [t for t in range(30000) if keep(t)]
+    assert fps == 10 and len(kept) == 90
+    assert kept[0] == 0 and kept[-1] == 29999 and 14985 <= kept[45] <= 15015
+    keep, fps = gif_clips(20, 1 / 60, clip_seconds=3.0)  # shorter than the clips: all of it
+    assert fps == 20 and [t for t in range(20) if keep(t)] == list(range(0, 20, 3))
