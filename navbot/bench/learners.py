@@ -4,9 +4,10 @@ Every learner is trained on Mountain-Car (discrete actions, the paper's learning
 random starts, at most 200 steps) for the same ``--steps`` budget, without evaluations.
 Then ``--ticks`` further learning ticks (one ``act`` + one ``learn``; the world's step is
 not timed) are timed for all learners side by side, in interleaved blocks, so machine load
-affects them alike. Memory is
-the learner's own ``stats()``: ``items`` stored (cases, points, cells) and ``bytes`` of
-stored values. Ratios are to "case-based" when it is registered and among the learners.
+affects them alike; the tick is the median over ticks (a tick of microseconds is rarely
+preempted, so the median resists load). Memory is the learner's own ``stats()``:
+``items`` stored (cases, points, cells) and ``bytes`` of stored values. Ratios are to
+"case-based" when it is registered and among the learners.
 """
 
 from __future__ import annotations
@@ -52,13 +53,13 @@ class _Runner:
         )
         self.obs, _ = self.world.reset(seed=world_seed)
 
-    def ticks(self, n: int) -> float:
-        """Run ``n`` ticks; return the seconds spent in the learner (the world not timed)."""
+    def ticks(self, n: int) -> np.ndarray:
+        """Run ``n`` ticks; return the ns each spent in the learner (the world not timed)."""
         world, learner = self.world, self.learner
         pc = time.perf_counter_ns
         obs = self.obs
-        spent = 0
-        for _ in range(n):
+        spent = np.empty(n, dtype=np.int64)
+        for i in range(n):
             t0 = pc()
             a = learner.act(obs, explore=True)
             t1 = pc()
@@ -67,12 +68,12 @@ class _Runner:
             learner.learn(obs, a, r, nxt, term)
             if term or trunc:
                 learner.end_episode()
-            spent += t1 - t0 + pc() - t2
+            spent[i] = t1 - t0 + pc() - t2
             obs = nxt
             if term or trunc:
                 obs, _ = world.reset()
         self.obs = obs
-        return spent * 1e-9
+        return spent
 
 
 def run(args) -> int:
@@ -107,13 +108,13 @@ def run(args) -> int:
         prog.close()
         runners.append(r)
     # timed ticks, interleaved in blocks so that load changes hit every learner alike
-    spent = {r.name: 0.0 for r in runners}
+    spent: dict[str, list[np.ndarray]] = {r.name: [] for r in runners}
     block = max(1, min(200, args.ticks))
     left = args.ticks
     while left > 0:
         n = min(block, left)
         for r in runners:
-            spent[r.name] += r.ticks(n)
+            spent[r.name].append(r.ticks(n))
         left -= n
     rows = []
     for r in runners:
@@ -126,7 +127,7 @@ def run(args) -> int:
                 "items": items,
                 "bytes": nbytes,
                 "bytes_per_item": nbytes / items if items else float("nan"),
-                "tick_us": 1e6 * spent[r.name] / args.ticks,
+                "tick_us": float(np.median(np.concatenate(spent[r.name]))) / 1000.0,
                 "train_seconds": round(train_s[r.name], 2),
             }
         )
