@@ -177,15 +177,16 @@ def line_of_sight(grid: Grid, a, b) -> bool:
     """
     a = np.asarray(a, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)
-    n = max(int(math.ceil(np.linalg.norm(b - a) / (0.5 * grid.res))), 1)
-    t = np.linspace(0.0, 1.0, n + 1)[:, None]
-    pts = a + t * (b - a)
-    cols = np.floor((pts[:, 0] - grid.origin[0]) / grid.res).astype(np.int64)
-    rows = np.floor((pts[:, 1] - grid.origin[1]) / grid.res).astype(np.int64)
+    d = b - a
+    n = max(int(math.ceil(math.hypot(d[0], d[1]) / (0.5 * grid.res))), 1)
+    t = np.arange(n + 1) * (1.0 / n)  # np.linspace(0, 1, n + 1), bit for bit, cheaper
+    t[-1] = 1.0
+    cols = np.floor((a[0] + t * d[0] - grid.origin[0]) / grid.res).astype(np.int64)
+    rows = np.floor((a[1] + t * d[1] - grid.origin[1]) / grid.res).astype(np.int64)
     R, C = grid.shape
-    if np.any((rows < 0) | (rows >= R) | (cols < 0) | (cols >= C)):
+    if rows.min() < 0 or rows.max() >= R or cols.min() < 0 or cols.max() >= C:
         return False
-    return not bool(np.any(grid.blocked[rows, cols]))
+    return not grid.blocked[rows, cols].any()
 
 
 def smooth_path(grid: Grid, points: list) -> list[np.ndarray]:

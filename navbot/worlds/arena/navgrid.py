@@ -29,6 +29,7 @@ class NavGrid:
         self.width, self.height = width, height
         self.config = config
         self.fields: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+        self._by_goal: dict[tuple[float, float], tuple[np.ndarray, np.ndarray]] = {}
 
     def rebuild(self, layout: dict) -> None:
         """Recompute the grid, its regions and drop every cached field."""
@@ -43,6 +44,7 @@ class NavGrid:
         self.solver = FieldSolver(self.grid)
         self.labels = components(self.grid.blocked)
         self.fields.clear()
+        self._by_goal.clear()
 
     def free_cell_near(self, xy) -> tuple[int, int]:
         """The cell of ``xy``, or the nearest free one when it is pressed against a wall."""
@@ -65,9 +67,16 @@ class NavGrid:
 
     def field(self, goal_xy) -> tuple[np.ndarray, np.ndarray]:
         """(distance in m, hint waypoint flat index) for the goal's cell, cached."""
+        key = (float(goal_xy[0]), float(goal_xy[1]))
+        hit = self._by_goal.get(key)
+        if hit is not None:  # the same goal point as last time: skip the cell lookup
+            return hit
         cell = self.grid.cell_of(goal_xy)
         hit = self.fields.get(cell)
         if hit is not None:
+            if len(self._by_goal) > 4096:
+                self._by_goal.clear()
+            self._by_goal[key] = hit
             return hit
         dist = self.solver.field(cell) * self.grid.res
         rows, cols = dist.shape
@@ -87,7 +96,8 @@ class NavGrid:
             hint = step[hint]
         if len(self.fields) > 4096:
             self.fields.clear()
-        self.fields[cell] = (dist, hint)
+            self._by_goal.clear()
+        self.fields[cell] = self._by_goal[key] = (dist, hint)
         return dist, hint
 
     def hint_point(self, goal, pos) -> np.ndarray:

@@ -55,14 +55,41 @@ def cast_rays(
     ends_x = pos[:, :1] + reach * (ex[:, :1] * ca - ex[:, 1:] * sa)
     ends_y = pos[:, 1:] + reach * (ex[:, :1] * sa + ex[:, 1:] * ca)
     alpha = np.ones(ends_x.shape)
+    raw = _raw_query(space)
     query = space.segment_query_first
     for i, (px, py) in enumerate(pos.tolist()):
         exs, eys = ends_x[i].tolist(), ends_y[i].tolist()
         for k in range(len(exs)):
+            if raw is not None:
+                a = raw((px, py), (exs[k], eys[k]), flt)
+                if a is not None:
+                    alpha[i, k] = a
+                continue
             hit = query((px, py), (exs[k], eys[k]), 0.0, flt)
             if hit is not None:
                 alpha[i, k] = hit.alpha
     return np.clip((alpha * reach - bot_radius) / ray_range, 0.0, 1.0)
+
+
+def _raw_query(space: pymunk.Space):
+    """The same chipmunk call as ``segment_query_first`` without its Python wrapper objects
+    (a third of the world's step with 100 bots); None if this pymunk lays it out otherwise."""
+    try:
+        from pymunk._chipmunk import ffi, lib
+
+        cp_space = space._space
+        info = ffi.new("cpSegmentQueryInfo *")
+        null = ffi.NULL
+        query = lib.cpSpaceSegmentQueryFirst
+    except (ImportError, AttributeError):  # pragma: no cover - other pymunk layouts
+        return None
+
+    def first_alpha(start, end, flt):
+        if query(cp_space, start, end, 0.0, flt, info) == null:
+            return None
+        return info.alpha
+
+    return first_alpha
 
 
 def frame_axes(world, idx: list[int]) -> tuple[np.ndarray, np.ndarray]:
