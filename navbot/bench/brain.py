@@ -132,12 +132,13 @@ class _Jumper:
         return out
 
 
-def _filled_brain(n: int, args, rng):
+def _filled_brain(n: int, args, rng, preset: str = ""):
     from navbot.brain import NavBrain
     from navbot.worlds import MountainCar
 
     box = MountainCar.observation_space
-    cfg = {"learner": "case-based", "learner_config": _case_config(n, args.tau0, args.fixed_radius)}
+    lc = {**_case_config(n, args.tau0, args.fixed_radius), "preset": preset}
+    cfg = {"learner": "case-based", "learner_config": lc}
     brain = NavBrain(box, {"n": 3}, cfg, seed=args.seed)
     states = rng.uniform(box.low, box.high, size=(n, box.dim))
     brain.learner.cases.add_cases(states, rng.uniform(-60.0, 0.0, size=(n, 3)))
@@ -251,6 +252,10 @@ def run(args) -> int:
     n_big, n_small = max(sizes), min(sizes)
     for n in sorted({n_small, n_big}):
         configs[f"scattered {n}"] = _Jumper(*_filled_brain(n, args, rng), args.seed)
+    planning = {}
+    for n in sizes:  # the planning preset's replay budget on the same case base
+        planning[n] = _filled_brain(n, args, rng, preset="planning")[0]
+        configs[f"planning {n}"] = _Bot(planning[n], MountainCar(), args.seed, bare=False)
     bare = _filled_brain(n_big, args, rng)[0].learner
     configs[f"learner {n_big}"] = _Bot(bare, MountainCar(), args.seed, bare=True)
     tab = NavBrain(MountainCar.observation_space, {"n": 3}, {"learner": "tabular"}, args.seed)
@@ -303,6 +308,13 @@ def run(args) -> int:
         res[f"ratio_tabular_{n}"] = med[f"brain {n}"] / med["tabular"]
         res[f"active_{n}"] = float(active)
         res[f"bytes_per_case_{n}"] = per_case
+    for n in sizes:
+        t = med[f"planning {n}"]
+        res[f"planning_tick_us_{n}"] = t
+        print(
+            f"  planning preset ({planning[n].learner.config.replay} replays a tick) at {n} "
+            f"cases: {t:7.2f} us   ({t / med[f'brain {n}']:.2f}x the model-free tick)"
+        )
     lo, hi = min(sizes), max(sizes)
     ratio = med[f"brain {hi}"] / med[f"brain {lo}"]
     res["ratio_big_small"] = ratio
