@@ -126,3 +126,15 @@ def test_planning_learns_sooner_than_model_free():
         train_run(w, L, 3000, 3000, seed=0, eval_grid=8)
         res[name] = evaluate_policy(w, L.greedy_actions, n_grid=10, cap=500).mean
     assert res["planning"] < 0.7 * res["model-free"], res
+
+
+def test_a_surprise_can_drop_every_action_of_the_case():
+    _, L = car_learner({**PLAN, "surprise": 0.005, "surprise_scope": "case"})
+    s = np.array([-0.5, 0.0])
+    L.learn(s, 0, -1.0, s + [0.0, -0.001], False)
+    for _ in range(2):
+        L.learn(s, 2, -1.0, s + [0.0, 0.001], False)
+    assert L.stats()["remembered"] == 3
+    L.learn(s, 2, -1.0, s + [0.0, -0.001], False)  # surprise in action 2 ...
+    assert L.memory.counters()["dropped"] == 3  # ... drops action 0's entry too
+    assert L.stats()["remembered"] == 1

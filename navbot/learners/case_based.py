@@ -117,9 +117,10 @@ PRESETS: dict[str, dict] = {
     "model-free": {"update": "direct", "normalize": "nlms", "alpha": 0.3,
                    "init": "interpolate", "epsilon": 0.0, "replay": 0},
     # model-free + planning: replay of real transitions per case and action (issue 11)
-    "planning": {"update": "direct", "normalize": "nlms", "alpha": 0.1,
+    # (measured: docs/notes/issue-11.md; surprise is in normalized state units per step)
+    "planning": {"update": "direct", "normalize": "nlms", "alpha": 0.1, "delta_s": 0.02,
                  "init": "interpolate", "epsilon": 0.0, "replay": 30, "replay_recent": 0,
-                 "memory": 4},
+                 "memory": 4, "surprise": 0.007},
 }  # fmt: skip
 #: what NavBrain uses when neither the brain nor the learner config names a preset
 DEFAULT_PRESET = "planning"
@@ -194,6 +195,9 @@ class CaseBasedConfig:
     """every 256 updates clip the case values into [min(0, r_min), max(0, r_max)] /
     (1 - gamma) from the rewards seen (the range of any discounted return), so long play
     cannot drift them; off when gamma = 1 (NavBrain turns it on by default)"""
+    surprise_scope: str = "action"
+    """planning: a surprise drops that case-action's stale entries ("action") or every
+    action's entries of the case ("case")"""
 
     def __post_init__(self) -> None:
         if self.preset != "" and self.preset not in PRESETS:
@@ -238,6 +242,7 @@ class CaseBasedConfig:
             ("init", INITS),
             ("index", INDEXES),
             ("eviction", EVICTIONS),
+            ("surprise_scope", ("action", "case")),
         ):
             if getattr(self, name) not in allowed:
                 raise ValueError(
@@ -758,6 +763,7 @@ class CaseBasedLearner(Learner):
                 recent=int(c.replay_recent),
                 surprise2=float(c.surprise) ** 2,
                 surprise_reward=float(c.surprise_reward),
+                surprise_case=c.surprise_scope == "case",
             )
         self._an = np.zeros(self.grid.shape[1])
         self._dshape = (d,)

@@ -22,6 +22,8 @@ remembered transitions disagree with it -- the normalized displacement ``z(s') -
 differs by more than ``surprise`` (normalized state units), or the terminal flag or
 the reward differ by more than ``surprise_reward`` -- those stale entries are dropped at
 once, so the case re-learns from the first visit after a change. 0 turns a test off.
+With ``surprise_scope = "case"`` a surprise drops the entries of every action of that case
+(a change of the world rarely spares the other actions).
 
 The memory is sized with the case base's capacity (``cases * N * memory`` entries) and
 grows with it.
@@ -53,6 +55,8 @@ class PlanParams(NamedTuple):
     """squared displacement mismatch (normalized units) that drops stale entries; 0: off"""
     surprise_reward: float
     """reward mismatch that drops stale entries; 0: off"""
+    surprise_case: bool
+    """a surprise drops the entries of every action of the case, not only this action's"""
 
 
 #: the memory's counters: filled entries, recent-ring cursor, stored, replays, dropped, clock
@@ -124,6 +128,7 @@ def _remember(ca, mem, pp, owner, j, s, an, r, s2, terminal):
     base = cj * m
     d = s.size
     factor = ca.factor
+    surprised = False
     if pp.surprise2 > 0.0 or pp.surprise_reward > 0.0:
         for t in range(m):
             e = base + t
@@ -140,6 +145,12 @@ def _remember(ca, mem, pp, owner, j, s, an, r, s2, terminal):
                 stale = dd > pp.surprise2
             if stale:
                 _drop(mem, e)
+                surprised = True
+        if surprised and pp.surprise_case:
+            N = ca.Q.shape[1]
+            for e in range(owner * N * m, (owner + 1) * N * m):
+                if mem.stamp[e] != 0:
+                    _drop(mem, e)
     e = base + mem.cursor[cj] % m
     mem.cursor[cj] += 1
     if mem.fpos[e] < 0:
