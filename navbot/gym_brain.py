@@ -457,6 +457,25 @@ def _seeds(seed: int) -> tuple[int, int, int]:
     return int(a), int(b), int(c) % 2**30
 
 
+def _threshold(env, threshold: float | None) -> float | None:
+    if threshold is None:
+        return env.spec.reward_threshold if env.spec is not None else None
+    if isinstance(threshold, bool) or not np.isfinite(threshold):
+        raise ValueError(f"threshold must be a finite number, got {threshold!r}")
+    return threshold
+
+
+def _bounds(gym, env_id: str, make_kwargs: dict, obs_bounds, env_seed: int):
+    if not isinstance(obs_bounds, str):
+        return obs_bounds
+    if obs_bounds != "auto":
+        raise ValueError(f"obs_bounds must be (low, high) or 'auto', got {obs_bounds!r}")
+    probe = gym.make(env_id, **make_kwargs)
+    bounds = estimate_bounds(probe, seed=env_seed)
+    probe.close()
+    return bounds
+
+
 def train_gym(
     env_id: str,
     steps: int,
@@ -493,16 +512,8 @@ def train_gym(
         env = gym.make(env_id, **make_kwargs)
     except gym.error.Error as exc:  # unknown id, missing extra...: a clear error, not a trace
         raise ValueError(f"cannot make Gymnasium env {env_id!r}: {exc}") from exc
-    if threshold is None:
-        threshold = env.spec.reward_threshold if env.spec is not None else None
-    elif isinstance(threshold, bool) or not np.isfinite(threshold):
-        raise ValueError(f"threshold must be a finite number, got {threshold!r}")
-    if isinstance(obs_bounds, str):
-        if obs_bounds != "auto":
-            raise ValueError(f"obs_bounds must be (low, high) or 'auto', got {obs_bounds!r}")
-        probe = gym.make(env_id, **make_kwargs)
-        obs_bounds = estimate_bounds(probe, seed=env_seed)
-        probe.close()
+    threshold = _threshold(env, threshold)
+    obs_bounds = _bounds(gym, env_id, make_kwargs, obs_bounds, env_seed)
     brain = GymBrain(env.observation_space, env.action_space, config, brain_seed, obs_bounds)
     eval_envs = [gym.make(env_id, **make_kwargs) for _ in range(min(eval_episodes, 100))]
     curve: list[dict] = []

@@ -405,7 +405,7 @@ _BEST = 5  # the buf row holding the best normalized action
 
 # -- the per-transition kernels -------------------------------------------------------
 @njit(cache=True)
-def _learn_step(ca, cp, ag, ap, lp, s, an, r, s2, terminal, replay):
+def _learn_step(ca, cp, ag, ap, lp, s, an, r, s2, terminal, replay):  # noqa: C901 numba kernel
     """One learning step; returns ``(delta, code, k, k2)``, code 1/2 = s/s' not finite.
 
     On return ``ca.ids[:k]``/``ca.d2[:k]`` hold the active set at s and

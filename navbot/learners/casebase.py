@@ -177,7 +177,7 @@ def _sort_by_id(ids, d2s, k):
 
 
 @njit(cache=True)
-def _query(ca, cp, z, ids, d2s):
+def _query(ca, cp, z, ids, d2s):  # noqa: C901 (numba kernel: one fused scan)
     """Active cases of ``z``: fills ``ids``/``d2s`` (sorted by id), returns their count."""
     Z = ca.Z
     n = ca.meta[0].n

@@ -112,14 +112,11 @@ class SarsaLambdaConfig:
             )
         if not (math.isfinite(self.action_width) and self.action_width >= 0):
             raise ValueError(f"sarsa-lambda action_width must be >= 0, got {self.action_width!r}")
-        if not 0 <= self.rho <= 1:
-            raise ValueError(f"sarsa-lambda rho must lie in [0, 1], got {self.rho!r}")
-        if not 0 < self.alpha <= 1:
-            raise ValueError(f"sarsa-lambda alpha must lie in (0, 1], got {self.alpha!r}")
-        if not 0 <= self.gamma <= 1:
-            raise ValueError(f"sarsa-lambda gamma must lie in [0, 1], got {self.gamma!r}")
-        if not 0 <= self.lam <= 1:
-            raise ValueError(f"sarsa-lambda lam must lie in [0, 1], got {self.lam!r}")
+        for name, lo_open in (("rho", False), ("alpha", True), ("gamma", False), ("lam", False)):
+            v = getattr(self, name)
+            if not (0 < v <= 1 if lo_open else 0 <= v <= 1):
+                form = "(0, 1]" if lo_open else "[0, 1]"
+                raise ValueError(f"sarsa-lambda {name} must lie in {form}, got {v!r}")
         if self.traces not in TRACE_KINDS:
             raise ValueError(
                 f"sarsa-lambda traces must be one of {TRACE_KINDS}, got {self.traces!r}"
