@@ -138,3 +138,13 @@ def test_a_surprise_can_drop_every_action_of_the_case():
     L.learn(s, 2, -1.0, s + [0.0, -0.001], False)  # surprise in action 2 ...
     assert L.memory.counters()["dropped"] == 3  # ... drops action 0's entry too
     assert L.stats()["remembered"] == 1
+
+
+def test_the_memory_grows_with_cases_added_in_bulk():
+    w, L = car_learner(PLAN)
+    rng = np.random.default_rng(0)
+    box = w.observation_space
+    L.cases.add_cases(box.low + rng.random((3000, 2)) * box.span, rng.normal(-30, 5, (3000, 3)))
+    drive(w, L, 300)
+    assert L.memory.case_capacity >= L.cases.capacity >= 3000
+    assert L.stats()["remembered"] > 0

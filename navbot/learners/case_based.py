@@ -752,6 +752,7 @@ class CaseBasedLearner(Learner):
         self.buf = np.zeros((7, max(N, self.grid.shape[1])))
         self.actions = make_bundle(ActionArrays, ACTION_ARRAYS, self)
         self.memory = None
+        self._mem_cap = self.cases.capacity
         if c.replay > 0:
             self.memory = TransitionMemory(
                 self.cases.capacity, N, d, self.grid.shape[1], c.memory, c.replay_recent,
@@ -891,7 +892,7 @@ class CaseBasedLearner(Learner):
         if not self._r_lo <= reward <= self._r_hi:
             self._widen(reward)
         cb = self.cases
-        if cb.n + 1 > cb.capacity:
+        if cb.n + 1 > cb.capacity or self._mem_cap != cb.capacity:
             self._grow()
         if self.memory is not None:
             delta, code, _b = _plan_tick_fast(
@@ -914,9 +915,12 @@ class CaseBasedLearner(Learner):
         return delta
 
     def _grow(self) -> None:
+        # the memory is indexed by case slot: it must cover the case base's capacity (which
+        # add_cases or set_state may also have grown)
         self.cases.reserve(1)
         if self.memory is not None:
             self.memory.fit(self.cases.capacity)
+        self._mem_cap = self.cases.capacity
 
     def end_episode(self) -> None:
         # the trajectory ring restarts: a reset breaks the backward chain s_t -> s_{t-1}
@@ -1025,7 +1029,7 @@ class CaseBasedLearner(Learner):
         if not self._r_lo <= reward <= self._r_hi:
             self._widen(reward)
         cb = self.cases
-        if cb.n + 1 > cb.capacity:
+        if cb.n + 1 > cb.capacity or self._mem_cap != cb.capacity:
             self._grow()
         if self.memory is not None:
             _delta, code, b = _plan_tick_fast(
