@@ -41,7 +41,8 @@ bit-for-bit. Not thread-safe.
 The first brain of a process starts a background kernel warm-up (``navbot.warmup``):
 until the compiled kernels are ready, the learner runs the same kernels as plain Python
 (bit-identical, slower), so no ``act`` waits for numba. ``warmup="now"`` blocks instead,
-``"off"`` compiles on first use; ``NavBrain.warmup()`` waits until the kernels are ready.
+``"off"`` compiles on first use (default: ``$NAVBOT_WARMUP``, else ``"background"``);
+``NavBrain.warmup()`` waits until the kernels are ready.
 """
 
 from __future__ import annotations
@@ -146,9 +147,11 @@ class NavBrain:
         action_space,
         config=None,
         seed: int = 0,
-        warmup="background",
+        warmup=None,
         preset=None,
     ):
+        if warmup is None:  # $NAVBOT_WARMUP, else background (the test suite sets "now")
+            warmup = os.environ.get("NAVBOT_WARMUP") or "background"
         if warmup not in ("background", "now", "off"):
             raise ValueError(f"warmup must be 'background', 'now' or 'off', got {warmup!r}")
         if warmup != "off":  # before the learner: its constructor may call a kernel
