@@ -54,6 +54,11 @@ def add_arguments(p) -> None:
         help="the brains' preset; model-free: the tick without planning replays, so the "
         "figures show the cost of serving (planning adds the same replays on both sides)",
     )
+    p.add_argument(
+        "--parts",
+        default="latency,batch,throughput,floor,fuzz",
+        help="which figures to measure, comma-separated",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", default=None, help="also write the figures to this JSON file")
 
@@ -278,17 +283,33 @@ async def _client_bot(port: int, name: str, ticks: int, seed: int, counts: dict)
     await writer.wait_closed()
 
 
-def _throughput(port: int, name: str, clients: int, ticks: int, seed: int) -> dict:
+def _throughput(
+    port: int, name: str, clients: int, ticks: int, seed: int, progress: bool = False
+) -> dict:
     from navbot.serve import Client
 
     admin = Client(port=port, timeout=300)
     admin.create(name, OBS, ACTS, seed=seed, preset=PRESET["preset"])
     counts = {"acts": 0, "errors": 0, "terminals": 0, "truncations": 0}
 
+    async def report():
+        t0, total = time.perf_counter(), clients * ticks
+        while True:
+            await asyncio.sleep(30)
+            rate = counts["acts"] / (time.perf_counter() - t0)
+            print(
+                f"      {counts['acts']:,} / {total:,} ticks, {rate:,.0f}/s, "
+                f"{counts['errors']} errors",
+                flush=True,
+            )
+
     async def main():
+        ticker = asyncio.ensure_future(report()) if progress else None
         await asyncio.gather(
             *(_client_bot(port, name, ticks, seed + 1 + i, counts) for i in range(clients))
         )
+        if ticker is not None:
+            ticker.cancel()
 
     t0 = time.perf_counter()
     asyncio.run(main())
@@ -355,6 +376,10 @@ def run(args) -> int:
     if args.ticks < args.rounds or args.rounds < 1 or args.bots < 1 or not clients:
         raise ValueError("--ticks must be >= --rounds >= 1, --bots >= 1, --clients non-empty")
     PRESET["preset"] = args.preset
+    parts = {x.strip() for x in str(args.parts).split(",") if x.strip()}
+    unknown = parts - {"latency", "batch", "throughput", "floor", "fuzz"}
+    if unknown:
+        raise ValueError(f"--parts: unknown part(s) {sorted(unknown)}")
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     store = tempfile.mkdtemp(prefix="navbot-bench-serve-")  # the fuzz saves its brain here
     server, port = _start_server(store)
@@ -364,68 +389,79 @@ def run(args) -> int:
             f"navbot serve bench: server pid {server.pid} on 127.0.0.1:{port}; "
             f"preset {args.preset}; 1-min load average {load:.1f} on {os.cpu_count()} cores"
         )
-        one, one_cpu = _round_robin(
-            {
-                "in-process": _Local(args.seed),
-                "served": _Remote(port, "lat1", args.seed, pipelined=False),
-                "served, pipelined": _Remote(port, "lat1p", args.seed, pipelined=True),
-            },
-            args.ticks,
-            args.rounds,
-        )
-        print(f"  one bot, act+reward, {len(one['in-process'])} ticks (us, wall):")
-        base = _pct(one["in-process"])
-        for k, v in one.items():
-            p50, p99 = _pct(v)
-            res[f"one_{k}"] = {"p50_us": p50, "p99_us": p99}
-            print(f"    {k:<18} p50 {p50:8.1f}  p99 {p99:8.1f}   ({p50 / base[0]:.1f}x in-process)")
-        _print_cpu(res, "one", one_cpu)
-        p50 = res["one_served"]["p50_us"]
-        res["floor_one_bot_p50"] = p50 <= 150.0
-        print(f"    floor: served p50 {p50:.1f} us <= 150 us: {'met' if p50 <= 150 else 'MISSED'}")
-
-        bat, bat_cpu = _round_robin(
-            {
-                "in-process": _LocalBatch(args.bots, args.seed),
-                "served": _RemoteBatch(port, "bat", args.bots, args.seed, pipelined=False),
-                "served, pipelined": _RemoteBatch(port, "batp", args.bots, args.seed, True),
-            },
-            args.batch_ticks,
-            args.rounds,
-        )
-        print(
-            f"  {args.bots} bots per message, act_batch+reward_batch, "
-            f"{len(bat['in-process'])} ticks (us, wall):"
-        )
-        base = _pct(bat["in-process"])
-        for k, v in bat.items():
-            p50, p99 = _pct(v)
-            res[f"batch_{k}"] = {"p50_us": p50, "p99_us": p99}
-            print(f"    {k:<18} p50 {p50:8.1f}  p99 {p99:8.1f}   ({p50 / base[0]:.2f}x in-process)")
-        _print_cpu(res, "batch", bat_cpu)
-        ratio = res["batch_served"]["p50_us"] / base[0]
-        res["batch_ratio"] = ratio
-        res["floor_batch"] = ratio <= 3.0
-        print(
-            f"    floor: served / in-process p50 {ratio:.2f}x <= 3x: "
-            f"{'met' if ratio <= 3 else 'MISSED'}"
-        )
-
-        print(f"  throughput, clients sharing one brain, {args.client_ticks} ticks each:")
-        res["throughput"] = []
-        for n in clients:
-            t = _throughput(port, f"tp{n}", n, args.client_ticks, args.seed)
-            res["throughput"].append(t)
-            print(
-                f"    {n:>4} client(s): {t['ticks_per_s']:9,.0f} act+reward ticks/s "
-                f"({t['seconds']:.1f} s), stats match: {t['stats_match']}"
+        if "latency" in parts:
+            one, one_cpu = _round_robin(
+                {
+                    "in-process": _Local(args.seed),
+                    "served": _Remote(port, "lat1", args.seed, pipelined=False),
+                    "served, pipelined": _Remote(port, "lat1p", args.seed, pipelined=True),
+                },
+                args.ticks,
+                args.rounds,
             )
-        if args.floor_ticks > 0:
+            print(f"  one bot, act+reward, {len(one['in-process'])} ticks (us, wall):")
+            base = _pct(one["in-process"])
+            for k, v in one.items():
+                p50, p99 = _pct(v)
+                res[f"one_{k}"] = {"p50_us": p50, "p99_us": p99}
+                print(
+                    f"    {k:<18} p50 {p50:8.1f}  p99 {p99:8.1f}  ({p50 / base[0]:.1f}x in-process)"
+                )
+            _print_cpu(res, "one", one_cpu)
+            p50 = res["one_served"]["p50_us"]
+            res["floor_one_bot_p50"] = p50 <= 150.0
+            print(
+                f"    floor: served p50 {p50:.1f} us <= 150 us: {'met' if p50 <= 150 else 'MISSED'}"
+            )
+
+        if "batch" in parts:
+            bat, bat_cpu = _round_robin(
+                {
+                    "in-process": _LocalBatch(args.bots, args.seed),
+                    "served": _RemoteBatch(port, "bat", args.bots, args.seed, pipelined=False),
+                    "served, pipelined": _RemoteBatch(port, "batp", args.bots, args.seed, True),
+                },
+                args.batch_ticks,
+                args.rounds,
+            )
+            print(
+                f"  {args.bots} bots per message, act_batch+reward_batch, "
+                f"{len(bat['in-process'])} ticks (us, wall):"
+            )
+            base = _pct(bat["in-process"])
+            for k, v in bat.items():
+                p50, p99 = _pct(v)
+                res[f"batch_{k}"] = {"p50_us": p50, "p99_us": p99}
+                print(
+                    f"    {k:<18} p50 {p50:8.1f}  p99 {p99:8.1f}  ({p50 / base[0]:.2f}x in-process)"
+                )
+            _print_cpu(res, "batch", bat_cpu)
+            ratio = res["batch_served"]["p50_us"] / base[0]
+            res["batch_ratio"] = ratio
+            res["floor_batch"] = ratio <= 3.0
+            print(
+                f"    floor: served / in-process p50 {ratio:.2f}x <= 3x: "
+                f"{'met' if ratio <= 3 else 'MISSED'}"
+            )
+
+        if "throughput" in parts:
+            print(f"  throughput, clients sharing one brain, {args.client_ticks} ticks each:")
+            res["throughput"] = []
+            for n in clients:
+                t = _throughput(port, f"tp{n}", n, args.client_ticks, args.seed)
+                res["throughput"].append(t)
+                print(
+                    f"    {n:>4} client(s): {t['ticks_per_s']:9,.0f} act+reward ticks/s "
+                    f"({t['seconds']:.1f} s), stats match: {t['stats_match']}"
+                )
+        if args.floor_ticks > 0 and "floor" in parts:
             print(
                 f"  floor run: {args.floor_clients} clients x {args.floor_ticks} ticks ...",
                 flush=True,
             )
-            t = _throughput(port, "floor", args.floor_clients, args.floor_ticks, args.seed)
+            t = _throughput(
+                port, "floor", args.floor_clients, args.floor_ticks, args.seed, progress=True
+            )
             res["floor_run"] = t
             print(
                 f"    {t['sent_acts']:,} acts sent, brain ticks {t['brain_ticks']:,}, transitions "
@@ -436,7 +472,7 @@ def run(args) -> int:
                 f"{t['seconds']:.0f} s"
             )
             print(f"    floor: no error, no lost transition, stats match: {t['stats_match']}")
-        if args.fuzz > 0:
+        if args.fuzz > 0 and "fuzz" in parts:
             f = run_fuzz(port, args.fuzz, seed=args.seed, max_bytes=65536)
             res["fuzz"] = f
             clean = (
