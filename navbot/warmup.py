@@ -81,7 +81,7 @@ def _dispatchers(modules) -> dict[int, object]:
 
     found = {}
     for m in modules:
-        for v in vars(m).values():
+        for v in list(vars(m).values()):
             if isinstance(v, CPUDispatcher):
                 found[id(v)] = v
     return found
@@ -252,13 +252,33 @@ def _cache_misses() -> int | None:
         return None
 
 
-def _all_cached() -> bool | None:
-    """Whether every kernel has a cache index on disk (None: cannot tell)."""
+def _any_cached() -> bool | None:
+    """Whether some kernel has a cache index on disk: an earlier warm-up ran (None: cannot
+    tell). Not every kernel has one: a kernel no warm-up call reaches is never compiled."""
     try:
         disp = _dispatchers(_kernel_modules()).values()
-        return all(os.path.exists(d._cache._cache_file._index_path) for d in disp)
+        return any(os.path.exists(d._cache._cache_file._index_path) for d in disp)
     except Exception:  # numba internals
         return None
+
+
+def _announce_if_compiling(stream) -> threading.Event:
+    """Say so, once, as soon as the warm-up compiles a kernel (a cache load stays quiet).
+    Set the returned event to stop watching."""
+    stop = threading.Event()
+
+    def watch() -> None:
+        while not stop.wait(0.5) and not _state["done"]:
+            if (_cache_misses() or 0) > 0:
+                print(
+                    "compiling kernels (once; later runs load them from the cache) ...",
+                    file=stream,
+                    flush=True,
+                )
+                return
+
+    threading.Thread(target=watch, name="navbot-warmup-watch", daemon=True).start()
+    return stop
 
 
 def _run(verbose: bool, stream) -> None:
@@ -297,15 +317,14 @@ def warmup(background: bool = False, verbose: bool = False, stream=None) -> dict
             if verbose and _state["done"]:
                 print("kernels ready (warmed up earlier in this process)", file=stream)
             return status()
-        if verbose and not _all_cached():
-            print(
-                "compiling kernels (once; later runs load them from the cache) ...",
-                file=stream,
-                flush=True,
-            )
         if not background:
             _state["thread"] = threading.current_thread()
-            _run(verbose, stream)
+            watching = _announce_if_compiling(stream) if verbose else None
+            try:
+                _run(verbose, stream)
+            finally:
+                if watching is not None:
+                    watching.set()
             return status()
         ready = threading.Event()
 
@@ -318,7 +337,7 @@ def warmup(background: bool = False, verbose: bool = False, stream=None) -> dict
             finally:
                 ready.set()
             try:
-                if twins and not _all_cached():
+                if twins and not _any_cached():
                     _state["child"] = _compile_in_child()  # no GIL shared with the game
                 _run(verbose, stream)  # now a cache load
             finally:
