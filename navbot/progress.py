@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 
@@ -57,7 +58,7 @@ class Progress:
         bar = "#" * int(frac * 20)
         extra = "".join(f"  {k} {v}" for k, v in fields.items())
         line = (
-            f"{self.label} [{bar:<20}] {100 * frac:3.0f}%  {self._count(done)}/"
+            f"{self.label} [{bar:<20}] {math.floor(100 * frac):3d}%  {self._count(done)}/"
             f"{self._count(self.total)} {self.unit}  {_duration(elapsed)}{eta}{extra}"
         )
         self.stream.write(("\r" + line + "\033[K") if self._tty else (line + "\n"))
@@ -67,7 +68,9 @@ class Progress:
         if self.per == 1:
             return f"{int(n):,}"
         v = n / self.per
-        return f"{v:.0f}" if v == int(v) else f"{v:.1f}"
+        if v == int(v):
+            return f"{v:.0f}"
+        return f"{math.floor(10 * v) / 10:.1f}"  # never shows 5.0/5 before the end
 
     def close(self, **fields) -> None:
         self.update(self.total, force=True, **fields)

@@ -119,3 +119,20 @@ def test_help_shows_defaults(capsys):
         main(["train", "--help"])
     text = capsys.readouterr().out
     assert "(default: case-based)" in text and "(default: 100000)" in text
+
+
+def test_progress_line_has_units_no_nan_and_no_repeats():
+    import io
+
+    from navbot.progress import Progress
+
+    out = io.StringIO()  # not a terminal: one line per change
+    p = Progress(4000, "fig2", out, unit="runs", per=1000)
+    p.update(0, force=True, finished=0)
+    p.update(0, force=True, finished=0)  # nothing new: no second line
+    p.update(3999, force=True, finished=3)
+    p.close(finished=4)
+    lines = out.getvalue().splitlines()
+    assert len(lines) == 3 and "nan" not in out.getvalue()
+    assert "0/4 runs" in lines[0] and "3.9/4 runs" in lines[1] and " 99%" in lines[1]
+    assert "4/4 runs" in lines[2] and "100%" in lines[2]
