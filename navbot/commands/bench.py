@@ -19,6 +19,7 @@ BENCHES = {
     "scenario-fuzz": "navbot.bench.scenario_fuzz",
     "soak": "navbot.bench.soak",
     "fuzz": "navbot.bench.fuzz",
+    "dqn": "navbot.bench.dqn",
 }
 
 
