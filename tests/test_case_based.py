@@ -33,8 +33,8 @@ def reference_q(L, s):
     cb = L.cases
     n = cb.n
     d2 = np.sum(((cb.S[:n] - cb.low) * cb.factor - (s - cb.low) * cb.factor) ** 2, axis=1)
-    ids = np.flatnonzero(d2 < L.config.tau_s**2)
-    w = gaussian_weights(d2[ids], L.config.sigma_s)
+    ids = np.flatnonzero(d2 < L.cases.tau_s**2)
+    w = gaussian_weights(d2[ids], L.cases.sigma_s)
     return ids, w, L.U @ (w @ cb.Q[ids])
 
 
@@ -335,7 +335,7 @@ def test_capped_learner_evicts_and_keeps_learning():
         ids, _ = L.cases.neighbours(s)
         z = (L.cases.S[:60] - L.cases.low) * L.cases.factor
         zs = (s - L.cases.low) * L.cases.factor
-        expected = np.flatnonzero(np.sum((z - zs) ** 2, axis=1) < L.config.tau_s**2)
+        expected = np.flatnonzero(np.sum((z - zs) ** 2, axis=1) < L.cases.tau_s**2)
         np.testing.assert_array_equal(ids, expected)
 
 

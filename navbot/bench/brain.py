@@ -112,7 +112,7 @@ class _Jumper:
         self.rng = np.random.default_rng(seed)
         box = brain.observation_space
         self.low, self.high = box.low, box.high
-        self.jitter = 0.25 * brain.learner.config.delta_s * box.span / math.sqrt(box.dim)
+        self.jitter = 0.25 * brain.learner.cases.delta_s * box.span / math.sqrt(box.dim)
 
     def run(self, ticks: int) -> np.ndarray:
         pc = time.perf_counter_ns

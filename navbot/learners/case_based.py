@@ -83,6 +83,7 @@ from navbot.learners.planning import (
     _rand_below,
     _remember,
 )
+from navbot.learners.density import DEFAULT_BUDGET, DensityController, density_for
 from navbot.spaces import Box, Discrete, check_array
 
 __all__ = [
@@ -131,12 +132,24 @@ class CaseBasedConfig:
     preset: str = ""
     """a name of PRESETS ("planning", "model-free", "paper") whose values fill the fields not
     given explicitly; "" (default): the field defaults below"""
-    tau_s: float = 0.1
-    """activation radius tau_s (normalized state units): cases closer than this are active"""
-    delta_s: float = 0.03
-    """density threshold Delta_s: a case is stored when none lies within it (<= tau_s)"""
-    sigma_s: float = 0.05
-    """width of the Gaussian state kernel K^s (normalized units)"""
+    tau_s: float | None = None
+    """activation radius tau_s (normalized state units): cases closer than this are active
+    (None: the density rule's, navbot.learners.density; 0.1 for 2 inputs)"""
+    delta_s: float | None = None
+    """density threshold Delta_s: a case is stored when none lies within it (<= tau_s;
+    None: the density rule's, 0.03 for 2 inputs)"""
+    sigma_s: float | None = None
+    """width of the Gaussian state kernel K^s (normalized units; None: the density rule's,
+    0.05 for 2 inputs)"""
+    case_budget: int = DEFAULT_BUDGET
+    """cases allowed at 50k learning steps, growing as sqrt(steps): sets the density rule's
+    lengths and the budget guard (see navbot.learners.density)"""
+    adapt_density: bool | None = None
+    """budget guard: widen tau_s, Delta_s, sigma_s when the cases outgrow the budget
+    (None: on when all three lengths come from the density rule)"""
+    learn_weights: bool | None = None
+    """learn the state_weights from the inputs' extents and relevance to Q (None: on when
+    the lengths come from the rule, state_weights is None and there are >= 3 inputs)"""
     sigma_a: float = 0.2
     """width of the Gaussian action kernel K^a (normalized action units, actions in [0, 1])"""
     state_weights: list[float] | None = None
@@ -216,14 +229,19 @@ class CaseBasedConfig:
                 raise ValueError(f"case-based {name} must be {'<' if hi_open else '<='} {hi}, "
                                  f"got {v!r}")  # fmt: skip
 
-        num("tau_s", 0)
-        num("delta_s", 0)
-        if self.delta_s > self.tau_s:
+        for name in ("tau_s", "delta_s", "sigma_s"):
+            if getattr(self, name) is not None:
+                num(name, 0)
+        if self.tau_s is not None and self.delta_s is not None and self.delta_s > self.tau_s:
             raise ValueError(
                 f"case-based delta_s (Delta_s = {self.delta_s!r}) must not exceed "
                 f"tau_s = {self.tau_s!r}, or stored cases would leave states with none active"
             )
-        num("sigma_s", 0)
+        for name in ("adapt_density", "learn_weights"):
+            if getattr(self, name) not in (None, True, False):
+                raise ValueError(
+                    f"case-based {name} must be true, false or null, got {getattr(self, name)!r}"
+                )
         num("sigma_a", 0)
         num("alpha", 0, 2)
         num("alpha_decay", 0, lo_open=False)
@@ -255,6 +273,7 @@ class CaseBasedConfig:
             ("replay", 0),
             ("replay_recent", 0),
             ("memory", 1),
+            ("case_budget", 1),
         ):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < lo:
@@ -723,13 +742,32 @@ class CaseBasedLearner(Learner):
         self.U = np.zeros((N, N))
         for a in range(N):
             _action_weights(self.grid[a], self.grid, inv2a2, self.U[a])
+        rule = density_for(d, c.case_budget)
+        tau, delta, sigma = (rule[k] if v is None else v for k, v in
+                             enumerate((c.tau_s, c.delta_s, c.sigma_s)))  # fmt: skip
+        if delta > tau:
+            raise ValueError(
+                f"case-based delta_s (Delta_s = {delta!r}) must not exceed tau_s = {tau!r} "
+                f"(a None length takes the density rule's value for {d} inputs: {rule})"
+            )
+        auto = c.tau_s is None and c.delta_s is None and c.sigma_s is None
+        guard = auto if c.adapt_density is None else c.adapt_density
+        weights = c.learn_weights
+        if weights is None:
+            weights = auto and c.state_weights is None and d >= 3
+        self.density = None
+        if guard or weights:
+            self.density = DensityController(
+                d, c.case_budget, guard=bool(guard), learn_weights=bool(weights)
+            )
+        self._next_adapt = self.density.adapt_every if self.density else 0
         self.cases = CaseBase(
             observation_space.low,
             observation_space.high,
             N,
-            c.tau_s,
-            c.delta_s,
-            c.sigma_s,
+            tau,
+            delta,
+            sigma,
             weights=c.state_weights,
             index=c.index,
             index_cell=c.index_cell,
@@ -912,6 +950,8 @@ class CaseBasedLearner(Learner):
             self._clip_values()
         if self._cap_cells is not None:
             self._watch_cap(s)
+        if self.density is not None and cb.meta[0]["updates"] >= self._next_adapt:
+            self._adapt()
         return delta
 
     def _grow(self) -> None:
@@ -977,7 +1017,7 @@ class CaseBasedLearner(Learner):
         cb = self.cases
         if len(self._cap_cells) < 100 * cb.max_cases:
             z = (s - cb.low) * cb.factor
-            self._cap_cells.add(tuple(np.floor(z / self.config.delta_s).astype(np.int64).tolist()))
+            self._cap_cells.add(tuple(np.floor(z / cb.delta_s).astype(np.int64).tolist()))
         evicted = int(m["evicted"])
         if evicted >= self._cap_warn_at:
             self._cap_warn_at *= 4
@@ -1006,6 +1046,22 @@ class CaseBasedLearner(Learner):
         q = self.cases.Q[:n]
         np.clip(q, self._q_lo, self._q_hi, out=q)
         self._bound_in = BOUND_EVERY
+    def _adapt(self) -> None:
+        """The density controller's periodic step: budget guard, then input weights.
+
+        Runs at every multiple of ``adapt_every`` updates (a count saved with the case
+        base, so a restored learner adapts at the same steps).
+        """
+        cb = self.cases
+        ctl = self.density
+        t = int(cb.meta[0]["updates"])
+        factor, weights = ctl.propose(t, cb)
+        if factor != 1.0:
+            cb.set_density(cb.tau_s * factor, cb.delta_s * factor, cb.sigma_s * factor)
+        if weights is not None:
+            cb.set_state_weights(weights)
+        ctl.record(t, cb)
+        self._next_adapt = (t // ctl.adapt_every + 1) * ctl.adapt_every
 
     @staticmethod
     def _raise_nonfinite(code: int, s, s2):
@@ -1048,6 +1104,11 @@ class CaseBasedLearner(Learner):
             self._clip_values()
         if self._cap_cells is not None:
             self._watch_cap(s)
+        if self.density is not None and cb.meta[0]["updates"] >= self._next_adapt:
+            # as learn() then act(): the greedy action at s' under the adapted geometry
+            self._adapt()
+            idx, an, _ = self._greedy(s2[None], self._out1)
+            return self._finish_act(int(idx[0]), an[0], explore)
         return self._finish_act(b, self.buf[_BEST], explore)
 
     def _finish_act(self, idx: int, an: np.ndarray, explore: bool):
@@ -1069,7 +1130,9 @@ class CaseBasedLearner(Learner):
 
         Keys: ``case_ids`` (k,) int, ``centres`` (k, d), ``weights`` (k,) summing to 1 (empty
         when no case is active), ``action_grid`` (N, k_a) in the action space's units,
-        ``q_cases`` (k, N), ``q`` (N,) interpolated Q over the grid, ``best_action``.
+        ``q_cases`` (k, N), ``q`` (N,) interpolated Q over the grid, ``best_action``,
+        ``state_weights`` (d,) the distance weights (learned ones with ``learn_weights``),
+        ``tau_s``/``delta_s``/``sigma_s`` the current lengths.
         """
         s = self._vec("state", state)
         ids, w = self.cases.activation(s)
@@ -1085,6 +1148,16 @@ class CaseBasedLearner(Learner):
             "q_cases": self.cases.Q[ids].copy(),
             "q": q[0],
             "best_action": self._to_action(int(idx[0]), an[0]),
+            **self._geometry(),
+        }
+
+    def _geometry(self) -> dict:
+        cb = self.cases
+        return {
+            "state_weights": cb.state_weights.copy(),
+            "tau_s": cb.tau_s,
+            "delta_s": cb.delta_s,
+            "sigma_s": cb.sigma_s,
         }
 
     def stats(self) -> dict:
@@ -1096,6 +1169,8 @@ class CaseBasedLearner(Learner):
             "inserted": m["inserted"],
             "evicted": m["evicted"],
             "capacity": self.cases.capacity,
+            **self._geometry(),
+            "state_weights": self.cases.state_weights.tolist(),
         }
         if self.memory is not None:
             mm = self.memory.counters()
@@ -1152,3 +1227,6 @@ class CaseBasedLearner(Learner):
             if math.isfinite(r):
                 self._widen(r)
         self.rng = rng_from_state_array(state["rng"])
+        if self.density is not None:
+            every = self.density.adapt_every
+            self._next_adapt = (self.cases.counters()["updates"] // every + 1) * every

@@ -610,6 +610,22 @@ class CaseBase:
         self.Z[:n] = self.scale(self.S[:n])
         self._rehash()
 
+    def set_density(self, tau_s: float, delta_s: float, sigma_s: float) -> None:
+        """New activation radius, density threshold and kernel width; re-index.
+
+        Stored cases stay where they are; the index cell keeps its size relative to tau_s.
+        """
+        if not (tau_s > 0 and 0 < delta_s <= tau_s and sigma_s > 0):
+            raise ValueError(
+                f"case base density needs tau_s > 0, 0 < Delta_s <= tau_s and sigma_s > 0, got "
+                f"{tau_s!r}, {delta_s!r}, {sigma_s!r}"
+            )
+        self.cell = float(self.cell / self.tau_s * tau_s)
+        self.tau_s, self.delta_s, self.sigma_s = float(tau_s), float(delta_s), float(sigma_s)
+        self.inv2s2 = 1.0 / (2.0 * self.sigma_s**2)
+        self.params = self._params()
+        self._rehash()
+
     def reserve(self, extra: int = 1) -> None:
         """Grow the arrays (doubling) so ``extra`` more cases fit, up to ``max_cases``."""
         need = self.n + extra
@@ -679,6 +695,8 @@ class CaseBase:
             "q": self.Q[:n].copy(),
             "last": self.last[:n].copy(),
             "meta": self.meta.view(np.int64).copy(),
+            "weights": self.state_weights.copy(),
+            "lengths": np.array([self.tau_s, self.delta_s, self.sigma_s]),
         }
 
     def set_state(self, state: dict) -> None:
@@ -698,6 +716,21 @@ class CaseBase:
         cap = max(16, n)
         if self.max_cases:
             cap = min(max(cap, min(1024, self.max_cases)), self.max_cases)
+        # the geometry (learned weights, guarded lengths); absent in older saves
+        if "weights" in state:
+            w = check_array("saved state weights", state["weights"], (self.dim,))
+            if np.any(w <= 0):
+                raise ValueError(f"saved state weights must be > 0, got {w.tolist()}")
+            self.state_weights = w
+            self.factor = np.sqrt(w) / (self.high - self.low)
+        if "lengths" in state:
+            tau, delta, sigma = check_array("saved lengths", state["lengths"], (3,)).tolist()
+            if not (tau > 0 and 0 < delta <= tau and sigma > 0):
+                raise ValueError(f"saved lengths (tau_s, Delta_s, sigma_s) invalid: {tau, delta, sigma}")
+            self.cell = float(self.cell / self.tau_s * tau)
+            self.tau_s, self.delta_s, self.sigma_s = tau, delta, sigma
+            self.inv2s2 = 1.0 / (2.0 * sigma**2)
+            self.params = self._params()
         self.meta = meta.copy().view(META_DTYPE)
         self._alloc(cap)
         self.S[:n] = S

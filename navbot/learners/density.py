@@ -151,6 +151,7 @@ class DensityController:
     dim: int
     case_budget: int = DEFAULT_BUDGET
     adapt_every: int = 1000
+    guard: bool = True
     learn_weights: bool = True
     weights_from: int = 2000
     rel_power: float = 0.5
@@ -158,6 +159,18 @@ class DensityController:
 
     def __post_init__(self) -> None:
         self.history: list[dict] = []
+
+    def record(self, steps: int, cb) -> None:
+        self.history.append(
+            {
+                "steps": int(steps),
+                "cases": cb.n,
+                "tau_s": cb.tau_s,
+                "delta_s": cb.delta_s,
+                "sigma_s": cb.sigma_s,
+                "weights": cb.state_weights.tolist(),
+            }
+        )
 
     def target(self, steps: int) -> float:
         return allowed_cases(steps, self.case_budget)
@@ -167,7 +180,7 @@ class DensityController:
         n = cb.n
         factor = 1.0
         allowed = self.target(steps)
-        if n > 1.1 * allowed:
+        if self.guard and n > 1.1 * allowed:
             factor = min(1.25, (n / allowed) ** (1.0 / self.dim))
         weights = None
         if self.learn_weights and steps >= self.weights_from and n >= 4 * self.dim:
