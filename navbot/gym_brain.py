@@ -402,6 +402,9 @@ class GymRun:
     """the brain's stats() at the end"""
     observation_box: dict = field(default_factory=dict)
     """the bounds the brain used (the env's, the user's or the probe's)"""
+    geometry: list[dict] = field(default_factory=list)
+    """per evaluation: env_steps, the case base's tau_s/delta_s/sigma_s and state_weights
+    (case-based learner only; they change with the density controller)"""
 
     @property
     def stable_from(self) -> int | None:
@@ -533,6 +536,10 @@ def train_gym(
             "items": int(brain.brain.stats()["cases"]),
         }
         curve.append(row)
+        ls = brain.brain.stats()["learner_stats"]
+        if "state_weights" in ls:
+            geo = {k: ls[k] for k in ("tau_s", "delta_s", "sigma_s")}
+            run.geometry.append({"env_steps": t, **geo, "state_weights": ls["state_weights"]})
         if run.solved_at is None and threshold is not None and row["mean_return"] >= threshold:
             run.solved_at = t
         if progress is not None:

@@ -167,6 +167,38 @@ def _print_solve_lines(args, total: dict, runs: list, thr: float) -> None:
     )
 
 
+def plot_weights(path: Path, geometry: list[dict], title: str) -> Path | None:
+    """The case base's distance weights (and Delta_s) over env steps; None if constant."""
+    import numpy as np
+
+    W = np.array([g["state_weights"] for g in geometry], dtype=float)
+    D = np.array([g["delta_s"] for g in geometry], dtype=float)
+    if np.all(W == W[0]) and np.all(D == D[0]):
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    xs = [g["env_steps"] for g in geometry]
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4))
+    for t in range(W.shape[1]):
+        ax.plot(xs, W[:, t], marker="o", ms=3, label=f"input {t}")
+    ax.set_yscale("log")
+    ax.set_xlabel("env steps")
+    ax.set_title("learned distance weights w_t")
+    ax.legend(fontsize=8)
+    bx.plot(xs, D, marker="o", ms=3)
+    bx.set_xlabel("env steps")
+    bx.set_title("density threshold Delta_s")
+    fig.suptitle(title)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
 def run(args) -> int:
     try:
         import gymnasium  # noqa: F401
@@ -208,6 +240,9 @@ def run(args) -> int:
         folder = out if args.seeds == 1 else out / f"seed{seed}"
         write_curve_csv(folder / "curve.csv", res.curve)
         summary = {**res.summary(), "wall_seconds": round(wall, 3), "config": cfg}
+        if res.geometry:
+            summary["geometry"] = res.geometry
+            plot_weights(folder / "weights.png", res.geometry, f"{args.env_id} seed {seed}")
         atomic_write_json(folder / "summary.json", summary)
         runs.append(res)
         thr = res.reward_threshold

@@ -51,6 +51,7 @@ class RunKind:
 KINDS: dict[str, str] = {
     "curve": "navbot.experiments.curve:CURVE",
     "arena": "navbot.experiments.arena:ARENA",
+    "gym": "navbot.experiments.gym_kind:GYM",
 }
 
 

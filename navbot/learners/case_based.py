@@ -238,7 +238,7 @@ class CaseBasedConfig:
                 f"tau_s = {self.tau_s!r}, or stored cases would leave states with none active"
             )
         for name in ("adapt_density", "learn_weights"):
-            if getattr(self, name) not in (None, True, False):
+            if not (getattr(self, name) is None or isinstance(getattr(self, name), bool)):
                 raise ValueError(
                     f"case-based {name} must be true, false or null, got {getattr(self, name)!r}"
                 )

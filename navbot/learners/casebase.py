@@ -726,7 +726,9 @@ class CaseBase:
         if "lengths" in state:
             tau, delta, sigma = check_array("saved lengths", state["lengths"], (3,)).tolist()
             if not (tau > 0 and 0 < delta <= tau and sigma > 0):
-                raise ValueError(f"saved lengths (tau_s, Delta_s, sigma_s) invalid: {tau, delta, sigma}")
+                raise ValueError(
+                    f"saved lengths (tau_s, Delta_s, sigma_s) invalid: {tau, delta, sigma}"
+                )
             self.cell = float(self.cell / self.tau_s * tau)
             self.tau_s, self.delta_s, self.sigma_s = tau, delta, sigma
             self.inv2s2 = 1.0 / (2.0 * sigma**2)

@@ -6,37 +6,43 @@ number of inputs ``d``: ``n`` cases spaced ``Delta_s`` apart cover a volume of a
 ``n Delta_s^d``. Three rules turn "a few inputs and a case budget" into a case base.
 
 Density rule (:func:`density_for`)
-    ``Delta_s = 0.03 * 2^((d - 2) / 2) * (budget_ref / budget)^(1 / d)``,
+    ``Delta_s = 0.03 * 2^(max(d - 4, 0) / 2) * (budget_ref / budget)^(1 / d)``,
     ``tau_s = 10 / 3 Delta_s``, ``sigma_s = tau_s / 2``.
-    At ``d = 2`` and the default budget this is the Mountain-Car setting (0.03, 0.1, 0.05).
-    The ``sqrt(2)`` per extra input is the measured growth of the best spacing: visited
-    states lie near a manifold of lower dimension than ``d`` (Acrobot's cos/sin pairs lie
-    on circles), so the spacing grows more slowly than the ``budget^(-1/d)`` of a full
-    box; 0.12 at ``d = 6`` is the hand-tuned Acrobot setting, 0.24 at ``d = 8`` is near
-    the arena's hand-tuned 0.3. The budget enters as ``budget^(-1/d)``, the covering law.
+    At the default budget this is the Mountain-Car setting (0.03, 0.1, 0.05) up to 4
+    inputs, then ``sqrt(2)`` wider per extra input (0.06 at 6, 0.12 at 8). Measured, not
+    derived: CartPole (4 inputs) learns at 0.03 and does worse at 0.06; visited states lie
+    near a manifold of lower dimension than ``d`` (Acrobot's cos/sin pairs lie on circles),
+    so the spacing must grow with ``d`` more slowly than a full box's ``budget^(-1/d)``
+    would say, and the budget guard below widens it further where the data need it. The
+    budget enters as ``budget^(-1/d)``, the covering law.
 
 Budget guard (:class:`DensityController`)
     ``case_budget`` is the number of cases allowed at ``BUDGET_STEPS`` (50k) learning steps;
     before and after, the allowance grows as ``budget * sqrt(t / 50k)``, so the case count
     grows sublinearly with steps. Every ``adapt_every`` steps, if the count exceeds the
-    allowance by more than 10 %, all three lengths grow by
-    ``min(1.25, (n / allowed)^(1 / d))``: new cases are then stored more sparsely, where
-    the visited states are (a case is only ever stored at a visited state). The guard
+    allowance by more than 10 % and the cases stored in the last window exceed the
+    allowance's growth over it (``room``), all three lengths grow by
+    ``min(1.25, (new / room)^(1 / d))`` (``Delta_s`` at most 0.5): new cases are then
+    stored more sparsely, where the visited states are (a case is only ever stored at a
+    visited state; stored cases are never removed, hence the rate test). The guard
     never shrinks the lengths, so a task that stays within budget (Mountain-Car) runs
     exactly as with fixed settings. ``max_cases`` stays the hard memory cap.
 
-Input weights (:func:`input_weights`)
-    The paper's distance is weighted. Here each input's weight comes from two measured
+Input weights (:func:`input_weights`, on from 3 inputs)
+    The paper's distance is weighted. Each input's weight comes from two measured
     quantities: its extent ``e_t`` (the spread of the stored case centres along it, in
-    normalized units: narrow inputs such as Acrobot's angular velocities are stretched so
-    that the spacing resolves them like the others) and its relevance ``g_t``, the rms
-    slope of Q along it within a case's neighbourhood (a local weighted linear regression
-    of the case values around a sample of cases). ``sqrt(w_t) = g_t^rel_power / e_t``...
-    normalized to a geometric mean of 1 (the density rule stays calibrated) and clipped to
-    ``[1 / max_ratio, max_ratio]``; each update moves the weights half-way (geometric mean
-    of old and new) for stability. Changing the weights rescales every stored centre and
-    rebuilds the index (``CaseBase.set_state_weights``); nothing random is involved, so
-    equal seeds give equal runs.
+    normalized units, times sqrt(12): 1 for a uniform spread over the box) and its
+    relevance ``g_t``, the rms slope of Q along it near the cases (:func:`relevance`: a
+    ridge regression of the neighbours' values on their offsets, around a deterministic
+    sample of up to 256 cases). ``sqrt(w_t) ~ (g_t e_t)^p / e_t`` with ``p = 0.5``:
+    ``g_t e_t`` is how much Q changes across the visited extent, so an input Q does not
+    depend on is squeezed and a narrow input Q does depend on (Acrobot's angular
+    velocities, CartPole's cart position under a good policy) is stretched. The weights
+    are normalized to a geometric mean of 1 (the density rule stays calibrated), clipped
+    to ``[1/64, 64]``, and each update moves them half-way (geometric mean of old and
+    new). Changing them rescales every stored centre and rebuilds the index
+    (``CaseBase.set_state_weights``); nothing random is involved, so equal seeds give
+    equal runs.
 """
 
 from __future__ import annotations
@@ -55,6 +61,10 @@ BUDGET_STEPS = 50_000
 #: Delta_s at d = 2 and the default budget (the Mountain-Car setting)
 DELTA_2D = 0.03
 TAU_PER_DELTA = 10.0 / 3.0
+#: up to this many inputs Delta_s stays at DELTA_2D (times the budget factor)
+FLAT_DIMS = 4
+#: the budget guard never widens Delta_s beyond this (half the box)
+MAX_DELTA = 0.5
 SIGMA_PER_TAU = 0.5
 
 
@@ -67,9 +77,8 @@ def density_for(dim: int, case_budget: int = DEFAULT_BUDGET) -> tuple[float, flo
     if case_budget < 1:
         raise ValueError(f"density: case_budget must be an integer >= 1, got {case_budget!r}")
     d = int(dim)
-    delta = DELTA_2D * 2.0 ** ((d - 2) / 2.0) * (DEFAULT_BUDGET / case_budget) ** (1.0 / d)
-    if d == 2 and case_budget == DEFAULT_BUDGET:
-        delta = DELTA_2D  # exactly the Mountain-Car setting (no rounding drift)
+    delta = DELTA_2D * 2.0 ** (max(d - FLAT_DIMS, 0) / 2.0)
+    delta *= (DEFAULT_BUDGET / case_budget) ** (1.0 / d)
     tau = TAU_PER_DELTA * delta
     return float(tau), float(delta), float(SIGMA_PER_TAU * tau)
 
@@ -159,6 +168,7 @@ class DensityController:
 
     def __post_init__(self) -> None:
         self.history: list[dict] = []
+        self._inserted = 0
 
     def record(self, steps: int, cb) -> None:
         self.history.append(
@@ -180,8 +190,16 @@ class DensityController:
         n = cb.n
         factor = 1.0
         allowed = self.target(steps)
-        if self.guard and n > 1.1 * allowed:
-            factor = min(1.25, (n / allowed) ** (1.0 / self.dim))
+        inserted = cb.counters()["inserted"]
+        new_cases = inserted - self._inserted
+        self._inserted = inserted
+        # the schedule's growth over this window; stored cases are never removed, so the
+        # guard reacts to the insertion rate, not only to the total (no runaway widening)
+        room = allowed - self.target(max(steps - self.adapt_every, 0))
+        if self.guard and n > 1.1 * allowed and new_cases > room:
+            factor = min(1.25, (new_cases / max(room, 1.0)) ** (1.0 / self.dim))
+            factor = min(factor, MAX_DELTA / cb.delta_s)
+            factor = max(factor, 1.0)
         weights = None
         if self.learn_weights and steps >= self.weights_from and n >= 4 * self.dim:
             S = cb.S[:n]

@@ -1,0 +1,227 @@
+"""The scenario kind ``"gym"``: NavBrain on a Gymnasium task, seeds x learner configs.
+
+Keys (besides the common ones of ``navbot.experiments.scenario``)::
+
+    env = "Acrobot-v1"        # a registered Gymnasium id
+    steps = 50000             # env steps per seed
+    seeds = 10                # a count, or an array of seeds
+    eval_every = 5000         # env steps between greedy evaluations
+    eval_episodes = 100       # seeded episodes per evaluation (the same ones every time)
+    threshold = -100.0        # solve level; required when the env spec has none
+    floor_steps = 30000       # "solved within": a seed holds the floor when it reaches the
+                              # threshold by then and every later evaluation stays there
+    obs_bounds = "auto"       # optional: "auto" or [[low...], [high...]] (null keeps a bound)
+    [learners.<label>]        # learner (default case-based) and config (default {})
+
+Metrics per label (median over seeds): ``steps_to_solve`` (first evaluation at or above
+the threshold), ``stable_from`` (steps from which every later evaluation stays there),
+``held`` (1 when the seed holds the floor, else 0; its ``per_seed`` list counts the seeds),
+``best_return``, ``final_return``, ``tail_return`` (mean over the second half), ``items``
+(cases at the end) and ``cpu_seconds``. Plots: ``gym.png`` (median and range of the greedy
+return) and ``weights.png`` (the first seed's learned distance weights, when they moved).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+GYM_KEYS = {
+    "env", "steps", "seeds", "eval_every", "eval_episodes", "threshold", "floor_steps",
+    "obs_bounds", "learners",
+}  # fmt: skip
+GYM_METRICS = {
+    "steps_to_solve", "stable_from", "held", "best_return", "final_return", "tail_return",
+    "items", "cpu_seconds",
+}  # fmt: skip
+
+
+class GymKind:
+    """``kind = "gym"``: ``train_gym`` runs (learners x seeds), metrics over seeds, plots."""
+
+    metrics = GYM_METRICS
+
+    def parse(self, raw: dict, ctx) -> tuple[dict, list[str]]:
+        from navbot.experiments.scenario import check_config
+        from navbot.learners import LEARNERS
+
+        ctx.only(raw, "", GYM_KEYS)
+        env = ctx.str(raw, "env", "")
+        try:
+            import gymnasium
+
+            import navbot.gym  # noqa: F401  (registers navbot/... ids)
+
+            spec = gymnasium.spec(env)
+        except ImportError:
+            ctx.fail("env", "a Gymnasium id (install the extra: pip install navbot[gym])", env)
+        except Exception:
+            ctx.fail("env", 'a registered Gymnasium id, e.g. "CartPole-v1"', env)
+        seeds_raw = raw.get("seeds", 1)
+        if isinstance(seeds_raw, list):
+            if not seeds_raw or not all(
+                isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds_raw
+            ):
+                ctx.fail("seeds", "an integer count >= 1 or an array of integers >= 0", seeds_raw)
+            seeds = list(seeds_raw)
+        else:
+            seeds = list(range(ctx.int(raw, "seeds", "", default=1)))
+        threshold = ctx.number(raw, "threshold", "", optional=True)
+        if threshold is None:
+            threshold = spec.reward_threshold
+        if threshold is None:
+            ctx.fail("threshold", f"a number ({env} has no reward_threshold in its spec)", None)
+        steps = ctx.int(raw, "steps", "")
+        bounds = raw.get("obs_bounds")
+        pair = isinstance(bounds, list) and len(bounds) == 2
+        if (
+            bounds is not None
+            and bounds != "auto"
+            and not (pair and all(isinstance(b, list) for b in bounds))
+        ):
+            ctx.fail("obs_bounds", '"auto" or [[low...], [high...]]', bounds)
+        base = {
+            "env": env,
+            "steps": steps,
+            "eval_every": ctx.int(raw, "eval_every", "", default=5000),
+            "eval_episodes": ctx.int(raw, "eval_episodes", "", default=100),
+            "threshold": float(threshold),
+            "floor_steps": ctx.int(raw, "floor_steps", "", default=steps),
+            "obs_bounds": bounds,
+        }
+        learners_raw = raw.get("learners", {"case-based": {}})
+        if not isinstance(learners_raw, dict) or not learners_raw:
+            ctx.fail("learners", "a table of learners, e.g. [learners.case-based]", learners_raw)
+        learners = {}
+        for label, lt in learners_raw.items():
+            w = f"learners.{label}"
+            if not isinstance(lt, dict):
+                ctx.fail(w, "a table (learner, config)", lt)
+            ctx.only(lt, w, {"learner", "config"})
+            name = lt.get("learner", "case-based" if label not in LEARNERS else label)
+            if not isinstance(name, str) or name not in LEARNERS:
+                ctx.fail(f"{w}.learner", f"a learner in {sorted(LEARNERS)}", name)
+            config = check_config(ctx, LEARNERS[name][1], lt.get("config", {}), f"{w}.config", name)
+            learners[label] = {"learner": name, "config": config}
+        return {**base, "seeds": seeds, "learners": learners}, list(learners)
+
+    def tasks(self, scenario) -> list[tuple[str, dict]]:
+        spec = scenario.spec
+        out = []
+        for label, lt in spec["learners"].items():
+            for seed in spec["seeds"]:
+                task = {
+                    "kind": "gym", "run": label, "label": label, "seed": seed,
+                    "gym": {k: v for k, v in spec.items() if k not in ("learners", "seeds")},
+                    "learner": lt["learner"], "config": lt["config"],
+                }  # fmt: skip
+                out.append((f"{label}-seed{seed}", task))
+        return out
+
+    def execute(self, task: dict, report: Callable[[float], None]) -> dict:
+        from navbot.gym_brain import default_config, train_gym
+
+        g = task["gym"]
+        cfg = default_config(g["env"])
+        if task["learner"] != cfg["learner"]:
+            cfg = {"learner": task["learner"], "learner_config": {}}
+        cfg["learner_config"].update(task["config"])
+
+        class _Progress:
+            def update(self, t, **_kw):
+                report(t / g["steps"])
+
+        run = train_gym(
+            g["env"], g["steps"], seed=task["seed"], eval_every=g["eval_every"],
+            eval_episodes=g["eval_episodes"], config=cfg, obs_bounds=g["obs_bounds"],
+            progress=_Progress(),
+        )  # fmt: skip
+        return {"curve": run.curve, "geometry": run.geometry, "cpu_seconds": run.cpu_seconds}
+
+    def finalize(self, scenario, run_dir, records: list[dict], make_plots: bool = True) -> dict:
+        from navbot.experiments import metrics as M
+        from navbot.io import atomic_write_bytes
+
+        spec = scenario.spec
+        thr = spec["threshold"]
+        per: dict[str, list[dict]] = {}
+        for rec in records:
+            if rec.get("ok") and "curve" in rec:
+                atomic_write_bytes(run_dir / "curves" / f"{rec['task']}.csv", _csv(rec["curve"]))
+                per.setdefault(rec["label"], []).append(rec)
+        metrics = {}
+        for label in scenario.labels:
+            recs = sorted(per.get(label, []), key=lambda r: r["seed"])
+            if not recs:
+                continue
+            vals: dict[str, list] = {m: [] for m in GYM_METRICS}
+            for r in recs:
+                seed_m = curve_metrics(r["curve"], thr, spec["floor_steps"])
+                for k, v in seed_m.items():
+                    vals[k].append(v)
+                vals["items"].append(r["curve"][-1]["items"])
+                vals["cpu_seconds"].append(round(r["cpu_seconds"], 2))
+            metrics[label] = {k: M.aggregate(v) for k, v in vals.items()}
+            metrics[label]["per_seed"] = vals
+        plots = _plot(scenario, run_dir, per) if make_plots and per else []
+        return {"metrics": metrics, "plots": plots}
+
+
+def curve_metrics(curve: list[dict], threshold: float, floor_steps: int) -> dict:
+    """One seed's metrics from its evaluation rows (``env_steps``, ``mean_return``)."""
+    rets = [r["mean_return"] for r in curve]
+    first = next((r["env_steps"] for r in curve if r["mean_return"] >= threshold), None)
+    stable = None
+    for r in reversed(curve):
+        if r["mean_return"] < threshold:
+            break
+        stable = r["env_steps"]
+    end = curve[-1]["env_steps"]
+    tail = [r["mean_return"] for r in curve if r["env_steps"] >= end / 2] or rets[-1:]
+    held = first is not None and first <= floor_steps and stable is not None and stable <= first
+    return {
+        "steps_to_solve": first,
+        "stable_from": stable,
+        "held": 1 if held else 0,
+        "best_return": max(rets),
+        "final_return": rets[-1],
+        "tail_return": sum(tail) / len(tail),
+    }
+
+
+def _csv(rows: list[dict]) -> bytes:
+    import csv
+    import io
+
+    from navbot.gym_brain import CURVE_FIELDS
+
+    buf = io.StringIO()
+    wr = csv.DictWriter(buf, fieldnames=list(CURVE_FIELDS), lineterminator="\n")
+    wr.writeheader()
+    for r in rows:
+        wr.writerow({k: r[k] for k in CURVE_FIELDS})
+    return buf.getvalue().encode()
+
+
+def _plot(scenario, run_dir, per: dict[str, list[dict]]) -> list[str]:
+    from navbot.commands.gym import plot_weights
+    from navbot.plots import plot_curves
+
+    spec = scenario.spec
+    plot_curves(
+        run_dir / "gym.png",
+        {label: [r["curve"] for r in recs] for label, recs in per.items()},
+        title=f"{scenario.name}: {spec['env']}, greedy mean return",
+        x="env_steps",
+        y="mean_return",
+        references={"threshold": spec["threshold"]},
+    )
+    out = ["gym.png"]
+    first = next(iter(per.values()))[0]
+    if first.get("geometry") and plot_weights(
+        run_dir / "weights.png", first["geometry"], f"{spec['env']} seed {first['seed']}"
+    ):
+        out.append("weights.png")
+    return out
+
+
+GYM = GymKind()

@@ -1,0 +1,142 @@
+"""The density rule, the budget guard and learned input weights (navbot.learners.density)."""
+
+import numpy as np
+import pytest
+
+from navbot.learners.case_based import CaseBasedConfig, CaseBasedLearner
+from navbot.learners.density import allowed_cases, density_for, input_weights, relevance
+from navbot.spaces import Box, Discrete
+
+
+def test_rule_is_the_mountain_car_setting_in_2d_and_widens_with_inputs_and_smaller_budgets():
+    assert density_for(2) == pytest.approx((0.1, 0.03, 0.05))
+    deltas = [density_for(d)[1] for d in range(1, 11)]
+    assert all(a <= b for a, b in zip(deltas, deltas[1:])) and deltas[5] > deltas[3]
+    assert density_for(6, 1000)[1] > density_for(6, 4000)[1] > density_for(6, 16000)[1]
+    for d in (1, 4, 8):
+        tau, delta, sigma = density_for(d, 500)
+        assert 0 < delta < tau and sigma == pytest.approx(tau / 2)
+    assert allowed_cases(200_000, 1000) == pytest.approx(2 * allowed_cases(50_000, 1000))
+
+
+@pytest.mark.parametrize(
+    "args, match",
+    [((0,), "dim"), ((2.5,), "dim"), ((True,), "dim"), ((3, 0), "case_budget"),
+     ((3, 1.5), "case_budget")],
+)  # fmt: skip
+def test_rule_rejects_bad_arguments(args, match):
+    with pytest.raises(ValueError, match=match):
+        density_for(*args)
+
+
+def test_input_weights_follow_relevance_and_extent():
+    w = input_weights(np.array([0.5, 0.5, 0.5]), np.array([1.0, 1.0, 0.0]))
+    assert w[2] < w[0] == pytest.approx(w[1])
+    assert np.all((w >= 1 / 64) & (w <= 64))
+    # without relevance, a narrow input is stretched
+    w = input_weights(np.array([0.1, 0.4]), np.zeros(2))
+    assert w[0] > w[1]
+
+
+def test_relevance_finds_the_input_q_varies_along():
+    rng = np.random.default_rng(0)
+    S = rng.uniform(0, 1, size=(400, 3))
+    Q = (3.0 * S[:, 0])[:, None] + np.zeros((400, 2))
+    g, used = relevance(S, Q, np.zeros(3), np.ones(3), np.ones(3), tau=0.3)
+    assert used > 100
+    assert g[0] == pytest.approx(3.0, rel=0.05) and g[1] < 0.1 and g[2] < 0.1
+
+
+def _run(config, steps=6000, seed=0, learner=None):
+    """A 4-D task whose reward depends on inputs 0 and 1 only."""
+    obs = Box(np.zeros(4), np.ones(4))
+    L = learner or CaseBasedLearner(obs, Discrete(2), CaseBasedConfig(**config), seed)
+    rng = np.random.default_rng(seed)
+    s = rng.uniform(0, 1, 4)
+    for _ in range(steps):
+        a = L.act(s)
+        s2 = np.clip(s + rng.normal(0, 0.05, 4), 0, 1)
+        r = float(np.sin(6 * s[0]) + s[1] * (1 if a else -1))
+        L.learn(s, a, r, s2, False)
+        s = s2
+    return L
+
+
+def test_auto_mode_learns_weights_that_favour_relevant_inputs():
+    L = _run({})
+    st = L.stats()
+    w = np.array(st["state_weights"])
+    assert L.density is not None and len(L.density.history) == 6
+    assert min(w[0], w[1]) > max(w[2], w[3])
+    assert st["tau_s"] >= density_for(4)[0]  # the guard only widens
+    ex = L.explain(np.full(4, 0.5))
+    assert np.array_equal(ex["state_weights"], w) and ex["tau_s"] == st["tau_s"]
+
+
+def test_weights_keep_the_index_exact_and_runs_deterministic():
+    L = _run({})
+    M = _run({})
+    assert np.array_equal(L.cases.Q[: L.cases.n], M.cases.Q[: M.cases.n])
+    assert np.array_equal(L.cases.state_weights, M.cases.state_weights)
+    cb = L.cases
+    rng = np.random.default_rng(5)
+    for s in rng.uniform(0, 1, size=(50, 4)):
+        ids, _ = cb.neighbours(s)
+        d2 = np.sum((cb.scale(cb.S[: cb.n]) - cb.scale(s[None])) ** 2, axis=1)
+        assert np.array_equal(ids, np.flatnonzero(d2 < cb.tau_s**2))
+
+
+def test_a_restored_learner_adapts_like_the_original():
+    whole = _run({}, steps=5000)
+    first = _run({}, steps=2500)
+    st = first.get_state()
+    obs = Box(np.zeros(4), np.ones(4))
+    second = CaseBasedLearner(obs, Discrete(2), CaseBasedConfig(), 0)
+    second.set_state(st)
+    assert np.array_equal(second.cases.state_weights, first.cases.state_weights)
+    # continue both from step 2500 with the same transitions
+    rng = np.random.default_rng(9)
+    ref = _run({}, steps=2500)
+    for _ in range(2500):
+        s, s2 = rng.uniform(0, 1, 4), rng.uniform(0, 1, 4)
+        a = ref.act(s)
+        assert second.act(s) == a
+        ref.learn(s, a, 1.0, s2, False)
+        second.learn(s, a, 1.0, s2, False)
+    assert np.array_equal(ref.cases.state_weights, second.cases.state_weights)
+    assert np.array_equal(ref.cases.Q[: ref.cases.n], second.cases.Q[: second.cases.n])
+    assert whole.cases.n > 0
+
+
+def test_budget_guard_widens_the_lengths_to_hold_the_budget():
+    small = _run({"case_budget": 100, "learn_weights": False}, steps=6000)
+    free = _run({"case_budget": 100, "adapt_density": False, "learn_weights": False}, 6000)
+    assert small.cases.delta_s > free.cases.delta_s == density_for(4, 100)[1]
+    assert small.cases.n < free.cases.n
+    assert small.cases.n < 0.6 * free.cases.n
+    # it stops widening once new cases come no faster than the allowance grows
+    last = small.density.history
+    assert last[-1]["delta_s"] == last[-2]["delta_s"] and last[-1]["delta_s"] <= 0.5
+
+
+def test_explicit_lengths_switch_adaptation_off():
+    L = _run({"tau_s": 0.2, "delta_s": 0.06, "sigma_s": 0.1}, steps=2000)
+    assert L.density is None and np.array_equal(L.cases.state_weights, np.ones(4))
+    # one given length: the others come from the rule, adaptation stays off
+    M = CaseBasedLearner(Box(np.zeros(4), np.ones(4)), Discrete(2), CaseBasedConfig(tau_s=0.5), 0)
+    assert M.density is None and M.cases.delta_s == density_for(4)[1]
+
+
+@pytest.mark.parametrize(
+    "config, match",
+    [({"case_budget": 0}, "case_budget"), ({"learn_weights": "yes"}, "learn_weights"),
+     ({"adapt_density": 1}, "adapt_density")],
+)  # fmt: skip
+def test_config_rejects_bad_density_settings(config, match):
+    with pytest.raises(ValueError, match=match):
+        CaseBasedConfig(**config)
+
+
+def test_a_given_delta_above_the_rules_tau_names_both():
+    with pytest.raises(ValueError, match="density rule"):
+        CaseBasedLearner(Box(np.zeros(4), np.ones(4)), Discrete(2), CaseBasedConfig(delta_s=0.9), 0)
