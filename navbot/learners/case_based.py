@@ -76,6 +76,7 @@ from navbot.learners.casebase import (
     _weights,
     make_bundle,
 )
+from navbot.learners.density import DEFAULT_BUDGET, DensityController, density_for
 from navbot.learners.planning import (
     PlanParams,
     TransitionMemory,
@@ -83,7 +84,6 @@ from navbot.learners.planning import (
     _rand_below,
     _remember,
 )
-from navbot.learners.density import DEFAULT_BUDGET, DensityController, density_for
 from navbot.spaces import Box, Discrete, check_array
 
 __all__ = [
@@ -302,7 +302,8 @@ class CaseBasedConfig:
             self.state_weights = [float(x) for x in w]
         lo, hi = WIDTHS
         for name in ("tau_s", "delta_s", "sigma_s", "sigma_a"):
-            num(name, lo, hi, lo_open=False)
+            if getattr(self, name) is not None:  # None: the density rule's
+                num(name, lo, hi, lo_open=False)
         if self.index_cell != 0:
             num("index_cell", 1e-3, hi, lo_open=False)
         if self.state_weights is not None and not all(lo <= x <= hi for x in self.state_weights):
