@@ -25,6 +25,8 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+from navbot.experiments.harness import RunKind
+
 GYM_KEYS = {
     "env", "steps", "seeds", "eval_every", "eval_episodes", "threshold", "floor_steps",
     "obs_bounds", "learners",
@@ -35,7 +37,7 @@ GYM_METRICS = {
 }  # fmt: skip
 
 
-class GymKind:
+class GymKind(RunKind):
     """``kind = "gym"``: ``train_gym`` runs (learners x seeds), metrics over seeds, plots."""
 
     metrics = GYM_METRICS
@@ -137,16 +139,21 @@ class GymKind:
         )  # fmt: skip
         return {"curve": run.curve, "geometry": run.geometry, "cpu_seconds": run.cpu_seconds}
 
-    def finalize(self, scenario, run_dir, records: list[dict], make_plots: bool = True) -> dict:
-        from navbot.experiments import metrics as M
+    def write_result(self, run_dir, task_id: str, task: dict, value: dict) -> dict:
         from navbot.io import atomic_write_bytes
+
+        csv = f"curves/{task_id}.csv"
+        atomic_write_bytes(run_dir / csv, _csv(value["curve"]))
+        return {"csv": csv, **value}
+
+    def report(self, scenario, run_dir, records: list[dict], make_plots: bool = True) -> dict:
+        from navbot.experiments import metrics as M
 
         spec = scenario.spec
         thr = spec["threshold"]
         per: dict[str, list[dict]] = {}
         for rec in records:
             if rec.get("ok") and "curve" in rec:
-                atomic_write_bytes(run_dir / "curves" / f"{rec['task']}.csv", _csv(rec["curve"]))
                 per.setdefault(rec["label"], []).append(rec)
         metrics = {}
         for label in scenario.labels:
