@@ -1047,6 +1047,7 @@ class CaseBasedLearner(Learner):
         q = self.cases.Q[:n]
         np.clip(q, self._q_lo, self._q_hi, out=q)
         self._bound_in = BOUND_EVERY
+
     def _adapt(self) -> None:
         """The density controller's periodic step: budget guard, then input weights.
 
