@@ -34,6 +34,14 @@ def test_one_tile_per_tiling_with_shifted_tilings():
     np.testing.assert_array_equal(tc.active_tiles([0.40]), [1, 5 + 2])  # 1.6, 2.1
     np.testing.assert_array_equal(tc.active_tiles([0.0]), [0, 5 + 0])
     np.testing.assert_array_equal(tc.active_tiles([1.0]), [4, 5 + 4])
+    # anchor "zero": tile edges at multiples of a tile from the origin (S&B's tiles3)
+    z = learner(Box(np.array([-1.0]), np.array([1.0])), tilings=2, tiles=4, anchor="zero")
+    lo = learner(Box(np.array([-1.0]), np.array([1.0])), tilings=2, tiles=4)
+    # tile width 0.5; tiling 0 edges at ... -0.5, 0, 0.5 in both (low = -1 is on the grid)
+    np.testing.assert_array_equal(z.active_tiles([0.1]), lo.active_tiles([0.1]))
+    z = learner(Box(np.array([-0.8]), np.array([1.2])), tilings=1, tiles=4, anchor="zero")
+    assert z.active_tiles([-0.01])[0] != z.active_tiles([0.01])[0]  # an edge at 0
+    assert z.active_tiles([0.24])[0] == z.active_tiles([0.01])[0]
     # outside the box counts as its edge
     np.testing.assert_array_equal(tc.active_tiles([7.0]), tc.active_tiles([1.0]))
     # 2-D: displacement (1, 3) by default, offsets t*(1,3)/8 mod 1 of a tile
@@ -146,6 +154,7 @@ def test_config_validation_names_the_field():
         ({"lam": -0.1}, "lam"),
         ({"epsilon": True}, "epsilon"),
         ({"traces": "dutch"}, "traces"),
+        ({"anchor": "mid"}, "anchor"),
         ({"q_init": float("inf")}, "q_init"),
         ({"displacement": [1, 0]}, "displacement"),
         ({"action_bins": 1}, "action_bins"),

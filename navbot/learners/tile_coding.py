@@ -57,6 +57,7 @@ from navbot.spaces import Box, Discrete, check_array
 __all__ = ["TileCodingConfig", "TileCodingSarsa"]
 
 TRACE_KINDS = ("accumulating", "replacing")
+ANCHORS = ("low", "zero")
 #: refuse weight vectors longer than this per action (8 bytes each, twice with traces)
 MAX_FEATURES = 4_000_000
 
@@ -69,6 +70,9 @@ class TileCodingConfig:
     """tiles per state dimension in each tiling, spanning the observation box"""
     displacement: list[int] = field(default_factory=list)
     """per-dimension shift of successive tilings, in tile/tilings units (empty: 1, 3, 5, ...)"""
+    anchor: str = "low"
+    """where tiling 0's tile edges sit: 'low' (the box's low corner) or 'zero' (the origin, as
+    S&B's tiles3 code: floor(s * tiles / span + shift))"""
     alpha: float = 0.2
     """step size, shared by the tilings: each active weight moves by alpha/tilings * delta"""
     gamma: float = 1.0
@@ -114,6 +118,8 @@ class TileCodingConfig:
             if not ok:
                 left = "(" if lo_open else "["
                 raise ValueError(f"tile-coding {name} must lie in {left}{lo}, {hi}], got {v!r}")
+        if self.anchor not in ANCHORS:
+            raise ValueError(f"tile-coding anchor must be one of {ANCHORS}, got {self.anchor!r}")
         if self.traces not in TRACE_KINDS:
             raise ValueError(
                 f"tile-coding traces must be one of {TRACE_KINDS}, got {self.traces!r}"
@@ -377,7 +383,10 @@ class TileCodingSarsa(Learner):
         self._low = observation_space.low.copy()
         self._scale = 1.0 / observation_space.span
         t = np.arange(c.tilings)[:, None]
-        self._offsets = np.ascontiguousarray((t * np.asarray(disp)[None, :] / c.tilings) % 1.0)
+        shift = t * np.asarray(disp)[None, :] / c.tilings
+        if c.anchor == "zero":  # edges at multiples of a tile from the origin, not from low
+            shift = shift + self._low * c.tiles * self._scale
+        self._offsets = np.ascontiguousarray(shift % 1.0)
         self._strides = np.array([(c.tiles + 1) ** k for k in range(d + 1)], dtype=np.int64)
         shape = (self.n_actions, self.n_features)
         self.w = np.full(shape, float(c.q_init) / c.tilings)
