@@ -277,15 +277,15 @@ def test_value_bound_clips_case_values_to_the_discounted_reward_range(tmp_path):
         brain.act(rng.uniform(lo, hi))
         brain.reward(-1.0)
     cb = brain.learner.cases
-    cb.Q[: cb.n] *= 50.0  # drift far outside [-1 / (1 - gamma), 0] = [-100, 0]
-    cb.Q[0] = 77.0
+    cb.Q[: cb.n] *= 50.0  # drift far outside the bound [-100 - 100, 0 + 100]
+    cb.Q[0] = 177.0
     for _ in range(BOUND_EVERY):
         brain.act(rng.uniform(lo, hi))
         brain.reward(-1.0)
         if brain.learner._bound_in == BOUND_EVERY:  # this tick clipped
             break
     q = cb.Q[: cb.n]
-    assert q.min() >= -100.0 and q.max() <= 0.0
+    assert q.min() == -200.0 and q.max() == 100.0
     brain.save(tmp_path / "b.npz")  # the bound's state is saved: both continue alike
     loaded = NavBrain.load(tmp_path / "b.npz")
     for _ in range(2 * BOUND_EVERY):

@@ -205,9 +205,10 @@ class CaseBasedConfig:
     surprise_reward: float = 0.0
     """planning: ... or whose reward differs by more than this (0: off)"""
     value_bound: bool = False
-    """every 256 updates clip the case values into [min(0, r_min), max(0, r_max)] /
-    (1 - gamma) from the rewards seen (the range of any discounted return), so long play
-    cannot drift them; off when gamma = 1 (NavBrain turns it on by default)"""
+    """every 256 updates clip the case values into the range of discounted returns,
+    [min(0, r_min), max(0, r_max)] / (1 - gamma) from the rewards seen, widened by its own
+    width on either side, so long play cannot drift them; off when gamma = 1 (NavBrain
+    turns it on by default)"""
     surprise_scope: str = "action"
     """planning: a surprise drops that case-action's stale entries ("action") or every
     action's entries of the case ("case")"""
@@ -1038,8 +1039,12 @@ class CaseBasedLearner(Learner):
         c = self.config
         if c.gamma < 1:
             span = 1.0 / (1.0 - c.gamma)
-            self._q_lo = min(0.0, self._r_lo * span, c.q_init, c.q_default)
-            self._q_hi = max(0.0, self._r_hi * span, c.q_init, c.q_default)
+            lo = min(0.0, self._r_lo * span, c.q_init, c.q_default)
+            hi = max(0.0, self._r_hi * span, c.q_init, c.q_default)
+            # case values are interpolation coefficients, not returns: the fit may put
+            # some past the return range (clipping at it slowed learning), so the bound
+            # leaves one range width of room on either side
+            self._q_lo, self._q_hi = lo - (hi - lo), hi + (hi - lo)
 
     def _clip_values(self) -> None:
         """Project every case value into the value bound; bounds long-play drift."""
