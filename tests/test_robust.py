@@ -278,7 +278,7 @@ def test_value_bound_clips_case_values_to_the_discounted_reward_range(tmp_path):
         brain.reward(-1.0)
     cb = brain.learner.cases
     cb.Q[: cb.n] *= 50.0  # drift far outside the bound [-100 - 100, 0 + 100]
-    cb.Q[0] = 177.0
+    cb.Q[0], cb.Q[1] = 177.0, -500.0
     for _ in range(BOUND_EVERY):
         brain.act(rng.uniform(lo, hi))
         brain.reward(-1.0)
