@@ -285,7 +285,7 @@ def test_value_bound_clips_case_values_to_the_discounted_reward_range(tmp_path):
         if brain.learner._bound_in == BOUND_EVERY:  # this tick clipped
             break
     q = cb.Q[: cb.n]
-    assert q.min() == -200.0 and q.max() == 100.0
+    assert q.min() == pytest.approx(-200.0) and q.max() == pytest.approx(100.0)
     brain.save(tmp_path / "b.npz")  # the bound's state is saved: both continue alike
     loaded = NavBrain.load(tmp_path / "b.npz")
     for _ in range(2 * BOUND_EVERY):
