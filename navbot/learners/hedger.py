@@ -468,8 +468,8 @@ class Hedger(Learner):
         missing = sorted({"points", "q", "reward_range", "counters", "rng"} - set(state))
         if missing:
             raise ValueError(f"hedger state lacks key(s) {missing}")
-        pts = np.asarray(state["points"], dtype=np.float64)
-        q = np.asarray(state["q"], dtype=np.float64)
+        pts = check_array("hedger points", state["points"])
+        q = check_array("hedger q", state["q"])
         if pts.ndim != 2 or pts.shape[1] != self.dim or q.shape != (len(pts),):
             raise ValueError(
                 f"hedger state has points {pts.shape} and q {q.shape}; expected (n, {self.dim})"
@@ -482,6 +482,10 @@ class Hedger(Learner):
         self.index.rebuilds = int(counters[4])
         self.q = np.zeros(max(1024, 2 * len(q)))
         self.q[: len(q)] = q
-        self.r_min, self.r_max = (float(v) for v in state["reward_range"])
+        r_min, r_max = (float(v) for v in np.asarray(state["reward_range"]).reshape(2))
+        unset = r_min == np.inf and r_max == -np.inf  # no reward seen yet
+        if not unset and not (-1e100 <= r_min <= r_max <= 1e100):
+            raise ValueError(f"hedger reward_range must be [r_min, r_max], got {[r_min, r_max]}")
+        self.r_min, self.r_max = r_min, r_max
         self.updates, self.defaults, self.predictions = (int(v) for v in counters[:3])
         self.rng = rng_from_state_array(state["rng"])

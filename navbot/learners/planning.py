@@ -273,8 +273,14 @@ class TransitionMemory:
                 )
         if meta.shape != (6,) or filled.shape != (meta[0],) or np.any(filled >= max(M, 1)):
             raise ValueError("saved planning memory is inconsistent (counters / filled list)")
-        if not np.all(np.isfinite(state["TS"])) or not np.all(np.isfinite(state["TR"])):
+        if not all(np.all(np.isfinite(state[k])) for k in ("TS", "TS2", "TA", "TR")):
             raise ValueError("saved planning memory holds non-finite transitions")
+        # indices the kernels follow without bounds checks
+        recent = np.asarray(state["recent"])
+        if np.any(filled < 0) or np.any(recent < 0) or np.any(recent >= max(M, 1)):
+            raise ValueError("saved planning memory indexes outside its transitions")
+        if np.any(meta < 0):
+            raise ValueError(f"saved planning memory counters are out of range: {meta}")
         self.case_capacity = 0
         self._alloc(int(case_capacity))
         for name in ("TS", "TS2", "TA", "TR", "TT", "stamp", "cursor"):
