@@ -67,7 +67,8 @@ def soak(ticks: int, points: int, seed: int, learner_config: dict, grid: int = 5
 
     game = MountainCar(max_episode_steps=200)
     config = {"learner": "case-based", "learner_config": learner_config}
-    brain = NavBrain(game.observation_space, game.action_space, config, seed=seed)
+    # compile the kernels first: the figures are about long play, not the first seconds
+    brain = NavBrain(game.observation_space, game.action_space, config, seed=seed, warmup="now")
     starts = grid_starts(game.observation_space, grid)
     marks = sorted({max(1, round(ticks * (i + 1) / points)) for i in range(points)})
     rows, done, obs = [], 0, game.reset(seed=seed)[0]
