@@ -156,7 +156,7 @@ def compare(specs: list[str], out: Path) -> int:
 
     curves = {}
     for spec in specs:
-        label, sep, pattern = spec.partition("=")
+        label, sep, pattern = spec.rpartition("=")
         dirs = sorted(d for d in glob.glob(pattern) if (Path(d) / "soak.json").is_file())
         if not sep or not dirs:
             raise SystemExit(f"--compare {spec!r}: expected LABEL=GLOB matching run directories")
