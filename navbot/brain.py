@@ -66,6 +66,7 @@ from navbot.checks import (
     _inside_check,
     as_space,
 )
+from navbot.io import MAX_BYTES
 from navbot.learners import LEARNERS, make_learner
 from navbot.learners.base import config_from_dict
 from navbot.persistence import FORMAT, VERSION, load_brain, save_brain
@@ -537,9 +538,9 @@ class NavBrain:
         save_brain(self, path)
 
     @classmethod
-    def load(cls, path: str | os.PathLike) -> NavBrain:
+    def load(cls, path: str | os.PathLike, max_bytes: int = MAX_BYTES) -> NavBrain:
         """Read a brain written by ``save``; a corrupt or foreign file raises ValueError.
 
         A missing file raises the usual OSError. Nothing in the file is executed.
         """
-        return load_brain(path, cls)
+        return load_brain(cls, path, max_bytes)

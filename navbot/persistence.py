@@ -81,16 +81,14 @@ def brain_arrays(brain) -> dict[str, np.ndarray]:
     return arrays
 
 
-def load_brain(path: str | os.PathLike, cls=None, max_bytes: int = MAX_BYTES):
+def load_brain(cls, path: str | os.PathLike, max_bytes: int = MAX_BYTES):
     """Read a brain written by ``save_brain``; a corrupt or foreign file raises ValueError.
 
-    ``cls`` is the NavBrain class to build (a subclass, say); ``max_bytes`` bounds the file
+    ``cls`` is the NavBrain class to build (or a subclass); ``max_bytes`` bounds the file
     on disk and decompressed. A missing file raises the usual OSError. Nothing in the file
     is executed, and nothing is built before the header and every array's dtype and shape
     have been checked.
     """
-    if cls is None:
-        from navbot.brain import NavBrain as cls
     path = Path(path)
     with open(path, "rb", opener=_nonblocking) as f:
         magic = f.read(4)

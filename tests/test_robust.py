@@ -207,9 +207,7 @@ def test_deflate_bomb_is_refused_before_decompression(tmp_path):
                 f.write(zero)
     t0 = time.process_time()
     with pytest.raises(ValueError, match="byte limit"):
-        from navbot.persistence import load_brain
-
-        load_brain(path, max_bytes=1 << 24)
+        NavBrain.load(path, max_bytes=1 << 24)
     assert time.process_time() - t0 < 1.0  # refused from the directory, not inflated
 
 
