@@ -27,6 +27,10 @@ from collections.abc import Callable
 
 from navbot.experiments.harness import RunKind
 
+# bounds a typo cannot exceed: 10^8 environment steps, 10^4 evaluation episodes
+MAX_STEPS = 100_000_000
+MAX_EPISODES = 10_000
+
 GYM_KEYS = {
     "env", "steps", "seeds", "eval_every", "eval_episodes", "threshold", "floor_steps",
     "obs_bounds", "learners",
@@ -58,21 +62,13 @@ class GymKind(RunKind):
             ctx.fail("env", "a Gymnasium id (install the extra: pip install navbot[gym])", env)
         except Exception:
             ctx.fail("env", 'a registered Gymnasium id, e.g. "CartPole-v1"', env)
-        seeds_raw = raw.get("seeds", 1)
-        if isinstance(seeds_raw, list):
-            if not seeds_raw or not all(
-                isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds_raw
-            ):
-                ctx.fail("seeds", "an integer count >= 1 or an array of integers >= 0", seeds_raw)
-            seeds = list(seeds_raw)
-        else:
-            seeds = list(range(ctx.int(raw, "seeds", "", default=1)))
+        seeds = ctx.seeds(raw)
         threshold = ctx.number(raw, "threshold", "", optional=True)
         if threshold is None:
             threshold = spec.reward_threshold
         if threshold is None:
             ctx.fail("threshold", f"a number ({env} has no reward_threshold in its spec)", None)
-        steps = ctx.int(raw, "steps", "")
+        steps = ctx.int(raw, "steps", "", maximum=MAX_STEPS)
         bounds = raw.get("obs_bounds")
         pair = isinstance(bounds, list) and len(bounds) == 2
         if (
@@ -84,10 +80,10 @@ class GymKind(RunKind):
         base = {
             "env": env,
             "steps": steps,
-            "eval_every": ctx.int(raw, "eval_every", "", default=5000),
-            "eval_episodes": ctx.int(raw, "eval_episodes", "", default=100),
+            "eval_every": ctx.int(raw, "eval_every", "", default=5000, maximum=MAX_STEPS),
+            "eval_episodes": ctx.int(raw, "eval_episodes", "", default=100, maximum=MAX_EPISODES),
             "threshold": float(threshold),
-            "floor_steps": ctx.int(raw, "floor_steps", "", default=steps),
+            "floor_steps": ctx.int(raw, "floor_steps", "", default=steps, maximum=MAX_STEPS),
             "obs_bounds": bounds,
         }
         learners_raw = raw.get("learners", {"case-based": {}})
