@@ -922,6 +922,25 @@ class CaseBasedLearner(Learner):
         return self._greedy(self._batch(states))[2]
 
     def learn(self, state, action, reward, next_state, terminal) -> float:
+        s, an, reward, s2 = self._transition(state, action, reward, next_state)
+        cb = self.cases
+        if self.memory is not None:
+            delta, code, _b = _plan_tick_fast(
+                cb.arrays, cb.params, self.actions, self.action_params, self.learn_params,
+                self.memory.arrays, self.plan_params, s, an, reward, s2,
+                terminal is True or bool(terminal), False,
+            )  # fmt: skip
+        else:
+            delta, code, _k, _k2 = _learn_fast(
+                cb.arrays, cb.params, self.actions, self.action_params, self.learn_params,
+                s, an, reward, s2, terminal is True or bool(terminal), False,
+            )  # fmt: skip
+        self._after_learn(code, s, s2)
+        return delta
+
+    def _transition(self, state, action, reward, next_state):
+        """Checked (s, normalized a, r, s') of one transition; widens the reward range and
+        grows the case base (and memory) to take one more case. Shared by learn/learn_act."""
         s = self._vec("state", state)
         s2 = self._vec("next_state", next_state)
         an = self._norm_action(action)
@@ -934,17 +953,11 @@ class CaseBasedLearner(Learner):
         cb = self.cases
         if cb.n + 1 > cb.capacity or self._mem_cap != cb.capacity:
             self._grow()
-        if self.memory is not None:
-            delta, code, _b = _plan_tick_fast(
-                cb.arrays, cb.params, self.actions, self.action_params, self.learn_params,
-                self.memory.arrays, self.plan_params, s, an, reward, s2,
-                terminal is True or bool(terminal), False,
-            )  # fmt: skip
-        else:
-            delta, code, _k, _k2 = _learn_fast(
-                cb.arrays, cb.params, self.actions, self.action_params, self.learn_params,
-                s, an, reward, s2, terminal is True or bool(terminal), False,
-            )  # fmt: skip
+        return s, an, reward, s2
+
+    def _after_learn(self, code: int, s: np.ndarray, s2: np.ndarray) -> bool:
+        """The bookkeeping after one learning kernel call; True when the density adapted
+        (the case geometry changed, so a greedy action computed before it is stale)."""
         if code:
             self._raise_nonfinite(code, s, s2)
         self._bound_in -= 1
@@ -952,9 +965,10 @@ class CaseBasedLearner(Learner):
             self._clip_values()
         if self._cap_cells is not None:
             self._watch_cap(s)
-        if self.density is not None and cb.meta[0]["updates"] >= self._next_adapt:
+        if self.density is not None and self.cases.meta[0]["updates"] >= self._next_adapt:
             self._adapt()
-        return delta
+            return True
+        return False
 
     def _grow(self) -> None:
         # the memory is indexed by case slot: it must cover the case base's capacity (which
@@ -1082,18 +1096,8 @@ class CaseBasedLearner(Learner):
 
         Same result, same random draws as the two calls; returns the next action.
         """
-        s = self._vec("state", state)
-        s2 = self._vec("next_state", next_state)
-        an = self._norm_action(action)
-        if type(reward) is not float:
-            reward = float(check_array("reward", reward, ()))
-        elif not math.isfinite(reward):
-            raise ValueError(f"reward must be finite, got {reward!r}")
-        if not self._r_lo <= reward <= self._r_hi:
-            self._widen(reward)
+        s, an, reward, s2 = self._transition(state, action, reward, next_state)
         cb = self.cases
-        if cb.n + 1 > cb.capacity or self._mem_cap != cb.capacity:
-            self._grow()
         if self.memory is not None:
             _delta, code, b = _plan_tick_fast(
                 cb.arrays, cb.params, self.actions, self.action_params, self.learn_params,
@@ -1104,16 +1108,8 @@ class CaseBasedLearner(Learner):
                 cb.arrays, cb.params, self.actions, self.action_params, self.learn_params,
                 s, an, reward, s2,
             )  # fmt: skip
-        if code:
-            self._raise_nonfinite(code, s, s2)
-        self._bound_in -= 1
-        if self._bound_in == 0:
-            self._clip_values()
-        if self._cap_cells is not None:
-            self._watch_cap(s)
-        if self.density is not None and cb.meta[0]["updates"] >= self._next_adapt:
+        if self._after_learn(code, s, s2):
             # as learn() then act(): the greedy action at s' under the adapted geometry
-            self._adapt()
             idx, an, _ = self._greedy(s2[None], self._out1)
             return self._finish_act(int(idx[0]), an[0], explore)
         return self._finish_act(b, self.buf[_BEST], explore)
