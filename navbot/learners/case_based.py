@@ -77,6 +77,7 @@ from navbot.learners.casebase import (
     make_bundle,
 )
 from navbot.learners.density import DEFAULT_BUDGET, DensityController, density_for
+from navbot.learners.entry_point import EntryPoint
 from navbot.learners.planning import (
     PlanParams,
     TransitionMemory,
@@ -662,38 +663,11 @@ def _greedy_batch(ca, cp, ag, ap, lp, states, out_idx, out_an, out_q):
     return -1
 
 
-class _EntryPoint:
-    """Call a numba kernel through its compiled entry point once its types are known.
-
-    The dispatcher resolves the type of every argument on every call (about 0.2 us each);
-    our kernels are always called with the same types (the bundles, and states validated
-    to writeable C-contiguous float64), so after the first call the compiled entry point
-    is used directly. Falls back to the dispatcher if numba does not expose it.
-    """
-
-    def __init__(self, dispatcher):
-        self.dispatcher = dispatcher
-        self.entry = None
-
-    def __call__(self, *args):
-        if self.entry is not None:
-            return self.entry(*args)
-        out = self.dispatcher(*args)
-        try:
-            import numba
-
-            sig = tuple(numba.typeof(a) for a in args)
-            self.entry = self.dispatcher.overloads[sig].entry_point
-        except Exception:  # internal numba API: keep the (slower) dispatcher
-            self.entry = None
-        return out
-
-
-_learn_fast = _EntryPoint(_learn_step)
-_tick_fast = _EntryPoint(_tick)
-_plan_tick_fast = _EntryPoint(_plan_tick)
-_replay_fast = _EntryPoint(_replay)
-_greedy_fast = _EntryPoint(_greedy_batch)
+_learn_fast = EntryPoint(_learn_step)
+_tick_fast = EntryPoint(_tick)
+_plan_tick_fast = EntryPoint(_plan_tick)
+_replay_fast = EntryPoint(_replay)
+_greedy_fast = EntryPoint(_greedy_batch)
 
 
 class CaseBasedLearner(Learner):

@@ -52,6 +52,7 @@ import numpy as np
 from numba import njit
 
 from navbot.learners.base import Learner
+from navbot.learners.entry_point import EntryPoint
 from navbot.spaces import Box, Discrete, check_array
 
 __all__ = ["TileCodingConfig", "TileCodingSarsa"]
@@ -297,34 +298,8 @@ def _q_batch(w, S, low, scale, offsets, strides, tiles, out):
     return -1
 
 
-class _EntryPoint:
-    """Call a numba kernel through its compiled entry point, skipping argument typing.
-
-    The dispatcher types every argument on every call (about 0.1-0.2 us each); these
-    kernels are always called with the same types, so after the first call the compiled
-    entry point is used directly. Falls back to the dispatcher if numba does not expose it.
-    """
-
-    def __init__(self, dispatcher):
-        self.dispatcher = dispatcher
-        self.entry = None
-
-    def __call__(self, *args):
-        if self.entry is not None:
-            return self.entry(*args)
-        out = self.dispatcher(*args)
-        try:
-            import numba
-
-            sig = tuple(numba.typeof(a) for a in args)
-            self.entry = self.dispatcher.overloads[sig].entry_point
-        except Exception:  # internal numba API: keep the (slower) dispatcher
-            self.entry = None
-        return out
-
-
-_act_fast = _EntryPoint(_act)
-_learn_fast = _EntryPoint(_learn)
+_act_fast = EntryPoint(_act)
+_learn_fast = EntryPoint(_learn)
 
 
 class _Memory:
