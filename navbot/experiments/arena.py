@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from navbot.experiments.harness import ok_records_by_label
 from navbot.experiments.kinds import RunKind
 from navbot.learners.base import config_from_dict
 from navbot.worlds.arena import Arena, ArenaConfig
@@ -678,11 +679,7 @@ class ArenaKind(RunKind):
     def report(self, scenario, run_dir, records: list[dict], make_plots: bool = True) -> dict:
         from navbot.experiments import metrics as M
 
-        per: dict[str, list[dict]] = {}
-        for rec in records:
-            if not rec.get("ok") or "arena_rows" not in rec:
-                continue
-            per.setdefault(rec["label"], []).append(rec)
+        per = ok_records_by_label(records, "arena_rows")
         metrics = {}
         for label in scenario.labels:
             recs = sorted(per.get(label, []), key=lambda r: r["seed"])

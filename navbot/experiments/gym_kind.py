@@ -25,7 +25,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from navbot.experiments.harness import RunKind
+from navbot.experiments.harness import RunKind, ok_records_by_label
 
 # bounds a typo cannot exceed: 10^8 environment steps, 10^4 evaluation episodes
 MAX_STEPS = 100_000_000
@@ -147,10 +147,7 @@ class GymKind(RunKind):
 
         spec = scenario.spec
         thr = spec["threshold"]
-        per: dict[str, list[dict]] = {}
-        for rec in records:
-            if rec.get("ok") and "curve" in rec:
-                per.setdefault(rec["label"], []).append(rec)
+        per = ok_records_by_label(records, "curve")
         metrics = {}
         for label in scenario.labels:
             recs = sorted(per.get(label, []), key=lambda r: r["seed"])

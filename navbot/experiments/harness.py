@@ -182,6 +182,16 @@ def resumable(run_dir: Path, scenario, kind: RunKind, tasks: list[tuple[str, dic
     return kept
 
 
+def ok_records_by_label(records: list[dict], field: str) -> dict[str, list[dict]]:
+    """The records that succeeded and carry ``field``, grouped by label in arrival order
+    (the kinds' report hooks sort them by seed where the order matters)."""
+    per: dict[str, list[dict]] = {}
+    for rec in records:
+        if rec.get("ok") and field in rec:
+            per.setdefault(rec["label"], []).append(rec)
+    return per
+
+
 def _record(task_id: str, task: dict, ok: bool, attempts: int | None) -> dict:
     return {
         "task": task_id,
