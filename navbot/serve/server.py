@@ -505,14 +505,20 @@ class Server:
         self._attach(conn, hosted)
         return {"ok": True, "brain": name, "source": source, **_spaces(hosted.brain)}
 
-    def _act(self, conn: _Conn, msg: dict) -> dict:
-        if not _ACT.issuperset(msg):
-            P.check_fields(msg, _ACT)
+    def _tick_target(self, conn: _Conn, msg: dict, fields, op: str, required: str):
+        """The brain an act/reward message is for, after its fields are checked (the
+        connection's current brain unless the message names one)."""
+        if not fields.issuperset(msg):
+            P.check_fields(msg, fields)
         hosted = self._hosted(conn, msg) if "brain" in msg else conn.current
         if hosted is None:
             hosted = self._hosted(conn, msg)
-        if "obs" not in msg:
-            raise ProtocolError("bad_request", "act: missing field 'obs'")
+        if required not in msg:
+            raise ProtocolError("bad_request", f"{op}: missing field {required!r}")
+        return hosted
+
+    def _act(self, conn: _Conn, msg: dict) -> dict:
+        hosted = self._tick_target(conn, msg, _ACT, "act", "obs")
         obs = P.vector(msg["obs"], "obs")
         explore = msg.get("explore", True)
         if explore is not True:
@@ -533,13 +539,7 @@ class Server:
         return {"ok": True, "action": a if a.__class__ is int else np.asarray(a).tolist()}
 
     def _reward(self, conn: _Conn, msg: dict) -> dict:
-        if not _REWARD.issuperset(msg):
-            P.check_fields(msg, _REWARD)
-        hosted = self._hosted(conn, msg) if "brain" in msg else conn.current
-        if hosted is None:
-            hosted = self._hosted(conn, msg)
-        if "r" not in msg:
-            raise ProtocolError("bad_request", "reward: missing field 'r'")
+        hosted = self._tick_target(conn, msg, _REWARD, "reward", "r")
         r = P.number(msg["r"], "r")
         terminal = P.flag(msg.get("terminal", False), "terminal")
         truncated = P.flag(msg.get("truncated", False), "truncated")
