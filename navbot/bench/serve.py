@@ -347,6 +347,18 @@ def _throughput(
     }
 
 
+def _report_latencies(res: dict, prefix: str, times: dict, ratio_digits: int) -> tuple:
+    """Print p50/p99 of each timed variant against the in-process one and record them in
+    ``res`` as ``{prefix}_{variant}``; returns the in-process (p50, p99)."""
+    base = _pct(times["in-process"])
+    for k, v in times.items():
+        p50, p99 = _pct(v)
+        res[f"{prefix}_{k}"] = {"p50_us": p50, "p99_us": p99}
+        ratio = f"{p50 / base[0]:.{ratio_digits}f}"
+        print(f"    {k:<18} p50 {p50:8.1f}  p99 {p99:8.1f}  ({ratio}x in-process)")
+    return base
+
+
 def _print_cpu(res: dict, key: str, cpu: dict) -> None:
     local = cpu["in-process"][0]
     parts = []
@@ -400,13 +412,7 @@ def run(args) -> int:
                 args.rounds,
             )
             print(f"  one bot, act+reward, {len(one['in-process'])} ticks (us, wall):")
-            base = _pct(one["in-process"])
-            for k, v in one.items():
-                p50, p99 = _pct(v)
-                res[f"one_{k}"] = {"p50_us": p50, "p99_us": p99}
-                print(
-                    f"    {k:<18} p50 {p50:8.1f}  p99 {p99:8.1f}  ({p50 / base[0]:.1f}x in-process)"
-                )
+            _report_latencies(res, "one", one, ratio_digits=1)
             _print_cpu(res, "one", one_cpu)
             p50 = res["one_served"]["p50_us"]
             res["floor_one_bot_p50"] = p50 <= 150.0
@@ -428,13 +434,7 @@ def run(args) -> int:
                 f"  {args.bots} bots per message, act_batch+reward_batch, "
                 f"{len(bat['in-process'])} ticks (us, wall):"
             )
-            base = _pct(bat["in-process"])
-            for k, v in bat.items():
-                p50, p99 = _pct(v)
-                res[f"batch_{k}"] = {"p50_us": p50, "p99_us": p99}
-                print(
-                    f"    {k:<18} p50 {p50:8.1f}  p99 {p99:8.1f}  ({p50 / base[0]:.2f}x in-process)"
-                )
+            base = _report_latencies(res, "batch", bat, ratio_digits=2)
             _print_cpu(res, "batch", bat_cpu)
             ratio = res["batch_served"]["p50_us"] / base[0]
             res["batch_ratio"] = ratio
