@@ -6,7 +6,7 @@
 
 from __future__ import annotations
 
-from navbot.warmup import configure_cache as _configure_cache
+from navbot.kernels import configure_cache as _configure_cache
 
 __all__ = ["NavBrain"]
 

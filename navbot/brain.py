@@ -55,6 +55,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+import navbot.kernels as kernels
 from navbot.checks import (
     _ID_MAX,
     _ID_MIN,
@@ -156,9 +157,7 @@ class NavBrain:
         if warmup not in ("background", "now", "off"):
             raise ValueError(f"warmup must be 'background', 'now' or 'off', got {warmup!r}")
         if warmup != "off":  # before the learner: its constructor may call a kernel
-            from navbot.warmup import warmup as start_warmup
-
-            start_warmup(background=warmup == "background")
+            kernels.warmup(NavBrain, background=warmup == "background")
         obs_space = as_space(observation_space, "observation_space")
         if not isinstance(obs_space, Box):
             raise ValueError(f"observation_space must be a box of reals, got {obs_space!r}")
@@ -525,12 +524,10 @@ class NavBrain:
         Waits for a warm-up already running in the background (``NavBrain(...)`` starts
         one unless ``warmup="off"``). See ``navbot.warmup``. Returns its status.
         """
-        from navbot import warmup as w
-
-        w.warmup(background=background, verbose=verbose)
+        kernels.warmup(NavBrain, background=background, verbose=verbose)
         if not background:
-            w.wait_warmup()
-        return w.status()
+            kernels.wait_warmup()
+        return kernels.status()
 
     # -- persistence (navbot.persistence) ------------------------------------------
     def save(self, path: str | os.PathLike) -> None:

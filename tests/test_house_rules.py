@@ -19,7 +19,6 @@ LONG = {
 }
 #: cycles that were there when the rule came; do not add to it
 KNOWN_CYCLES = {
-    frozenset({"navbot", "navbot.brain", "navbot.warmup"}),  # persistence left it (issue 14)
     frozenset({"navbot.experiments.arena", "navbot.planning.tuning"}),
     frozenset({"navbot.serve", "navbot.serve.run", "navbot.serve.server"}),
 }
