@@ -11,9 +11,6 @@ ROOT = Path(__file__).resolve().parent.parent / "navbot"
 MAX_LINES = 600
 #: over the limit when the rule came (issue 13's note names the owners); do not add to it
 LONG = {
-    "learners/case_based.py",
-    "learners/casebase.py",
-    "learners/tile_coding.py",
     "experiments/arena.py",
     "serve/server.py",
 }

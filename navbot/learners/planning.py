@@ -31,6 +31,9 @@ grows with it.
 
 from __future__ import annotations
 
+import math
+import time
+from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
@@ -39,7 +42,14 @@ from numba.experimental import structref
 
 from navbot.learners.casebase import make_bundle
 
-__all__ = ["MEMORY_META_DTYPE", "MemoryArrays", "PlanParams", "TransitionMemory"]
+__all__ = [
+    "MEMORY_META_DTYPE",
+    "MemoryArrays",
+    "PlanParams",
+    "TransitionMemory",
+    "check_budget",
+    "spend_budget",
+]
 
 
 class PlanParams(NamedTuple):
@@ -292,3 +302,39 @@ class TransitionMemory:
         self.meta[:] = meta.view(MEMORY_META_DTYPE)
         self.rng[:] = np.asarray(state["rng"], dtype=np.uint64)
         self.arrays = make_bundle(MemoryArrays, MEMORY_ARRAYS, self)
+
+
+# -- idle-time planning (NavBrain.plan) -------------------------------------------------
+def check_budget(max_updates, max_seconds) -> None:
+    """Refuse a planning budget that is missing, negative, non-integral or not finite."""
+    if max_updates is None and max_seconds is None:
+        raise ValueError("plan needs max_updates or max_seconds (or both)")
+    if max_updates is not None and (
+        isinstance(max_updates, bool) or not isinstance(max_updates, int | np.integer)
+        or max_updates < 0
+    ):  # fmt: skip
+        raise ValueError(f"max_updates must be an integer >= 0, got {max_updates!r}")
+    if max_seconds is not None and (
+        isinstance(max_seconds, bool) or not isinstance(max_seconds, int | float)
+        or not math.isfinite(max_seconds) or max_seconds < 0
+    ):  # fmt: skip
+        raise ValueError(f"max_seconds must be a finite number >= 0, got {max_seconds!r}")
+
+
+def spend_budget(replay: Callable[[int], int], max_updates, max_seconds) -> int:
+    """Call ``replay(n)`` (n replays, returns those done) until ``max_updates`` are done or
+    ``max_seconds`` have passed (in chunks of 16 then); returns the replays done."""
+    if max_seconds is None:
+        return replay(int(max_updates))
+    left = int(max_updates) if max_updates is not None else -1
+    deadline = time.perf_counter() + float(max_seconds)
+    done = 0
+    while left != 0 and time.perf_counter() < deadline:
+        chunk = 16 if left < 0 else min(16, left)
+        got = replay(chunk)
+        if got == 0:
+            break
+        done += got
+        if left > 0:
+            left -= got
+    return done

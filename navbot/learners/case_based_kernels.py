@@ -1,0 +1,366 @@
+"""The case-based learner's numba kernels (``navbot.learners.case_based``).
+
+``_learn_step`` (one transition), ``_tick`` (the fused tick: one transition, then the
+greedy action at s' from the same query of s', which serves both the bootstrap max and
+the next action), ``_plan_tick``/``_replay`` (planning: replays of remembered
+transitions, ``navbot.learners.planning``) and ``_greedy_batch``. They take named
+bundles: the case base's ``CaseArrays`` struct and ``CaseParams``
+(``navbot.learners.casebase``), the action grid's ``ActionArrays`` struct and
+``ActionParams``, and the update rule's ``LearnParams``.
+"""
+
+from __future__ import annotations
+
+import itertools
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit, types
+from numba.experimental import structref
+
+from navbot.learners.casebase import make_bundle
+from navbot.learners.casebase_kernels import (
+    _action_weights,
+    _argmax,
+    _best_action,
+    _qbar,
+    _query,
+    _store,
+    _to_z,
+    _weights,
+)
+from navbot.learners.entry_point import EntryPoint
+from navbot.learners.planning import _nearest, _rand_below, _remember
+from navbot.spaces import Discrete
+
+__all__ = ["ActionArrays", "ActionParams", "LearnParams", "action_bundle", "action_grid"]
+
+
+# -- the kernels' argument bundles ----------------------------------------------------
+class ActionParams(NamedTuple):
+    """The action grid's constants as the kernels see them."""
+
+    inv2a2: float
+    """1 / (2 sigma_a^2), the action kernel's exponent factor"""
+    refine: bool
+    """refine the best grid action by golden-section search (FRBA; Box actions)"""
+    iters: int
+    """golden-section steps per coordinate and sweep"""
+
+
+class LearnParams(NamedTuple):
+    """The update rule's constants as the kernels see them."""
+
+    alpha: float
+    """step size"""
+    gamma: float
+    """discount factor"""
+    phi: float
+    """residual mix: 0 direct, 1 residual gradient"""
+    q_default: float
+    """Q where no case is active"""
+    q_init: float
+    """new-case value for init "constant\""""
+    alpha_decay: float
+    """harmonic step decay (0: none)"""
+    init: int
+    """index into INITS: 0 paper, 1 interpolate, 2 constant"""
+    normalize: int
+    """index into NORMALIZE_CODES: 0 none, 1 nlms, 2 nlms-residual"""
+
+
+@structref.register
+class ActionArraysType(types.StructRef):
+    def preprocess_fields(self, fields):
+        return tuple((name, types.unliteral(typ)) for name, typ in fields)
+
+
+class ActionArrays(structref.StructRefProxy):
+    """The action grid in one numba struct: ``grid`` (N, k) normalized grid actions,
+    ``U`` (N, N) action-kernel weights ``U[a, j] = u_j(a_a)``, ``spacing`` (k,) grid
+    spacing, ``buf`` (7, max(N, k)) scratch rows: u, u', qbar, Q over the grid, q_new,
+    the best normalized action (the tick's greedy action at s' is left here), trial point.
+    """
+
+
+ACTION_ARRAYS = ("grid", "U", "spacing", "buf")
+structref.define_proxy(ActionArrays, ActionArraysType, list(ACTION_ARRAYS))
+
+
+def action_bundle(source) -> ActionArrays:
+    """The ``ActionArrays`` struct of ``source``'s arrays ``grid U spacing buf``."""
+    return make_bundle(ActionArrays, ACTION_ARRAYS, source)
+
+
+def action_grid(action_space, action_bins: int, sigma_a: float):
+    """``(grid, spacing, U)`` of an action space: the grid actions' normalized kernel
+    coordinates (N, k) (a Discrete space's values, else ``action_bins`` points per
+    dimension), the grid spacing (k,) (zeros for Discrete) and the action-kernel table
+    ``U[a, j] = u_j(a_a)`` (N, N)."""
+    if isinstance(action_space, Discrete):
+        n = action_space.n
+        vals = np.array(action_space.values if action_space.values else range(n), float)
+        span = vals.max() - vals.min()
+        grid = ((vals - vals.min()) / span if span > 0 else np.zeros(n))[:, None]
+        spacing = np.zeros(1)
+    else:
+        k = action_space.dim
+        axes = [np.linspace(0.0, 1.0, action_bins)] * k
+        grid = np.array(list(itertools.product(*axes)), dtype=np.float64)
+        spacing = np.full(k, 1.0 / (action_bins - 1))
+    grid = np.ascontiguousarray(grid)
+    N = len(grid)
+    inv2a2 = 1.0 / (2.0 * sigma_a**2)
+    U = np.zeros((N, N))
+    for a in range(N):
+        _action_weights(grid[a], grid, inv2a2, U[a])
+    return grid, spacing, U
+
+
+NORMALIZE_CODES = ("none", "nlms", "nlms-residual")
+_BEST = 5  # the buf row holding the best normalized action
+
+
+# -- the per-transition kernels -------------------------------------------------------
+@njit(cache=True)
+def _learn_step(ca, cp, ag, ap, lp, s, an, r, s2, terminal, replay):  # noqa: C901 numba kernel
+    """One learning step; returns ``(delta, code, k, k2)``, code 1/2 = s/s' not finite.
+
+    On return ``ca.ids[:k]``/``ca.d2[:k]`` hold the active set at s and
+    ``ca.ids2[:k2]``/``ca.w2[:k2]`` the one at s' (unless terminal). ``replay``: a
+    remembered transition (planning): no new case, no tick, no LRU refresh.
+    """
+    if not _to_z(s, ca.low, ca.factor, ca.z):
+        return 0.0, 1, 0, 0
+    if not terminal and not _to_z(s2, ca.low, ca.factor, ca.z2):
+        return 0.0, 2, 0, 0
+    Q = ca.Q
+    ids = ca.ids
+    w = ca.w
+    ids2 = ca.ids2
+    w2 = ca.w2
+    last = ca.last
+    m = ca.meta[0]
+    N = Q.shape[1]
+    buf = ag.buf
+    u = buf[0]
+    u2 = buf[1]
+    qb = buf[2]
+    qg = buf[3]
+    qnew = buf[4]
+    an2 = buf[_BEST]
+    trial = buf[6]
+    uu = _action_weights(an, ag.grid, ap.inv2a2, u)
+    if not replay:
+        m.tick += 1
+    k = _query(ca, cp, ca.z, ids, ca.d2)
+    dmin = 1e300
+    for p in range(k):
+        if ca.d2[p] < dmin:
+            dmin = ca.d2[p]
+    if not replay and (k == 0 or dmin >= cp.delta2):
+        if lp.init == 1 and k > 0:
+            _weights(ca.d2, k, cp.inv2s2, w)
+            _qbar(Q, ids, w, k, qnew)
+        elif lp.init == 2:
+            for j in range(N):
+                qnew[j] = lp.q_init
+        else:
+            for j in range(N):
+                qnew[j] = r * u[j]
+        if _store(ca, cp, s, ca.z, qnew) >= 0:
+            k = _query(ca, cp, ca.z, ids, ca.d2)
+    ww = _weights(ca.d2, k, cp.inv2s2, w)
+    _qbar(Q, ids, w, k, qb)
+    qsa = lp.q_default
+    if k > 0:
+        qsa = 0.0
+        for j in range(N):
+            qsa += u[j] * qb[j]
+    k2 = 0
+    boot = 0.0
+    ww2 = 0.0
+    uu2 = 0.0
+    if not terminal:
+        k2 = _query(ca, cp, ca.z2, ids2, ca.d22)
+        if k2 > 0:
+            ww2 = _weights(ca.d22, k2, cp.inv2s2, w2)
+            _qbar(Q, ids2, w2, k2, qb)
+            _b, boot = _best_action(qb, ag, ap, qg, u2, an2, trial)
+            uu2 = _action_weights(an2, ag.grid, ap.inv2a2, u2)
+        else:
+            boot = lp.q_default
+    gamma = lp.gamma
+    delta = r + gamma * boot - qsa
+    c = lp.phi * gamma
+    if k2 == 0:
+        c = 0.0
+    norm = 1.0
+    gg = ww * uu
+    if lp.normalize == 1:
+        norm = gg
+    elif lp.normalize == 2:
+        # |g - c g'|^2 with g.g' = (sum over common cases w_i w'_i) (u . u')
+        common = 0.0
+        p = 0
+        q = 0
+        while p < k and q < k2:
+            if ids[p] == ids2[q]:
+                common += w[p] * w2[q]
+                p += 1
+                q += 1
+            elif ids[p] < ids2[q]:
+                p += 1
+            else:
+                q += 1
+        udot = 0.0
+        for j in range(N):
+            udot += u[j] * u2[j]
+        norm = gg + c * c * ww2 * uu2 - 2.0 * c * common * udot
+        if norm < 1e-3 * gg:
+            norm = 1e-3 * gg
+    if k > 0 and norm > 0.0:
+        step = lp.alpha * delta / norm
+        if lp.alpha_decay > 0.0:
+            step /= 1.0 + m.updates / lp.alpha_decay
+        for p in range(k):
+            i = ids[p]
+            a = step * w[p]
+            for j in range(N):
+                Q[i, j] += a * u[j]
+            if not replay:
+                last[i] = m.tick
+        if c != 0.0:
+            step2 = step * c
+            for p in range(k2):
+                i = ids2[p]
+                a = step2 * w2[p]
+                for j in range(N):
+                    Q[i, j] -= a * u2[j]
+    if not replay:
+        m.updates += 1  # real transitions only (replays are counted by the memory)
+    return delta, 0, k, k2
+
+
+@njit(cache=True)
+def _tick(ca, cp, ag, ap, lp, s, an, r, s2):
+    """The fused tick: learn the non-terminal ``(s, a, r, s')``, then the greedy action at
+    ``s'`` from the same query (the active set at s' does not change during the update,
+    only its values): returns ``(delta, code, grid index)``, the normalized greedy action
+    in ``ag.buf[_BEST]``. Bit-identical to ``_learn_step`` followed by a greedy query.
+    """
+    delta, code, _k, k2 = _learn_step(ca, cp, ag, ap, lp, s, an, r, s2, False, False)
+    if code != 0:
+        return delta, code, 0
+    buf = ag.buf
+    qb = buf[2]
+    if k2 > 0:
+        _qbar(ca.Q, ca.ids2, ca.w2, k2, qb)
+    else:
+        for j in range(qb.size):
+            qb[j] = lp.q_default
+    b, _v = _best_action(qb, ag, ap, buf[3], buf[1], buf[_BEST], buf[6])
+    return delta, 0, b
+
+
+@njit(cache=True)
+def _greedy_at(ca, cp, ag, ap, lp, s2):
+    """Greedy grid index at s2 (the normalized action is left in ``ag.buf[_BEST]``)."""
+    buf = ag.buf
+    qb = buf[2]
+    _to_z(s2, ca.low, ca.factor, ca.z2)
+    k2 = _query(ca, cp, ca.z2, ca.ids2, ca.d22)
+    if k2 > 0:
+        _weights(ca.d22, k2, cp.inv2s2, ca.w2)
+        _qbar(ca.Q, ca.ids2, ca.w2, k2, qb)
+    else:
+        for j in range(qb.size):
+            qb[j] = lp.q_default
+    b, _v = _best_action(qb, ag, ap, buf[3], buf[1], buf[_BEST], buf[6])
+    return b
+
+
+@njit(cache=True)
+def _replay(ca, cp, ag, ap, lp, mem, pp, n_recent, n_random):
+    """Replay remembered transitions: the trajectory's previous ``n_recent`` newest first
+    (the current one, just learned online, is skipped), then ``n_random`` uniform draws.
+    Returns the number of updates done."""
+    mm = mem.meta[0]
+    done = 0
+    L = mem.recent.size
+    avail = min(mm.rcur, L)
+    for i in range(1, min(n_recent + 1, avail)):
+        q = (mm.rcur - 1 - i) % L
+        e = mem.recent[q]
+        if mem.stamp[e] != mem.recent_stamp[q]:
+            continue  # overwritten or dropped since
+        _learn_step(ca, cp, ag, ap, lp, mem.TS[e], mem.TA[e], mem.TR[e], mem.TS2[e],
+                    mem.TT[e], True)  # fmt: skip
+        done += 1
+    for _ in range(n_random):
+        if mm.nf == 0:
+            break
+        e = mem.filled[_rand_below(mem.rng, mm.nf)]
+        _learn_step(ca, cp, ag, ap, lp, mem.TS[e], mem.TA[e], mem.TR[e], mem.TS2[e],
+                    mem.TT[e], True)  # fmt: skip
+        done += 1
+    mm.replays += done
+    return done
+
+
+@njit(cache=True)
+def _plan_tick(ca, cp, ag, ap, lp, mem, pp, s, an, r, s2, terminal, want):
+    """The planning tick: the online update, remember the transition, spend the tick's
+    replay budget, then (``want``) the greedy action at s'. Returns ``(delta, code, b)``."""
+    delta, code, k, _k2 = _learn_step(ca, cp, ag, ap, lp, s, an, r, s2, terminal, False)
+    if code != 0:
+        return delta, code, 0
+    if k > 0:
+        owner = _nearest(ca.ids, ca.d2, k)
+        j = _argmax(ag.buf[0])  # the grid action nearest to a (u is largest there)
+        _remember(ca, mem, pp, owner, j, s, an, r, s2, terminal)
+    _replay(ca, cp, ag, ap, lp, mem, pp, pp.recent, pp.replay - pp.recent)
+    b = 0
+    if want:
+        b = _greedy_at(ca, cp, ag, ap, lp, s2)
+    return delta, 0, b
+
+
+@njit(cache=True)
+def _greedy_batch(ca, cp, ag, ap, lp, states, out_idx, out_an, out_q):
+    """Greedy grid index, normalized action and Q over the grid for each state.
+
+    Returns the index of the first non-finite state, or -1.
+    """
+    buf = ag.buf
+    qb = buf[2]
+    qg = buf[3]
+    u = buf[1]
+    an = buf[_BEST]
+    trial = buf[6]
+    z = ca.z
+    N = ca.Q.shape[1]
+    for r in range(states.shape[0]):
+        if not _to_z(states[r], ca.low, ca.factor, z):
+            return r
+        k = _query(ca, cp, z, ca.ids, ca.d2)
+        if k > 0:
+            _weights(ca.d2, k, cp.inv2s2, ca.w)
+            _qbar(ca.Q, ca.ids, ca.w, k, qb)
+        else:
+            for j in range(N):
+                qb[j] = lp.q_default
+        b, _v = _best_action(qb, ag, ap, qg, u, an, trial)
+        out_idx[r] = b
+        for t in range(ag.grid.shape[1]):
+            out_an[r, t] = an[t]
+        for j in range(N):
+            out_q[r, j] = qg[j]
+    return -1
+
+
+_learn_fast = EntryPoint(_learn_step)
+_tick_fast = EntryPoint(_tick)
+_plan_tick_fast = EntryPoint(_plan_tick)
+_replay_fast = EntryPoint(_replay)
+_greedy_fast = EntryPoint(_greedy_batch)

@@ -1,0 +1,354 @@
+"""The case base's numba kernels (``navbot.learners.casebase``): scaling, the hash-grid
+query, kernel weights, interpolation, the action kernel, the best action (FRBA) and storing
+a case. They take the ``CaseArrays`` struct and ``CaseParams`` of ``casebase``, the
+action grid's bundles of ``case_based_kernels``, all by duck typing (``cache=True``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__: list[str] = []
+
+
+@njit(cache=True)
+def _cell_hash(cur, mask):
+    h = np.int64(1469598103934665603)
+    for t in range(cur.size):
+        h = (h ^ cur[t]) * np.int64(1099511628211)
+    h ^= h >> np.int64(31)
+    return h & mask
+
+
+@njit(cache=True)
+def _to_z(s, low, factor, z):
+    """Range-normalize and weight: ``z = (s - low) * factor``; False if s is not finite."""
+    ok = True
+    for t in range(s.size):
+        v = s[t]
+        if not np.isfinite(v):
+            ok = False
+        z[t] = (v - low[t]) * factor[t]
+    return ok
+
+
+@njit(cache=True)
+def _bucket_of(z, cell, cur, mask):
+    for t in range(z.size):
+        cur[t] = np.int64(math.floor(z[t] / cell))
+    return _cell_hash(cur, mask)
+
+
+@njit(cache=True)
+def _sort_by_id(ids, d2s, k):
+    if k > 48:
+        order = np.argsort(ids[:k])
+        a = ids[:k][order].copy()
+        b = d2s[:k][order].copy()
+        ids[:k] = a
+        d2s[:k] = b
+        return
+    for p in range(1, k):
+        i = ids[p]
+        dd = d2s[p]
+        q = p - 1
+        while q >= 0 and ids[q] > i:
+            ids[q + 1] = ids[q]
+            d2s[q + 1] = d2s[q]
+            q -= 1
+        ids[q + 1] = i
+        d2s[q + 1] = dd
+
+
+@njit(cache=True)
+def _query(ca, cp, z, ids, d2s):  # noqa: C901 (numba kernel: one fused scan)
+    """Active cases of ``z``: fills ``ids``/``d2s`` (sorted by id), returns their count."""
+    Z = ca.Z
+    n = ca.meta[0].n
+    tau2 = cp.tau2
+    cell = cp.cell
+    d = z.size
+    k = 0
+    if cp.brute:
+        for i in range(n):
+            dd = 0.0
+            for t in range(d):
+                diff = Z[i, t] - z[t]
+                dd += diff * diff
+            if dd < tau2:
+                ids[k] = i
+                d2s[k] = dd
+                k += 1
+        return k
+    tau = math.sqrt(tau2)
+    ib = ca.ib
+    head = ca.head
+    nxt = ca.nxt
+    bmark = ca.bmark
+    stamp = ca.stamp
+    own = ib[0]
+    lo = ib[1]
+    hi = ib[2]
+    cur = ib[3]
+    for t in range(d):
+        own[t] = np.int64(math.floor(z[t] / cell))
+        lo[t] = np.int64(math.floor((z[t] - tau) / cell))
+        hi[t] = np.int64(math.floor((z[t] + tau) / cell))
+        cur[t] = lo[t]
+    mask = np.int64(head.size - 1)
+    stamp[0] += 1
+    st = stamp[0]
+    while True:
+        g = 0.0
+        for t in range(d):
+            c = cur[t]
+            if c < own[t]:
+                gap = z[t] - (c + 1) * cell
+                g += gap * gap
+            elif c > own[t]:
+                gap = c * cell - z[t]
+                g += gap * gap
+        if g < tau2:
+            b = _cell_hash(cur, mask)
+            if bmark[b] != st:
+                bmark[b] = st
+                i = head[b]
+                while i >= 0:
+                    dd = 0.0
+                    for t in range(d):
+                        diff = Z[i, t] - z[t]
+                        dd += diff * diff
+                    if dd < tau2:
+                        ids[k] = i
+                        d2s[k] = dd
+                        k += 1
+                    i = nxt[i]
+        t = 0
+        while t < d:
+            cur[t] += 1
+            if cur[t] <= hi[t]:
+                break
+            cur[t] = lo[t]
+            t += 1
+        if t == d:
+            break
+    _sort_by_id(ids, d2s, k)
+    return k
+
+
+@njit(cache=True)
+def _weights(d2s, k, inv2s2, w):
+    """Normalized state-kernel weights of the k active cases into ``w``; returns sum w^2."""
+    if k == 0:
+        return 0.0
+    m = d2s[0]
+    for p in range(1, k):
+        if d2s[p] < m:
+            m = d2s[p]
+    tot = 0.0
+    for p in range(k):
+        w[p] = math.exp(-(d2s[p] - m) * inv2s2)
+        tot += w[p]
+    ss = 0.0
+    for p in range(k):
+        w[p] /= tot
+        ss += w[p] * w[p]
+    return ss
+
+
+@njit(cache=True)
+def _qbar(Q, ids, w, k, out):
+    """``out_j = sum_i w_i q_ij``: the state-interpolated case values."""
+    N = Q.shape[1]
+    for j in range(N):
+        out[j] = 0.0
+    for p in range(k):
+        i = ids[p]
+        wp = w[p]
+        for j in range(N):
+            out[j] += wp * Q[i, j]
+
+
+@njit(cache=True)
+def _action_weights(an, grid, inv2a2, u):
+    """Normalized action-kernel weights of the grid at normalized action ``an``; sum u^2."""
+    N = grid.shape[0]
+    best = 1e300
+    for j in range(N):
+        dd = 0.0
+        for t in range(grid.shape[1]):  # an may be a longer scratch row
+            diff = grid[j, t] - an[t]
+            dd += diff * diff
+        u[j] = dd
+        if dd < best:
+            best = dd
+    tot = 0.0
+    for j in range(N):
+        u[j] = math.exp(-(u[j] - best) * inv2a2)
+        tot += u[j]
+    ss = 0.0
+    for j in range(N):
+        u[j] /= tot
+        ss += u[j] * u[j]
+    return ss
+
+
+@njit(cache=True)
+def _q_at(qbar, an, grid, inv2a2, u):
+    _action_weights(an, grid, inv2a2, u)
+    v = 0.0
+    for j in range(qbar.size):
+        v += u[j] * qbar[j]
+    return v
+
+
+@njit(cache=True)
+def _grid_q(qbar, U, out):
+    """Q at every grid action: ``out_k = sum_j U[k, j] qbar_j``."""
+    N = U.shape[0]
+    for a in range(N):
+        v = 0.0
+        for j in range(N):
+            v += U[a, j] * qbar[j]
+        out[a] = v
+
+
+@njit(cache=True)
+def _argmax(x):
+    b = 0
+    for j in range(1, x.size):
+        if x[j] > x[b]:
+            b = j
+    return b
+
+
+@njit(cache=True)
+def _best_action(qbar, ag, ap, qg, u, an, trial):
+    """Best action at a state with interpolated case values ``qbar``.
+
+    ``ag`` holds the action grid (``grid``, ``U``, ``spacing``), ``ap`` its constants
+    (``inv2a2``, ``refine``, ``iters``). Grid argmax first (N^2 multiply-adds through U).
+    With ``refine`` (continuous actions), coordinate-wise golden-section search on
+    ``Q(s, a) = sum_j u_j(a) qbar_j`` inside one grid spacing of the best grid point (one
+    sweep in 1-D, two above); each evaluation costs N kernel terms, so the refinement costs
+    about ``sweeps * k * (iters + 2) * N`` of them (k = action dimensions).
+    The refined point is kept only if it beats the grid point. Writes the normalized
+    action into ``an``; returns ``(grid index, value)``.
+    """
+    grid = ag.grid
+    spacing = ag.spacing
+    inv2a2 = ap.inv2a2
+    iters = ap.iters
+    _grid_q(qbar, ag.U, qg)
+    b = _argmax(qg)
+    best = qg[b]
+    ka = grid.shape[1]
+    for t in range(ka):
+        an[t] = grid[b, t]
+    if not ap.refine:
+        return b, best
+    gr = 0.6180339887498949
+    for t in range(ka):
+        trial[t] = an[t]
+    for _sweep in range(1 if ka == 1 else 2):
+        for t in range(ka):
+            lo = max(0.0, grid[b, t] - spacing[t])
+            hi = min(1.0, grid[b, t] + spacing[t])
+            x1 = hi - gr * (hi - lo)
+            x2 = lo + gr * (hi - lo)
+            trial[t] = x1
+            f1 = _q_at(qbar, trial, grid, inv2a2, u)
+            trial[t] = x2
+            f2 = _q_at(qbar, trial, grid, inv2a2, u)
+            for _ in range(iters):
+                if f1 >= f2:
+                    hi = x2
+                    x2 = x1
+                    f2 = f1
+                    x1 = hi - gr * (hi - lo)
+                    trial[t] = x1
+                    f1 = _q_at(qbar, trial, grid, inv2a2, u)
+                else:
+                    lo = x1
+                    x1 = x2
+                    f1 = f2
+                    x2 = lo + gr * (hi - lo)
+                    trial[t] = x2
+                    f2 = _q_at(qbar, trial, grid, inv2a2, u)
+            trial[t] = x1 if f1 >= f2 else x2
+    f = _q_at(qbar, trial, grid, inv2a2, u)
+    if f > best:
+        best = f
+        for t in range(ka):
+            an[t] = trial[t]
+    return b, best
+
+
+@njit(cache=True)
+def _link(z, i, head, nxt, cell, cur):
+    b = _bucket_of(z, cell, cur, np.int64(head.size - 1))
+    nxt[i] = head[b]
+    head[b] = i
+
+
+@njit(cache=True)
+def _unlink(z, i, head, nxt, cell, cur):
+    b = _bucket_of(z, cell, cur, np.int64(head.size - 1))
+    p = head[b]
+    if p == i:
+        head[b] = nxt[i]
+    else:
+        while p >= 0:
+            if nxt[p] == i:
+                nxt[p] = nxt[i]
+                break
+            p = nxt[p]
+    nxt[i] = -1
+
+
+@njit(cache=True)
+def _rebuild(ca, cp):
+    """Relink every stored case into the (cleared) hash table."""
+    head = ca.head
+    for b in range(head.size):
+        head[b] = -1
+    for i in range(ca.meta[0].n):
+        _link(ca.Z[i], i, head, ca.nxt, cp.cell, ca.ib[3])
+
+
+@njit(cache=True)
+def _store(ca, cp, s, z, qnew):
+    """Store a case at raw state ``s`` (scaled ``z``) with values ``qnew``.
+
+    Returns the slot, or -1 when the base is full and eviction is off. The caller
+    guarantees capacity when ``n < max_cases``.
+    """
+    m = ca.meta[0]
+    last = ca.last
+    n = m.n
+    if cp.max_cases > 0 and n >= cp.max_cases:
+        if not cp.lru:
+            return -1
+        slot = 0
+        for i in range(1, n):
+            if last[i] < last[slot]:
+                slot = i
+        if not cp.brute:
+            _unlink(ca.Z[slot], slot, ca.head, ca.nxt, cp.cell, ca.ib[3])
+        m.evicted += 1
+    else:
+        slot = n
+        m.n = n + 1
+    for t in range(z.size):
+        ca.Z[slot, t] = z[t]
+        ca.S[slot, t] = s[t]
+    for j in range(qnew.size):
+        ca.Q[slot, j] = qnew[j]
+    last[slot] = m.tick
+    if not cp.brute:
+        _link(z, slot, ca.head, ca.nxt, cp.cell, ca.ib[3])
+    m.inserted += 1
+    return slot
