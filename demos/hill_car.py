@@ -155,6 +155,51 @@ def plot_run(run_dir: Path, out: Path) -> None:
     print(f"wrote {out}")
 
 
+def _horizon(args: argparse.Namespace, control_dt: float) -> int | None:
+    """The run's length in steps: --steps, or --seconds of simulated time, whichever ends first."""
+    limits = [n for n in (args.steps, round(args.seconds / control_dt)) if n]
+    return min(limits) if limits else None
+
+
+class _Frames:
+    """What a headless run keeps: PNG frames spread over the whole run, GIF clips, the curve."""
+
+    def __init__(self, args: argparse.Namespace, view, horizon: int | None, control_dt: float):
+        from navbot.render.view import gif_clips
+
+        self.view, self.out, self.limit = view, Path(args.out), args.frames
+        self.every = max(1, horizon // args.frames) if args.frames and horizon else None
+        self.keep_gif, self.gif_fps = (
+            gif_clips(horizon, control_dt) if args.gif and horizon else (None, 1)
+        )
+        self.gif: list[np.ndarray] = []
+        self.saved: list[str] = []
+
+    def due(self, steps: int) -> tuple[bool, bool]:
+        """Whether this step's frame is a PNG frame, a GIF frame."""
+        png = bool(self.every) and steps % self.every == 0 and len(self.saved) < self.limit
+        return png, self.keep_gif is not None and self.keep_gif(steps - 1)
+
+    def keep(self, steps: int, frame, png: bool, gif: bool) -> None:
+        if gif:
+            self.gif.append(frame)
+        if png:
+            self.saved.append(str(self.view.save_png(self.out / f"frame_{steps:07d}.png")))
+
+    def finish(self, rows: list[dict]) -> None:
+        from navbot.render.view import save_gif
+
+        self.saved.append(str(self.view.save_png(self.out / "final.png")))
+        with open(self.out / "curve.csv", "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
+        plot_curve(rows, self.out / "curve.png", optimum_mean())
+        if self.gif:
+            save_gif(self.gif, self.out / "hill.gif", fps=self.gif_fps)
+        print(f"wrote {len(self.saved)} frames, curve.csv and curve.png to {self.out}")
+
+
 def main(argv=None) -> int:
     args = parse_args(argv)
     if args.plot_run:
@@ -165,7 +210,6 @@ def main(argv=None) -> int:
     from navbot.brain import NavBrain
     from navbot.evaluation import evaluate_policy
     from navbot.render.hill_view import HillView
-    from navbot.render.view import gif_clips, save_gif
     from navbot.worlds.hill import CONTROL_DT, HillWorld
 
     world = HillWorld(max_episode_steps=args.episode_cap)
@@ -210,37 +254,26 @@ def main(argv=None) -> int:
             f"greedy mean steps {greedy}",
         ]
 
-    # the run's length in steps: --steps, or --seconds of simulated time, whichever ends first
-    limits = [n for n in (args.steps, round(args.seconds / CONTROL_DT)) if n]
-    horizon = min(limits) if limits else None
-    frame_every = None
-    if args.headless and args.frames and horizon:
-        frame_every = max(1, horizon // args.frames)  # frames spread over the whole run
-    keep_gif, gif_fps = gif_clips(horizon, CONTROL_DT) if args.gif and horizon else (None, 1)
-    gif_frames: list[np.ndarray] = []
+    horizon = _horizon(args, CONTROL_DT)
+    frames = _Frames(args, view, horizon, CONTROL_DT) if args.headless else None
     rng_seed = np.random.SeedSequence(args.seed).generate_state(1)[0]
     obs, _ = world.reset(seed=int(rng_seed))
     evaluate(0, 0)
     steps = episodes = 0
-    saved: list[str] = []
     while True:
         a = brain.act(obs)
         obs2, r, term, trunc, _ = world.step(a)
         brain.reward(r, terminal=term, truncated=trunc, final_obs=obs2 if trunc else None)
         steps += 1
         obs = obs2
-        if not args.headless and steps % args.draw_every == 0:
+        if frames is None and steps % args.draw_every == 0:
             view.draw(world, policy=policy, lines=lines(episodes, steps))
             if view.closed:
                 break
-        png_due = frame_every and steps % frame_every == 0 and len(saved) < args.frames
-        gif_due = keep_gif is not None and keep_gif(steps - 1)
-        if args.headless and (png_due or gif_due):
+        png, gif = frames.due(steps) if frames is not None else (False, False)
+        if png or gif:
             frame = view.draw(world, policy=policy, lines=lines(episodes, steps))
-            if gif_due:
-                gif_frames.append(frame)
-            if png_due:
-                saved.append(str(view.save_png(out / f"frame_{steps:07d}.png")))
+            frames.keep(steps, frame, png, gif)
         if term or trunc:
             episodes += 1
             obs, _ = world.reset()
@@ -251,16 +284,8 @@ def main(argv=None) -> int:
     if not rows or rows[-1]["steps"] != steps:
         evaluate(steps, episodes)
     view.draw(world, policy=policy, lines=lines(episodes, steps))
-    if args.headless:
-        saved.append(str(view.save_png(out / "final.png")))
-        with open(out / "curve.csv", "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=list(rows[0]))
-            w.writeheader()
-            w.writerows(rows)
-        plot_curve(rows, out / "curve.png", optimum_mean())
-        if gif_frames:
-            save_gif(gif_frames, out / "hill.gif", fps=gif_fps)
-        print(f"wrote {len(saved)} frames, curve.csv and curve.png to {out}")
+    if frames is not None:
+        frames.finish(rows)
     view.close()
     return 0
 

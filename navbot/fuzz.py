@@ -368,75 +368,111 @@ def doc_value(doc, path):
     return doc
 
 
+def _flip_bytes(data, base: bytes) -> bytes:
+    raw = bytearray(base)
+    for _ in range(data.draw(st.integers(1, 8))):
+        raw[data.draw(st.integers(0, len(raw) - 1))] ^= data.draw(st.integers(1, 255))
+    return bytes(raw)
+
+
+def _truncate(data, base: bytes) -> bytes:
+    return base[: data.draw(st.integers(0, len(base) - 1))]
+
+
+def _pickles(data, base: bytes) -> bytes:
+    obj = data.draw(st.sampled_from(["pickle", "npy", "member"]))
+    if obj == "pickle":
+        return pickle.dumps(_Boom())
+    buf = io.BytesIO()
+    np.lib.format.write_array(buf, np.array([_Boom()], dtype=object), allow_pickle=True)
+    if obj == "npy":
+        return buf.getvalue()
+    zbuf = io.BytesIO()
+    with zipfile.ZipFile(io.BytesIO(base)) as src, zipfile.ZipFile(zbuf, "w") as dst:
+        victim = data.draw(st.sampled_from(src.namelist()))
+        for n in src.namelist():
+            dst.writestr(n, buf.getvalue() if n == victim else src.read(n))
+    return zbuf.getvalue()
+
+
+def _lying_sizes(data, base: bytes) -> bytes:
+    """Lying sizes in the central directory."""
+    raw = bytearray(base)
+    at = raw.rfind(b"PK\x01\x02")
+    offsets = [at + 20, at + 24]  # compressed, uncompressed size
+    off = data.draw(st.sampled_from(offsets))
+    size = data.draw(st.sampled_from([0, 1, 2**31, 2**32 - 1, 7]))
+    raw[off : off + 4] = struct.pack("<I", size)
+    return bytes(raw)
+
+
+def _mutate_header(data, arrays: dict, keys: list, key: str) -> None:
+    arrays["header"] = np.frombuffer(_mutate_json(data, bytes(arrays["header"])), np.uint8)
+
+
+def _mutate_rng(data, arrays: dict, keys: list, key: str) -> None:
+    """An rng state, if any (else the header)."""
+    rngs = [k for k in keys if k.endswith("rng")] or ["header"]
+    k = data.draw(st.sampled_from(rngs))
+    arrays[k] = np.frombuffer(_mutate_json(data, bytes(arrays[k])), np.uint8)
+
+
+def _replace_array(data, arrays: dict, keys: list, key: str) -> None:
+    arrays[key] = data.draw(_arrays)
+
+
+def _retype_or_reshape(data, arrays: dict, keys: list, key: str) -> None:
+    a = arrays[key]
+    if data.draw(st.booleans()):
+        arrays[key] = a.astype(data.draw(_dtypes.filter(lambda d: d != "<U3")))
+    else:
+        arrays[key] = a.reshape(-1) if a.ndim != 1 else a.reshape(1, -1)
+
+
+def _drop_or_add(data, arrays: dict, keys: list, key: str) -> None:
+    if data.draw(st.booleans()):
+        del arrays[key]
+    else:
+        arrays[data.draw(st.sampled_from(["extra", "learner.extra", "pending_x"]))] = np.zeros(3)
+
+
+def _bad_values(data, arrays: dict, keys: list, key: str) -> None:
+    """NaN/inf/huge into a float array, or out of range ints."""
+    a = arrays[key].copy()
+    if a.size and a.dtype.kind in "fiu":
+        flat = a.reshape(-1)
+        i = data.draw(st.integers(0, flat.size - 1))
+        if a.dtype.kind == "f":
+            pool = [np.nan, np.inf, -1e308, 1e300]
+        else:
+            info = np.iinfo(a.dtype)
+            pool = [info.min, info.max, min(info.max, 10**9)]
+        flat[i] = data.draw(st.sampled_from(pool))
+        arrays[key] = a
+
+
+#: mutations 0-3 of the whole file, 4-9 of one of its arrays (the draw order is the fuzz's seed)
+_FILE_MUTATIONS = (_flip_bytes, _truncate, _pickles, _lying_sizes)
+_ARRAY_MUTATIONS = (
+    _mutate_header,
+    _mutate_rng,
+    _replace_array,
+    _retype_or_reshape,
+    _drop_or_add,
+    _bad_values,
+)
+
+
 def _mutate(data, base: bytes) -> bytes:
     """One mutated file from the valid save ``base``."""
     kind = data.draw(st.integers(0, 9), label="mutation")
-    if kind == 0:  # flip bytes
-        raw = bytearray(base)
-        for _ in range(data.draw(st.integers(1, 8))):
-            raw[data.draw(st.integers(0, len(raw) - 1))] ^= data.draw(st.integers(1, 255))
-        return bytes(raw)
-    if kind == 1:  # truncate
-        return base[: data.draw(st.integers(0, len(base) - 1))]
-    if kind == 2:  # pickles
-        obj = data.draw(st.sampled_from(["pickle", "npy", "member"]))
-        if obj == "pickle":
-            return pickle.dumps(_Boom())
-        buf = io.BytesIO()
-        np.lib.format.write_array(buf, np.array([_Boom()], dtype=object), allow_pickle=True)
-        if obj == "npy":
-            return buf.getvalue()
-        zbuf = io.BytesIO()
-        with zipfile.ZipFile(io.BytesIO(base)) as src, zipfile.ZipFile(zbuf, "w") as dst:
-            victim = data.draw(st.sampled_from(src.namelist()))
-            for n in src.namelist():
-                dst.writestr(n, buf.getvalue() if n == victim else src.read(n))
-        return zbuf.getvalue()
-    if kind == 3:  # lying sizes in the central directory
-        raw = bytearray(base)
-        at = raw.rfind(b"PK\x01\x02")
-        offsets = [at + 20, at + 24]  # compressed, uncompressed size
-        off = data.draw(st.sampled_from(offsets))
-        size = data.draw(st.sampled_from([0, 1, 2**31, 2**32 - 1, 7]))
-        raw[off : off + 4] = struct.pack("<I", size)
-        return bytes(raw)
+    if kind < len(_FILE_MUTATIONS):
+        return _FILE_MUTATIONS[kind](data, base)
     with zipfile.ZipFile(io.BytesIO(base)) as zf:
         arrays = {n[:-4]: np.lib.format.read_array(io.BytesIO(zf.read(n))) for n in zf.namelist()}
     keys = sorted(arrays)
     key = data.draw(st.sampled_from(keys))
-    if kind == 4:  # the header's JSON
-        arrays["header"] = np.frombuffer(_mutate_json(data, bytes(arrays["header"])), np.uint8)
-    elif kind == 5:  # an rng state, if any (else the header)
-        rngs = [k for k in keys if k.endswith("rng")] or ["header"]
-        k = data.draw(st.sampled_from(rngs))
-        arrays[k] = np.frombuffer(_mutate_json(data, bytes(arrays[k])), np.uint8)
-    elif kind == 6:  # replace an array with anything
-        arrays[key] = data.draw(_arrays)
-    elif kind == 7:  # retype or reshape an array
-        a = arrays[key]
-        if data.draw(st.booleans()):
-            arrays[key] = a.astype(data.draw(_dtypes.filter(lambda d: d != "<U3")))
-        else:
-            arrays[key] = a.reshape(-1) if a.ndim != 1 else a.reshape(1, -1)
-    elif kind == 8:  # drop or add an array
-        if data.draw(st.booleans()):
-            del arrays[key]
-        else:
-            arrays[data.draw(st.sampled_from(["extra", "learner.extra", "pending_x"]))] = np.zeros(
-                3
-            )
-    else:  # change values: NaN/inf/huge into a float array, or out of range ints
-        a = arrays[key].copy()
-        if a.size and a.dtype.kind in "fiu":
-            flat = a.reshape(-1)
-            i = data.draw(st.integers(0, flat.size - 1))
-            if a.dtype.kind == "f":
-                pool = [np.nan, np.inf, -1e308, 1e300]
-            else:
-                info = np.iinfo(a.dtype)
-                pool = [info.min, info.max, min(info.max, 10**9)]
-            flat[i] = data.draw(st.sampled_from(pool))
-            arrays[key] = a
+    _ARRAY_MUTATIONS[kind - len(_FILE_MUTATIONS)](data, arrays, keys, key)
     return _npz_bytes(arrays, data.draw(st.booleans()))
 
 

@@ -229,20 +229,21 @@ def _batch_tick_us(brain, world, bots: int, ticks: int, rng) -> float:
     return 1e6 * float(np.median(times)) / bots
 
 
-def run(args) -> int:
-    from navbot.brain import NavBrain
-    from navbot.io import atomic_write_json
-    from navbot.learners import LEARNERS
-    from navbot.worlds import MountainCar
-
-    if "case-based" not in LEARNERS:
-        raise ValueError("the case-based learner is not registered; nothing to benchmark")
+def _sizes(args) -> list[int]:
     sizes = [int(s) for s in str(args.sizes).split(",") if s.strip()]
     if not sizes or any(n < 1 for n in sizes):
         raise ValueError(f"--sizes must list positive integers, got {args.sizes!r}")
     if args.ticks < args.rounds or args.rounds < 1:
         raise ValueError(f"--ticks ({args.ticks}) must be >= --rounds ({args.rounds}) >= 1")
-    rng = np.random.default_rng(args.seed)
+    return sizes
+
+
+def _bots(args, sizes: list[int], rng) -> tuple[dict, dict, dict, object]:
+    """The timed bots by label, and the case-based, planning and tabular brains they drive."""
+    from navbot.brain import NavBrain
+    from navbot.learners import LEARNERS
+    from navbot.worlds import MountainCar
+
     box = MountainCar.observation_space
     configs: dict[str, _Bot] = {}
     brains = {}
@@ -264,7 +265,11 @@ def run(args) -> int:
         tiles = NavBrain(box, {"n": 3}, {"learner": "tile-coding"}, args.seed)
         configs["tile-coding"] = _Bot(tiles, MountainCar(), args.seed, bare=False)
         configs["tile-coding"].run(max(0, args.tile_train))
+    return configs, brains, planning, tab
 
+
+def _median_ticks_us(configs: dict, args) -> tuple[dict[str, float], float, int]:
+    """Median tick by label (us, timer overhead off), the timer's overhead (ns), ticks timed."""
     for bot in configs.values():  # warm-up: numba compilation, caches
         bot.run(1000)
     chunk = args.ticks // args.rounds
@@ -276,19 +281,13 @@ def run(args) -> int:
     med = {
         k: (float(np.median(np.concatenate(v))) - 2 * timer) / 1000.0 for k, v in samples.items()
     }
+    return med, timer, chunk * args.rounds
 
-    res: dict = {"ticks": chunk * args.rounds, "sizes": sizes, "fixed_radius": args.fixed_radius}
-    print(
-        f"NavBrain act+reward tick, Mountain-Car, 3 actions, median of {chunk * args.rounds} "
-        f"ticks ({'fixed' if args.fixed_radius else 'density-scaled'} tau_s)"
-    )
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    res["load_average"] = load
-    res["timer_ns"] = timer
-    print(
-        f"  (1-min load average {load:.1f} on {os.cpu_count()} cores; timer overhead "
-        f"2 x {timer:.0f} ns subtracted from each tick)"
-    )
+
+def _report_sizes(res: dict, med: dict, sizes: list[int], brains: dict, rng) -> None:
+    from navbot.worlds import MountainCar
+
+    box = MountainCar.observation_space
     for n in sizes:
         st = brains[n].stats()
         cfg = brains[n].learner.config
@@ -308,6 +307,10 @@ def run(args) -> int:
         res[f"ratio_tabular_{n}"] = med[f"brain {n}"] / med["tabular"]
         res[f"active_{n}"] = float(active)
         res[f"bytes_per_case_{n}"] = per_case
+
+
+def _report_peers(res: dict, med: dict, sizes: list[int], planning: dict, args) -> None:
+    """The planning preset, the size ratio, scattered access, tabular, tiles, bare learner."""
     for n in sizes:
         t = med[f"planning {n}"]
         res[f"planning_tick_us_{n}"] = t
@@ -346,6 +349,12 @@ def run(args) -> int:
     res["tabular_tick_us"] = med["tabular"]
     res["bare_learner_tick_us"] = med[f"learner {hi}"]
 
+
+def _report_batches(res: dict, sizes: list[int], brains: dict, tab, args, rng) -> None:
+    from navbot.worlds import MountainCar
+
+    box = MountainCar.observation_space
+    lo, hi = min(sizes), max(sizes)
     X = rng.uniform(box.low, box.high, size=(args.batch, box.dim))
     for n in (lo, hi):
         thr = _throughput(lambda X, b=brains[n]: b.act_batch(X, explore=False), X)
@@ -371,6 +380,34 @@ def run(args) -> int:
             f"  {args.bots}-bot act_batch + reward_batch at ~{n} cases: {bt:.2f} us CPU per bot "
             f"({bt * args.bots / 1000:.2f} ms per game tick; 60 Hz leaves 16.7 ms)"
         )
+
+
+def run(args) -> int:
+    from navbot.io import atomic_write_json
+    from navbot.learners import LEARNERS
+
+    if "case-based" not in LEARNERS:
+        raise ValueError("the case-based learner is not registered; nothing to benchmark")
+    sizes = _sizes(args)
+    rng = np.random.default_rng(args.seed)
+    configs, brains, planning, tab = _bots(args, sizes, rng)
+    med, timer, ticks = _median_ticks_us(configs, args)
+
+    res: dict = {"ticks": ticks, "sizes": sizes, "fixed_radius": args.fixed_radius}
+    print(
+        f"NavBrain act+reward tick, Mountain-Car, 3 actions, median of {ticks} "
+        f"ticks ({'fixed' if args.fixed_radius else 'density-scaled'} tau_s)"
+    )
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    res["load_average"] = load
+    res["timer_ns"] = timer
+    print(
+        f"  (1-min load average {load:.1f} on {os.cpu_count()} cores; timer overhead "
+        f"2 x {timer:.0f} ns subtracted from each tick)"
+    )
+    _report_sizes(res, med, sizes, brains, rng)
+    _report_peers(res, med, sizes, planning, args)
+    _report_batches(res, sizes, brains, tab, args, rng)
     if args.json:
         atomic_write_json(args.json, res)
     return 0

@@ -82,9 +82,8 @@ class NumpyReference:
     """The same act+learn step written with plain numpy (brute force over the cases)."""
 
     def __init__(self, L):
-        self.L, c = L, L.config
-        self.tau2, self.d2, self.s2 = c.tau_s**2, c.delta_s**2, c.sigma_s
-        cb = L.cases
+        self.L, cb = L, L.cases  # the case base's current lengths (a config may leave them None)
+        self.tau2, self.d2, self.s2 = cb.tau_s**2, cb.delta_s**2, cb.sigma_s
         self.Za, self.Qa = cb.Z[: cb.n].copy(), cb.Q[: cb.n].copy()
 
     def _active(self, z):
@@ -125,13 +124,8 @@ def _time_ticks(target, transitions) -> float:
     return (time.thread_time() - t0) / len(transitions)
 
 
-def run(args) -> int:
-    from navbot.learners import make_learner
-    from navbot.spaces import Box
-    from navbot.worlds import make_world
-
-    rng = np.random.default_rng(args.seed)
-    sizes = [int(x) for x in args.sizes.split(",")]
+def _retrieval_configs(args, sizes: list[int], rng) -> dict:
+    """(dim, cases, index) -> (learner, query states), for grid, brute and walk."""
     configs = {}
     for dim, manifold in ((2, False), (8, True)):
         for n in sizes:
@@ -146,8 +140,13 @@ def run(args) -> int:
                 configs[(dim, n, index)] = (L, q)
                 if index == "grid":
                     configs[(dim, n, "walk")] = (L, _walk(dim, args.queries, tau, rng, manifold))
-    # ticks: a Mountain-Car trajectory, learner trained 20k steps first
-    world = make_world("mountain-car")
+    return configs
+
+
+def _trajectory(args, world) -> tuple[object, list]:
+    """A case-based learner trained 20k Mountain-Car steps, and the next --ticks transitions."""
+    from navbot.learners import make_learner
+
     L = make_learner("case-based", world.observation_space, world.action_space, {}, seed=0)
     obs, _ = world.reset(seed=args.seed)
     transitions = []
@@ -159,6 +158,39 @@ def run(args) -> int:
         else:
             L.learn(obs, a, r, nxt, te)
         obs = nxt if not (te or tr) else world.reset()[0]
+    return L, transitions
+
+
+def _print_retrieval(med: dict, configs: dict, sizes: list[int], rounds: int) -> None:
+    print(f"batch greedy, CPU microseconds per state (median of {rounds} rounds)")
+    for dim, label in ((2, "2-D uniform"), (8, "8-D near a 2-D plane")):
+        base = med[(dim, sizes[0], "grid")]
+        for n in sizes:
+            g = med[(dim, n, "grid")]
+            act = configs[(dim, n, "grid")][0]
+            k = np.mean(
+                [len(act.cases.neighbours(s)[0]) for s in configs[(dim, n, "grid")][1][:200]]
+            )
+            line = f"  {label:<22} {n:>7} cases  ~{k:4.1f} active  grid {g:7.2f} ({g / base:4.2f}x)"
+            wk = med[(dim, n, "walk")]
+            line += f"  walk {wk:6.2f} ({wk / med[(dim, sizes[0], 'walk')]:4.2f}x)"
+            if (dim, n, "brute") in med:
+                b = med[(dim, n, "brute")]
+                line += f"  brute {b:8.2f} ({b / g:5.1f}x grid)"
+            print(line)
+
+
+def run(args) -> int:
+    from navbot.learners import make_learner
+    from navbot.spaces import Box
+    from navbot.worlds import make_world
+
+    rng = np.random.default_rng(args.seed)
+    sizes = [int(x) for x in args.sizes.split(",")]
+    configs = _retrieval_configs(args, sizes, rng)
+    # ticks: a Mountain-Car trajectory, learner trained 20k steps first
+    world = make_world("mountain-car")
+    L, transitions = _trajectory(args, world)
     state = L.get_state()
     _time_ticks(L, transitions[:100])
     _time_ticks(NumpyReference(L), transitions[:100])
@@ -191,22 +223,7 @@ def run(args) -> int:
             res.setdefault(key, []).append((time.thread_time() - t0) / len(fq))
     med = {k: float(np.median(v)) * 1e6 for k, v in res.items()}
 
-    print(f"batch greedy, CPU microseconds per state (median of {args.rounds} rounds)")
-    for dim, label in ((2, "2-D uniform"), (8, "8-D near a 2-D plane")):
-        base = med[(dim, sizes[0], "grid")]
-        for n in sizes:
-            g = med[(dim, n, "grid")]
-            act = configs[(dim, n, "grid")][0]
-            k = np.mean(
-                [len(act.cases.neighbours(s)[0]) for s in configs[(dim, n, "grid")][1][:200]]
-            )
-            line = f"  {label:<22} {n:>7} cases  ~{k:4.1f} active  grid {g:7.2f} ({g / base:4.2f}x)"
-            wk = med[(dim, n, "walk")]
-            line += f"  walk {wk:6.2f} ({wk / med[(dim, sizes[0], 'walk')]:4.2f}x)"
-            if (dim, n, "brute") in med:
-                b = med[(dim, n, "brute")]
-                line += f"  brute {b:8.2f} ({b / g:5.1f}x grid)"
-            print(line)
+    _print_retrieval(med, configs, sizes, args.rounds)
     print(f"act+learn tick, Mountain-Car, {L.stats()['items']} cases (world step not timed)")
     print(
         f"  numba {med['numba']:.1f} us, numpy reference {med['numpy']:.1f} us "

@@ -76,10 +76,8 @@ class _Runner:
         return spent
 
 
-def run(args) -> int:
-    from navbot.io import atomic_write_json
+def _names(args) -> list[str]:
     from navbot.learners import LEARNERS
-    from navbot.progress import Progress
 
     if args.steps < 1 or args.ticks < 1:
         raise ValueError(f"--steps and --ticks must be >= 1, got {args.steps} and {args.ticks}")
@@ -87,6 +85,13 @@ def run(args) -> int:
     unknown = sorted(set(names) - set(LEARNERS))
     if unknown:
         raise ValueError(f"unknown learner(s) {unknown}; expected some of {sorted(LEARNERS)}")
+    return names
+
+
+def _trained(names: list[str], args) -> tuple[list[_Runner], dict[str, float]]:
+    """A runner per learner that fits, trained ``--steps``; and its training seconds."""
+    from navbot.progress import Progress
+
     runners: list[_Runner] = []
     train_s: dict[str, float] = {}
     for name in names:
@@ -107,10 +112,14 @@ def run(args) -> int:
         train_s[name] = time.perf_counter() - t0
         prog.close()
         runners.append(r)
+    return runners, train_s
+
+
+def _rows(runners: list[_Runner], train_s: dict[str, float], ticks: int) -> list[dict]:
     # timed ticks, interleaved in blocks so that load changes hit every learner alike
     spent: dict[str, list[np.ndarray]] = {r.name: [] for r in runners}
-    block = max(1, min(200, args.ticks))
-    left = args.ticks
+    block = max(1, min(200, ticks))
+    left = ticks
     while left > 0:
         n = min(block, left)
         for r in runners:
@@ -131,10 +140,10 @@ def run(args) -> int:
                 "train_seconds": round(train_s[r.name], 2),
             }
         )
-    ref = next((row for row in rows if row["learner"] == REFERENCE), None)
-    for row in rows:
-        for key in ("tick_us", "bytes_per_item", "bytes"):
-            row[f"{key}_ratio"] = row[key] / ref[key] if ref and ref[key] else float("nan")
+    return rows
+
+
+def _print_table(rows: list[dict], ref: dict | None, args) -> None:
     print(
         f"Mountain-Car, {args.steps} training steps, then {args.ticks} timed ticks (act+learn) "
         f"per learner, seed {args.seed}"
@@ -164,6 +173,19 @@ def run(args) -> int:
                 f"{REFERENCE} tick / tile-coding tick: {ref['tick_us'] / tiles['tick_us']:.2f} "
                 "(issue 11 floor for the model-free case-based learner: <= 1.5)"
             )
+
+
+def run(args) -> int:
+    from navbot.io import atomic_write_json
+
+    names = _names(args)
+    runners, train_s = _trained(names, args)
+    rows = _rows(runners, train_s, args.ticks)
+    ref = next((row for row in rows if row["learner"] == REFERENCE), None)
+    for row in rows:
+        for key in ("tick_us", "bytes_per_item", "bytes"):
+            row[f"{key}_ratio"] = row[key] / ref[key] if ref and ref[key] else float("nan")
+    _print_table(rows, ref, args)
     if args.out:
         clean = [
             {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in r.items()}
