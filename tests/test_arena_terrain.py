@@ -192,7 +192,8 @@ def test_terrain_change_run_reports_recovery_on_the_same_pairs():
 
 
 def test_baselines_include_the_retuned_steering_and_its_gains():
-    from navbot.experiments.arena import ArenaRun, _baselines, eval_pairs
+    from navbot.experiments.arena_eval import eval_pairs
+    from navbot.experiments.arena_train import ArenaRun, _baselines
 
     run = ArenaRun(world={"layout": "ice", "route_hint": True}, eval_bots=2, tuned_baseline=True)
     w = Arena(run.world, seed=0)

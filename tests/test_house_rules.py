@@ -11,12 +11,10 @@ ROOT = Path(__file__).resolve().parent.parent / "navbot"
 MAX_LINES = 600
 #: over the limit when the rule came (issue 13's note names the owners); do not add to it
 LONG = {
-    "experiments/arena.py",
     "serve/server.py",
 }
 #: cycles that were there when the rule came; do not add to it
 KNOWN_CYCLES = {
-    frozenset({"navbot.experiments.arena", "navbot.planning.tuning"}),
     frozenset({"navbot.serve", "navbot.serve.run", "navbot.serve.server"}),
 }
 

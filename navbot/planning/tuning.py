@@ -52,7 +52,7 @@ def main(argv=None) -> int:
     ap.add_argument("--pairs", type=int, default=40)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
-    from navbot.experiments.arena import eval_pairs, evaluate
+    from navbot.experiments.arena_eval import eval_pairs, evaluate
     from navbot.worlds.arena import Arena
 
     cfg = {"layout": args.layout, "body": args.body, "route_hint": True}

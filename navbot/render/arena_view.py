@@ -136,22 +136,17 @@ class ArenaView:
         self._terrain_img = img
         return img
 
-    def draw(self) -> pygame.Surface:
-        w = self.world
-        surf = self.view.begin()
-        s = self.scale
-        ter = self._terrain()
-        if ter is not None:
-            surf.blit(ter, self._area().topleft)
-            for c in w.layout["terrain"]["currents"]:
-                x0, y0, x1, y1 = c["rect"]
-                v = np.asarray(c["velocity"], dtype=float)
-                for y in np.linspace(y0 + 1, y1 - 1, 5):
-                    a, b = self._pts(
-                        [[(x0 + x1) / 2, y], [(x0 + x1) / 2 + 0.4 * v[0], y + 0.4 * v[1]]]
-                    )
-                    pygame.draw.line(surf, (110, 160, 90), a, b, 2)
-                    pygame.draw.circle(surf, (110, 160, 90), b, 3)
+    def _draw_currents(self, surf) -> None:
+        for c in self.world.layout["terrain"]["currents"]:
+            x0, y0, x1, y1 = c["rect"]
+            v = np.asarray(c["velocity"], dtype=float)
+            for y in np.linspace(y0 + 1, y1 - 1, 5):
+                a, b = self._pts([[(x0 + x1) / 2, y], [(x0 + x1) / 2 + 0.4 * v[0], y + 0.4 * v[1]]])
+                pygame.draw.line(surf, (110, 160, 90), a, b, 2)
+                pygame.draw.circle(surf, (110, 160, 90), b, 3)
+
+    def _draw_walls(self, surf) -> None:
+        w, s = self.world, self.scale
         pygame.draw.rect(surf, WALL, self._area(), 3)
         for item in w.layout["boxes"]:
             if not item.get("hidden"):
@@ -167,6 +162,29 @@ class ArenaView:
                 pygame.draw.circle(surf, DOOR_OPEN, (cx, cy), item["radius"] * s, 1)
             else:
                 pygame.draw.circle(surf, WALL, (cx, cy), item["radius"] * s)
+
+    def _draw_goal(self, surf, i: int, p) -> None:
+        """Bot i's line to its goal, the goal, and the route waypoint when there is one."""
+        w = self.world
+        g = self._pts(w.bots[i].goal)[0]
+        pygame.draw.line(surf, (225, 215, 190), p, g, 1)
+        pygame.draw.circle(surf, GOAL, g, w.config.goal_radius * self.scale, 2)
+        if w.config.route_hint:
+            wp = self._pts(w.hint_point(i))[0]
+            pygame.draw.line(surf, HINT, p, wp, 2)
+            pygame.draw.circle(surf, HINT, wp, 5)
+
+    def _draw_rays(self, surf, i: int, p, pos, obs_row) -> None:
+        w = self.world
+        ex, _ = w.frame_basis(i)
+        reach = obs_row[3:] * w.config.ray_range + w.config.bot_radius
+        for ang, r in zip(w.ray_angles, reach):
+            ca, sa = np.cos(ang), np.sin(ang)
+            d = np.array([ex[0] * ca - ex[1] * sa, ex[0] * sa + ex[1] * ca])
+            pygame.draw.line(surf, RAY, p, self._pts(pos + r * d)[0], 1)
+
+    def _draw_bots(self, surf) -> None:
+        w, s = self.world, self.scale
         pos = w.positions()
         vel = w.velocities()
         n = min(len(w.bots), self.max_bots_drawn)
@@ -179,20 +197,9 @@ class ArenaView:
                 pygame.draw.lines(surf, TRAIL, False, self._pts(np.array(self.trails[i])), 1)
             p = self._pts(pos[i])[0]
             if not b.idle:
-                g = self._pts(b.goal)[0]
-                pygame.draw.line(surf, (225, 215, 190), p, g, 1)
-                pygame.draw.circle(surf, GOAL, g, w.config.goal_radius * s, 2)
-                if w.config.route_hint:
-                    wp = self._pts(w.hint_point(i))[0]
-                    pygame.draw.line(surf, HINT, p, wp, 2)
-                    pygame.draw.circle(surf, HINT, wp, 5)
+                self._draw_goal(surf, i, p)
             if obs is not None and not b.idle:
-                ex, _ = w.frame_basis(i)
-                reach = obs[i, 3:] * w.config.ray_range + w.config.bot_radius
-                for ang, r in zip(w.ray_angles, reach):
-                    ca, sa = np.cos(ang), np.sin(ang)
-                    d = np.array([ex[0] * ca - ex[1] * sa, ex[0] * sa + ex[1] * ca])
-                    pygame.draw.line(surf, RAY, p, self._pts(pos[i] + r * d)[0], 1)
+                self._draw_rays(surf, i, p, pos[i], obs[i])
             pygame.draw.circle(surf, color, p, w.config.bot_radius * s)
             tip = self._pts(pos[i] + vel[i] * 0.25)[0]
             pygame.draw.line(surf, (250, 250, 250), p, tip, 2)
@@ -200,9 +207,19 @@ class ArenaView:
                 ang = b.body.angle
                 nose = pos[i] + 1.3 * w.config.bot_radius * np.array([np.cos(ang), np.sin(ang)])
                 pygame.draw.line(surf, (20, 20, 20), p, self._pts(nose)[0], 3)
+
+    def draw(self) -> pygame.Surface:
+        w = self.world
+        surf = self.view.begin()
+        ter = self._terrain()
+        if ter is not None:
+            surf.blit(ter, self._area().topleft)
+            self._draw_currents(surf)
+        self._draw_walls(surf)
+        self._draw_bots(surf)
         if w.player_body is not None:
             pp = self._pts(np.array(w.player_body.position))[0]
-            pygame.draw.circle(surf, PLAYER, pp, w.config.bot_radius * s)
+            pygame.draw.circle(surf, PLAYER, pp, w.config.bot_radius * self.scale)
         done = [r for r in w.records]
         reached = sum(r["reached"] for r in done)
         eng = "" if w.terrain.engine == 1.0 else f"   engine {w.terrain.engine:.0%}"

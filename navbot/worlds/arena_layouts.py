@@ -153,6 +153,18 @@ def check_layout(layout: dict) -> dict:
 
         out["terrain"] = check_terrain(out["terrain"], (w, h))
     names: set[str] = set()
+    _check_rects(out, w, h)
+    _check_circles(out, w, h)
+    for key in ("boxes", "circles", "doors"):
+        for item in out[key]:
+            if item["name"] in names:
+                raise ValueError(f"layout has two shapes named {item['name']!r}")
+            names.add(item["name"])
+    return out
+
+
+def _check_rects(out: dict, w: float, h: float) -> None:
+    """Boxes and doors: known keys, a name, a rect inside the arena (normalized in place)."""
     for key, fields in (("boxes", {"name", "rect", "hidden"}), ("doors", {"name", "rect", "open"})):
         items = out.setdefault(key, [])
         for i, item in enumerate(items):
@@ -171,6 +183,10 @@ def check_layout(layout: dict) -> dict:
                 item["open"] = bool(item.get("open", True))
             else:
                 item["hidden"] = bool(item.get("hidden", False))
+
+
+def _check_circles(out: dict, w: float, h: float) -> None:
+    """Circles: known keys, a name, a centre and radius inside the arena (in place)."""
     for i, item in enumerate(out.setdefault("circles", [])):
         where = f"layout circles[{i}]"
         extra = sorted(set(item) - {"name", "center", "radius", "hidden"})
@@ -185,12 +201,6 @@ def check_layout(layout: dict) -> dict:
         if cx - r < 0 or cy - r < 0 or cx + r > w or cy + r > h:
             raise ValueError(f"{where} at {[cx, cy]} r={r} lies outside the {w} x {h} arena")
         item["center"], item["radius"] = [cx, cy], r
-    for key in ("boxes", "circles", "doors"):
-        for item in out[key]:
-            if item["name"] in names:
-                raise ValueError(f"layout has two shapes named {item['name']!r}")
-            names.add(item["name"])
-    return out
 
 
 def clearance(layout: dict, points) -> np.ndarray:

@@ -84,10 +84,6 @@ class ArenaConfig:
     """car: rolling deceleration with zero throttle (m/s^2)"""
 
     def __post_init__(self) -> None:
-        def pos_int(name, v):
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ValueError(f"arena {name} must be an integer >= 1, got {v!r}")
-
         if self.body not in ("disc", "car"):
             raise ValueError(f"arena body must be 'disc' or 'car', got {self.body!r}")
         if not isinstance(self.extra_obs, list | tuple) or not all(
@@ -99,8 +95,26 @@ class ArenaConfig:
         if len(set(self.extra_obs)) != len(self.extra_obs):
             raise ValueError(f"arena extra_obs lists a channel twice: {self.extra_obs}")
         self.extra_obs = list(self.extra_obs)
+        self._check_numbers()
+        if self.goal_mode not in ("random", "follow"):
+            raise ValueError(
+                f"arena goal_mode must be 'random' or 'follow', got {self.goal_mode!r}"
+            )
+        if self.goal_mode == "follow" and not self.player:
+            raise ValueError("arena goal_mode 'follow' needs player = true")
+        if self.progress not in ("geodesic", "euclidean"):
+            raise ValueError(
+                f"arena progress must be 'geodesic' or 'euclidean', got {self.progress!r}"
+            )
+        if self.ray_spread_deg > 360:
+            raise ValueError(f"arena ray_spread_deg must be <= 360, got {self.ray_spread_deg}")
+
+    def _check_numbers(self) -> None:
+        """The integer, positive, non-negative and finite fields."""
         for name in ("n_bots", "physics_hz", "control_every", "n_rays", "hint_lookahead"):
-            pos_int(name, getattr(self, name))
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"arena {name} must be an integer >= 1, got {v!r}")
         for name in (
             "bot_radius",
             "max_speed",
@@ -129,15 +143,3 @@ class ArenaConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
                 raise ValueError(f"arena {name} must be a finite number, got {v!r}")
-        if self.goal_mode not in ("random", "follow"):
-            raise ValueError(
-                f"arena goal_mode must be 'random' or 'follow', got {self.goal_mode!r}"
-            )
-        if self.goal_mode == "follow" and not self.player:
-            raise ValueError("arena goal_mode 'follow' needs player = true")
-        if self.progress not in ("geodesic", "euclidean"):
-            raise ValueError(
-                f"arena progress must be 'geodesic' or 'euclidean', got {self.progress!r}"
-            )
-        if self.ray_spread_deg > 360:
-            raise ValueError(f"arena ray_spread_deg must be <= 360, got {self.ray_spread_deg}")
