@@ -10,13 +10,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent / "navbot"
 MAX_LINES = 600
 #: over the limit when the rule came (issue 13's note names the owners); do not add to it
-LONG = {
-    "serve/server.py",
-}
+LONG: set[str] = set()
 #: cycles that were there when the rule came; do not add to it
-KNOWN_CYCLES = {
-    frozenset({"navbot.serve", "navbot.serve.run", "navbot.serve.server"}),
-}
+KNOWN_CYCLES: set[frozenset[str]] = set()
 
 
 def _modules() -> dict[str, Path]:

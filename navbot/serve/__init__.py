@@ -9,9 +9,10 @@ client; ``protocol`` holds the version, the error codes and the field checks;
 from __future__ import annotations
 
 from navbot.serve.client import Client, ServeError
+from navbot.serve.config import ServeConfig
 from navbot.serve.protocol import PROTOCOL_VERSION
 from navbot.serve.run import ServerThread, run
-from navbot.serve.server import ServeConfig, Server
+from navbot.serve.server import Server
 
 __all__ = [
     "Server",

@@ -9,7 +9,9 @@ from __future__ import annotations
 import asyncio
 import signal
 
-from navbot.serve.server import ServeConfig, Server
+from navbot.serve.config import ServeConfig
+from navbot.serve.protocol import PROTOCOL_VERSION
+from navbot.serve.server import Server
 
 __all__ = ["run", "ServerThread"]
 
@@ -38,18 +40,12 @@ def run(config: ServeConfig, ready=None, log=print) -> int:
         store = config.store or "nowhere (no --dir)"
         log(
             f"navbot serve: listening on {config.host}:{server.port} "
-            f"(protocol {_version()}, saving to {store}, autosave {config.autosave:g}s)"
+            f"(protocol {PROTOCOL_VERSION}, saving to {store}, autosave {config.autosave:g}s)"
         )
         if ready is not None:
             ready(server)
 
     return asyncio.run(_main(config, announce, log))
-
-
-def _version() -> str:
-    from navbot.serve.protocol import PROTOCOL_VERSION
-
-    return PROTOCOL_VERSION
 
 
 class ServerThread:

@@ -7,10 +7,8 @@ namespaced: agent ``3`` of connection 7 is the brain's agent ``"7/i3"``, so two 
 instances never share a pending transition. When a connection drops (or sends
 ``close``), its agents' pending transitions are dropped as truncations without
 ``final_obs`` (NavBrain counts them in ``dropped``) and counted in ``abandoned``.
-
-Limits: a line longer than ``max_message_bytes`` is refused and skipped up to its newline;
-requests beyond ``max_rate`` a second (token bucket of ``burst``) are refused with
-``rate_limited``; both leave the connection usable. A refused request changes no brain.
+A refused request changes no brain. Line framing and the size and rate limits are in
+``navbot.serve.connection``, the settings in ``navbot.serve.config``.
 """
 
 from __future__ import annotations
@@ -18,78 +16,19 @@ from __future__ import annotations
 import asyncio
 import dataclasses
 import hmac
-import ipaddress
 import sys
 import time
-import traceback
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+import navbot.serve.protocol as P
 from navbot.brain import NavBrain
-from navbot.serve import protocol as P
+from navbot.serve.config import ServeConfig
+from navbot.serve.connection import Connection
 from navbot.serve.protocol import ProtocolError
 
-__all__ = ["ServeConfig", "Server", "is_loopback"]
-
-
-@dataclass
-class ServeConfig:
-    host: str = "127.0.0.1"
-    """address to bind; anything but loopback requires a token"""
-    port: int = 7878
-    """TCP port; 0 picks a free one (printed at start)"""
-    token: str | None = None
-    """shared secret every hello must carry; required off loopback"""
-    store: str | None = None
-    """folder of saved brains (<name>.npz); None: no saving, no restart"""
-    autosave: float = 60.0
-    """seconds between autosaves of changed brains (0: only on save and on shutdown)"""
-    max_message_bytes: int = 1 << 20
-    """longest accepted request line, in bytes"""
-    max_rate: float = 50_000.0
-    """requests per second per connection (token bucket refill rate)"""
-    burst: int = 50_000
-    """requests a connection may send at once above max_rate"""
-    max_brains: int = 64
-    """live brains at most"""
-    max_agents: int = 100_000
-    """distinct agent ids per connection and brain"""
-    max_plan_seconds: float = 0.05
-    """largest max_seconds of one plan request (every client waits meanwhile)"""
-    max_plan_updates: int = 10_000
-    """largest max_updates of one plan request"""
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.port, int) or not 0 <= self.port <= 65535:
-            raise ValueError(f"serve port must be an integer in 0..65535, got {self.port!r}")
-        for name in ("autosave", "max_rate", "max_plan_seconds"):
-            v = getattr(self, name)
-            if not isinstance(v, int | float) or not np.isfinite(v) or v < 0:
-                raise ValueError(f"serve {name} must be a finite number >= 0, got {v!r}")
-        if self.max_rate <= 0:
-            raise ValueError(f"serve max_rate must be > 0, got {self.max_rate!r}")
-        for name in ("max_message_bytes", "burst", "max_brains", "max_agents", "max_plan_updates"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ValueError(f"serve {name} must be an integer >= 1, got {v!r}")
-        if self.token is not None and (not isinstance(self.token, str) or len(self.token) < 8):
-            raise ValueError("serve token must be a string of at least 8 characters")
-        if not is_loopback(self.host) and not self.token:
-            raise ValueError(
-                f"serve host {self.host!r} is not a loopback address: a token is required "
-                "(--token or NAVBOT_TOKEN), or bind 127.0.0.1"
-            )
-
-
-def is_loopback(host: str) -> bool:
-    if host == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False
+__all__ = ["Server"]
 
 
 class _Hosted:
@@ -119,145 +58,6 @@ _PLAN = frozenset({"op", "id", "brain", "args"})
 _HELLO = frozenset({"op", "id", "v", "token", "client"})
 
 
-class _Conn(asyncio.Protocol):
-    """One client connection: line framing, limits, and its namespaced agents."""
-
-    def __init__(self, server: Server):
-        self.server = server
-        self.cid = server._next_cid()
-        self.buf = bytearray()
-        self.skipping = False  # inside an over-long line: drop bytes up to its newline
-        self.greeted = False
-        self.brains: dict[str, _Hosted] = {}
-        self.current: _Hosted | None = None
-        self.keys: dict[str, set] = {}  # brain name -> namespaced agent ids used
-        self.tokens = float(server.config.burst)
-        self.last = time.monotonic()
-        self.requests = 0
-        self.errors = 0
-        self.transport = None
-        self.closed = False
-
-    # -- asyncio callbacks --------------------------------------------------------------
-    def connection_made(self, transport) -> None:
-        self.transport = transport
-        sock = transport.get_extra_info("socket")
-        if sock is not None:
-            import socket
-
-            try:
-                sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-            except OSError:
-                pass
-        self.server._conns[self.cid] = self
-
-    def connection_lost(self, exc) -> None:
-        self.closed = True
-        self.server._conns.pop(self.cid, None)
-        for hosted in list(self.brains.values()):
-            self.server._detach(self, hosted)
-
-    def pause_writing(self) -> None:  # the client does not read: stop reading from it
-        self.transport.pause_reading()
-
-    def resume_writing(self) -> None:
-        self.transport.resume_reading()
-
-    def data_received(self, data: bytes) -> None:
-        out = []
-        buf = self.buf
-        cap = self.server.config.max_message_bytes
-        start = 0
-        while True:
-            nl = data.find(b"\n", start)
-            if nl < 0:
-                break
-            if self.skipping:
-                self.skipping = False
-                buf.clear()
-            elif buf:
-                buf += data[start:nl]
-                line = bytes(buf)
-                buf.clear()
-                out.append(self._line(line, cap))
-            else:
-                out.append(self._line(data[start:nl], cap))
-            start = nl + 1
-            if self.closed:
-                break
-        if not self.closed and start < len(data):
-            if not self.skipping:
-                buf += data[start:]
-                if len(buf) > cap:
-                    buf.clear()
-                    self.skipping = True
-                    out.append(self._error(None, "too_large", f"line longer than {cap} bytes"))
-        if out:
-            self.transport.write(b"".join(out))
-        if self.closed:
-            self.transport.close()
-
-    # -- one request --------------------------------------------------------------------
-    def _line(self, line: bytes, cap: int) -> bytes:
-        self.requests += 1
-        self.server.requests += 1
-        if len(line) > cap:
-            return self._error(None, "too_large", f"line of {len(line)} bytes > {cap}")
-        now = time.monotonic()
-        rate = self.server.config.max_rate
-        self.tokens = min(self.server.config.burst, self.tokens + (now - self.last) * rate)
-        self.last = now
-        if self.tokens < 1.0:
-            return self._error(
-                None, "rate_limited", f"more than {rate:g} requests/s; retry in {1 / rate:.6f}s"
-            )
-        self.tokens -= 1.0
-        if line.endswith(b"\r"):
-            line = line[:-1]
-        if not line.strip():
-            return self._error(None, "malformed", "empty line")
-        msg = None
-        try:
-            msg = P.decode_request(line)
-            reply = self.server._handle(self, msg)
-        except ProtocolError as exc:
-            rid = msg.get("id") if msg is not None else None
-            if exc.code in ("version", "unauthorized"):
-                self.closed = True  # refused: the reply goes out, then the connection closes
-            return self._error(rid, exc.code, exc.message)
-        except Exception as exc:  # a bug: say so, keep serving
-            self.server.internal_errors += 1
-            traceback.print_exc(file=sys.stderr)
-            rid = msg.get("id") if isinstance(msg, dict) else None
-            return self._error(rid, "internal", f"{type(exc).__name__}: {exc}"[:300])
-        rid = msg.get("id")
-        if rid is not None:
-            reply["id"] = _scalar_id(rid)
-        try:
-            return P.encode(reply)
-        except (TypeError, ValueError) as exc:  # non-finite numbers in a reply
-            self.server.internal_errors += 1
-            return self._error(rid, "internal", f"reply not encodable: {exc}"[:300])
-
-    def _error(self, rid, code: str, message: str) -> bytes:
-        self.errors += 1
-        self.server.errors += 1
-        reply = {"ok": False, "error": code, "message": message}
-        if rid is not None:
-            reply["id"] = _scalar_id(rid)
-        return P.encode(reply)
-
-
-def _scalar_id(rid):
-    if (
-        rid is None
-        or isinstance(rid, bool | int | str)
-        or (isinstance(rid, float) and np.isfinite(rid))
-    ):
-        return rid
-    return str(rid)[:64]
-
-
 class Server:
     """Hosts named NavBrains for many connections; see the module docstring."""
 
@@ -265,7 +65,7 @@ class Server:
         self.config = config if config is not None else ServeConfig()
         self.log = log or (lambda text: print(text, file=sys.stderr, flush=True))
         self.brains: dict[str, _Hosted] = {}
-        self._conns: dict[int, _Conn] = {}
+        self._conns: dict[int, Connection] = {}
         self._cid = 0
         self.requests = 0
         self.errors = 0
@@ -296,7 +96,7 @@ class Server:
         _warm_kernels()  # before listening: no client's first act waits for numba
         loop = asyncio.get_running_loop()
         self._server = await loop.create_server(
-            lambda: _Conn(self), self.config.host, self.config.port, reuse_address=True
+            lambda: Connection(self), self.config.host, self.config.port, reuse_address=True
         )
         self.port = self._server.sockets[0].getsockname()[1]
         if self.config.store is not None and self.config.autosave > 0:
@@ -349,7 +149,7 @@ class Server:
         return self._cid
 
     # -- dispatch -----------------------------------------------------------------------
-    def _handle(self, conn: _Conn, msg: dict) -> dict:
+    def _handle(self, conn: Connection, msg: dict) -> dict:
         op = msg["op"]
         if not conn.greeted and op != "hello":
             code = "unauthorized" if self.config.token else "hello_required"
@@ -361,7 +161,7 @@ class Server:
             raise ProtocolError("unknown_op", f"unknown op {op!r:.40}; the ops are {list(P.OPS)}")
         return handler(conn, msg)
 
-    def _hosted(self, conn: _Conn, msg: dict) -> _Hosted:
+    def _hosted(self, conn: Connection, msg: dict) -> _Hosted:
         name = msg.get("brain")
         if name is None:
             if conn.current is None:
@@ -372,7 +172,7 @@ class Server:
             raise ProtocolError("no_brain", f"brain {name!r:.80} is not open on this connection")
         return hosted
 
-    def _key(self, conn: _Conn, hosted: _Hosted, agent, learn: bool):
+    def _key(self, conn: Connection, hosted: _Hosted, agent, learn: bool):
         """The namespaced brain agent id; refuses a new agent beyond max_agents."""
         key = f"{conn.cid}/i{agent}" if agent.__class__ is int else f"{conn.cid}/s{agent}"
         if learn and len(conn.keys[hosted.name]) >= self.config.max_agents:
@@ -383,7 +183,7 @@ class Server:
         return key
 
     # -- ops ----------------------------------------------------------------------------
-    def _hello(self, conn: _Conn, msg: dict) -> dict:
+    def _hello(self, conn: Connection, msg: dict) -> dict:
         P.check_fields(msg, _HELLO, ("v",))
         P.check_version(msg["v"])
         token = self.config.token
@@ -408,13 +208,13 @@ class Server:
             },
         }
 
-    def _attach(self, conn: _Conn, hosted: _Hosted) -> None:
+    def _attach(self, conn: Connection, hosted: _Hosted) -> None:
         conn.brains[hosted.name] = hosted
         conn.keys.setdefault(hosted.name, set())
         conn.current = hosted
         hosted.connections.add(conn.cid)
 
-    def _detach(self, conn: _Conn, hosted: _Hosted) -> int:
+    def _detach(self, conn: Connection, hosted: _Hosted) -> int:
         """Drop this connection's pending transitions on ``hosted``; returns how many."""
         keys = conn.keys.pop(hosted.name, set())
         conn.brains.pop(hosted.name, None)
@@ -455,7 +255,7 @@ class Server:
         except (OSError, ValueError) as exc:
             raise ProtocolError("bad_value", f"saved brain {name!r}: {exc}") from None
 
-    def _create(self, conn: _Conn, msg: dict) -> dict:
+    def _create(self, conn: Connection, msg: dict) -> dict:
         P.check_fields(msg, _CREATE, ("name", "observation_space", "action_space"))
         name = P.brain_name(msg["name"])
         config = P.optional_dict(msg.get("config"), "config")
@@ -490,7 +290,7 @@ class Server:
         self._attach(conn, hosted)
         return {"ok": True, "brain": name, "source": source, **_spaces(hosted.brain)}
 
-    def _load(self, conn: _Conn, msg: dict) -> dict:
+    def _load(self, conn: Connection, msg: dict) -> dict:
         P.check_fields(msg, _NAME_ONLY, ("name",))
         name = P.brain_name(msg["name"])
         hosted = self.brains.get(name)
@@ -505,7 +305,7 @@ class Server:
         self._attach(conn, hosted)
         return {"ok": True, "brain": name, "source": source, **_spaces(hosted.brain)}
 
-    def _tick_target(self, conn: _Conn, msg: dict, fields, op: str, required: str):
+    def _tick_target(self, conn: Connection, msg: dict, fields, op: str, required: str):
         """The brain an act/reward message is for, after its fields are checked (the
         connection's current brain unless the message names one)."""
         if not fields.issuperset(msg):
@@ -517,7 +317,7 @@ class Server:
             raise ProtocolError("bad_request", f"{op}: missing field {required!r}")
         return hosted
 
-    def _act(self, conn: _Conn, msg: dict) -> dict:
+    def _act(self, conn: Connection, msg: dict) -> dict:
         hosted = self._tick_target(conn, msg, _ACT, "act", "obs")
         obs = P.vector(msg["obs"], "obs")
         explore = msg.get("explore", True)
@@ -538,7 +338,7 @@ class Server:
             hosted.dirty = True
         return {"ok": True, "action": a if a.__class__ is int else np.asarray(a).tolist()}
 
-    def _reward(self, conn: _Conn, msg: dict) -> dict:
+    def _reward(self, conn: Connection, msg: dict) -> dict:
         hosted = self._tick_target(conn, msg, _REWARD, "reward", "r")
         r = P.number(msg["r"], "r")
         terminal = P.flag(msg.get("terminal", False), "terminal")
@@ -556,7 +356,7 @@ class Server:
         hosted.dirty = True
         return {"ok": True}
 
-    def _act_batch(self, conn: _Conn, msg: dict) -> dict:
+    def _act_batch(self, conn: Connection, msg: dict) -> dict:
         P.check_fields(msg, _ACT_BATCH, ("obs",))
         hosted = self._hosted(conn, msg)
         obs = P.matrix(msg["obs"], "obs")
@@ -577,7 +377,7 @@ class Server:
             hosted.dirty = True
         return {"ok": True, "actions": A.tolist()}
 
-    def _keys(self, conn: _Conn, hosted: _Hosted, ids: list, learn: bool) -> list:
+    def _keys(self, conn: Connection, hosted: _Hosted, ids: list, learn: bool) -> list:
         cid = conn.cid
         keys = [f"{cid}/i{a}" if a.__class__ is int else f"{cid}/s{a}" for a in ids]
         if learn:
@@ -589,10 +389,10 @@ class Server:
                 )
         return keys
 
-    def _record(self, conn: _Conn, hosted: _Hosted, keys: list) -> None:
+    def _record(self, conn: Connection, hosted: _Hosted, keys: list) -> None:
         conn.keys[hosted.name].update(keys)
 
-    def _reward_batch(self, conn: _Conn, msg: dict) -> dict:
+    def _reward_batch(self, conn: Connection, msg: dict) -> dict:
         P.check_fields(msg, _REWARD_BATCH, ("rewards",))
         hosted = self._hosted(conn, msg)
         rewards = P.vector(msg["rewards"], "rewards")
@@ -613,7 +413,7 @@ class Server:
         hosted.dirty = True
         return {"ok": True}
 
-    def _plan(self, conn: _Conn, msg: dict) -> dict:
+    def _plan(self, conn: Connection, msg: dict) -> dict:
         P.check_fields(msg, _PLAN)
         hosted = self._hosted(conn, msg)
         plan = getattr(hosted.brain, "plan", None)
@@ -649,7 +449,7 @@ class Server:
             hosted.dirty = True
         return {"ok": True, "plan": P.jsonable(_plain(done))}
 
-    def _explain(self, conn: _Conn, msg: dict) -> dict:
+    def _explain(self, conn: Connection, msg: dict) -> dict:
         P.check_fields(msg, _EXPLAIN, ("obs",))
         hosted = self._hosted(conn, msg)
         obs = P.vector(msg["obs"], "obs")
@@ -659,7 +459,7 @@ class Server:
             raise ProtocolError("bad_value", f"explain: {exc}") from None
         return {"ok": True, "explain": P.jsonable(out)}
 
-    def _stats(self, conn: _Conn, msg: dict) -> dict:
+    def _stats(self, conn: Connection, msg: dict) -> dict:
         P.check_fields(msg, _BRAIN_ONLY)
         reply = {
             "ok": True,
@@ -690,7 +490,7 @@ class Server:
             reply["connection"]["agents"] = len(conn.keys.get(hosted.name, ()))
         return reply
 
-    def _save(self, conn: _Conn, msg: dict) -> dict:
+    def _save(self, conn: Connection, msg: dict) -> dict:
         P.check_fields(msg, _BRAIN_ONLY)
         hosted = self._hosted(conn, msg)
         if self.config.store is None:
@@ -701,7 +501,7 @@ class Server:
             raise ProtocolError("internal", f"save failed: {exc}") from None
         return {"ok": True, "path": str(path)}
 
-    def _close(self, conn: _Conn, msg: dict) -> dict:
+    def _close(self, conn: Connection, msg: dict) -> dict:
         P.check_fields(msg, _BRAIN_ONLY)
         hosted = self._hosted(conn, msg)
         n = self._detach(conn, hosted)
