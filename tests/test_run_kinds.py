@@ -124,3 +124,38 @@ def test_sweep_csvs_are_the_curve_kinds_bytes_and_resume_keeps_them(tmp_path):
     (run_dir / "runs.jsonl").write_text("\n".join(lines[1:]) + "\n")  # one record lost
     _, rep = run_sweep(sc, grid, out=run_dir, report_only=True, **kw)
     assert rep["status"] == "partial" and len(rep["missing_runs"]) == 1
+
+
+def test_gym_command_csvs_are_train_gyms_bytes_and_resume_keeps_them(tmp_path, capsys):
+    pytest.importorskip("gymnasium")
+    from navbot.cli import main
+    from navbot.experiments.gym_kind import curve_csv
+    from navbot.gym_brain import train_gym
+
+    out = tmp_path / "gym"
+    base = ["gym", "MountainCar-v0", "--steps", "300", "--eval-every", "150"]
+    base += ["--eval-episodes", "2", "--set", "learner=tabular", "--set", "bins=12"]
+    base += ["--seeds", "2", "--seed", "5", "--quiet", "--out", str(out)]
+    assert main(base) == 0
+    cfg = {"learner": "tabular", "learner_config": {"bins": 12}}
+    for seed in (5, 6):  # the command's bytes are train_gym's curve, nothing lost on the way
+        run = train_gym("MountainCar-v0", 300, seed, 150, 2, config=cfg)
+        want = curve_csv(run.curve, lineterminator="\r\n")
+        assert (out / f"seed{seed}" / "curve.csv").read_bytes() == want
+    first = {p: p.read_bytes() for p in sorted(out.glob("seed*/curve.csv"))}
+    summary = json.loads((out / "summary.json").read_text())
+    kept = (out / "seed5" / "summary.json").read_bytes()  # wall times: a re-run rewrites it
+    (out / "seed6" / "curve.csv").unlink()
+    capsys.readouterr()
+    assert main([*base, "--resume"]) == 0
+    assert {p: p.read_bytes() for p in sorted(out.glob("seed*/curve.csv"))} == first
+    assert (out / "seed5" / "summary.json").read_bytes() == kept
+    assert main([*base, "--report-only"]) == 0
+    again = json.loads((out / "summary.json").read_text())
+    assert again["tail_mean_return"] == summary["tail_mean_return"]
+    assert again["seeds"] == [5, 6]
+    (out / "seed5" / "summary.json").unlink()
+    assert main([*base, "--report-only"]) == 1
+    assert "seeds [5] not on disk" in capsys.readouterr().err
+    assert json.loads((out / "summary.json").read_text())["missing_seeds"] == [5]
+    assert main([*base[:-2], "--resume"]) == 2  # --resume needs --out

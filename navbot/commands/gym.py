@@ -5,6 +5,10 @@ The greedy policy is evaluated every ``--eval-every`` env steps (mean return ove
 ``summary.json`` per seed (and a combined plot and summary with ``--seeds K``), and prints
 the env steps at which the env's ``spec.reward_threshold`` was first reached.
 Needs the optional extra: ``pip install navbot[gym]``.
+
+The seeds are tasks of the ``gym`` run kind (``navbot.experiments.gym_kind``) run by the
+harness: ``--workers``/``--backend`` as for ``navbot run``; ``--resume`` keeps the seeds
+already finished in ``--out`` (same task, files on disk) and ``--report-only`` runs nothing.
 """
 
 from __future__ import annotations
@@ -15,12 +19,14 @@ import sys
 import time
 from pathlib import Path
 
-from navbot.commands.common import parse_overrides, positive_int, write_rows_csv
+from navbot.commands.common import nonnegative_int, parse_overrides, positive_int
 
 _BRAIN_KEYS = ("learner", "out_of_box")
 
 
 def register(sub) -> None:
+    from navbot.experiments.backends import BACKENDS
+
     p = sub.add_parser(
         "gym",
         help="train NavBrain on a Gymnasium environment (needs navbot[gym])",
@@ -65,6 +71,29 @@ def register(sub) -> None:
     )
     p.add_argument("--out", type=Path, default=None, help="output folder (default runs/gym-...)")
     p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.add_argument(
+        "--workers",
+        type=nonnegative_int,
+        default=0,
+        help="parallel worker processes (0: the seeds one after another, in-process)",
+    )
+    p.add_argument("--backend", choices=sorted(BACKENDS), default="local")
+    p.add_argument(
+        "--retries",
+        type=nonnegative_int,
+        default=0,
+        help="re-runs of a seed that raised (a seed is deterministic: default none)",
+    )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="with --out: keep the seeds already finished there, run only the others",
+    )
+    p.add_argument(
+        "--report-only",
+        action="store_true",
+        help="with --out: run nothing; the combined plot and summary from the seeds on disk",
+    )
     p.set_defaults(func=run)
 
 
@@ -95,9 +124,10 @@ def _parse_bounds(text: str | None):
 
 
 def write_curve_csv(path: Path, curve: list[dict]) -> None:
-    from navbot.gym_brain import CURVE_FIELDS as FIELDS
+    from navbot.experiments.gym_kind import curve_csv
+    from navbot.io import atomic_write_bytes
 
-    write_rows_csv(path, curve, FIELDS)
+    atomic_write_bytes(path, curve_csv(curve, lineterminator="\r\n"))
 
 
 def solve_summary(solved: list[int | None], budget: int) -> dict:
@@ -167,36 +197,123 @@ def _print_solve_lines(args, total: dict, runs: list, thr: float) -> None:
     )
 
 
-def plot_weights(path: Path, geometry: list[dict], title: str) -> Path | None:
-    """The case base's distance weights (and Delta_s) over env steps; None if constant."""
+def _preflight(env_id: str, cfg: dict, bounds) -> None:
+    """The env id, the observation bounds and the brain config, checked before any seed runs."""
+    import copy
+
+    import gymnasium as gym
     import numpy as np
 
-    W = np.array([g["state_weights"] for g in geometry], dtype=float)
-    D = np.array([g["delta_s"] for g in geometry], dtype=float)
-    if np.all(W == W[0]) and np.all(D == D[0]):
+    from navbot.brain import NavBrain
+    from navbot.gym_brain import navbot_spaces
+
+    try:
+        import navbot.gym  # noqa: F401  (registers the navbot/... ids)
+    except ImportError:  # pragma: no cover
+        pass
+    try:
+        env = gym.make(env_id)
+    except gym.error.Error as exc:  # unknown id, missing extra...: a clear error, not a trace
+        raise ValueError(f"cannot make Gymnasium env {env_id!r}: {exc}") from exc
+    try:
+        if bounds == "auto":  # the probe gives finite bounds: any stand in for the check
+            dim = int(np.prod(env.observation_space.shape))
+            bounds = [[-1.0] * dim, [1.0] * dim]
+        box, actions = navbot_spaces(env.observation_space, env.action_space, bounds)
+        NavBrain(box, actions, copy.deepcopy(cfg), 0)  # starts the warm-up the seeds would
+    finally:
+        env.close()
+
+
+def _seed_line(run, wall: float, best: float) -> str:
+    thr = run.reward_threshold
+    when = f"reached at {run.solved_at:,} env steps" if run.solved_at is not None else "not reached"
+    goal = (
+        f"reward threshold {thr}: {when}"
+        if thr is not None
+        else "no reward threshold (none in the env spec; pass --threshold)"
+    )
+    last = run.curve[-1]
+    return (
+        f"seed {run.seed}: {last['env_steps']:,} env steps ({last['episodes']} episodes), "
+        f"greedy mean return {last['mean_return']:.2f} (best {best:.2f}); "
+        f"{goal}; {wall:.1f} s wall, {run.cpu_seconds:.1f} s CPU"
+    )
+
+
+def _write_seed(folder: Path, run, wall: float, cfg: dict, task: dict, env_id: str) -> None:
+    from navbot.experiments.gym_kind import plot_weights
+    from navbot.io import atomic_write_json
+
+    write_curve_csv(folder / "curve.csv", run.curve)
+    summary = {**run.summary(), "wall_seconds": round(wall, 3), "config": cfg}
+    if run.geometry:
+        summary["geometry"] = run.geometry
+        plot_weights(folder / "weights.png", run.geometry, f"{env_id} seed {run.seed}")
+    summary["task"] = task  # what --resume compares
+    atomic_write_json(folder / "summary.json", summary)
+    print(_seed_line(run, wall, summary["best_mean_return"]))
+
+
+def _seed_on_disk(folder: Path, task: dict):
+    """(GymRun, wall seconds) of a seed finished in ``folder`` with the same task, or None."""
+    from navbot.experiments.gym_kind import read_curve_csv
+    from navbot.gym_brain import GymRun
+
+    try:
+        s = json.loads((folder / "summary.json").read_text())
+        if s.get("task") != task:
+            return None
+        curve = read_curve_csv(folder / "curve.csv")
+    except (OSError, ValueError, KeyError):
         return None
-    import matplotlib
+    keys = ("train_seconds", "eval_seconds", "cpu_seconds", "stats", "observation_box")
+    run = GymRun(s["env_id"], s["seed"], curve, s["reward_threshold"], s["solved_at"])
+    for k in keys:
+        setattr(run, k, s[k])
+    run.geometry = s.get("geometry", [])
+    return run, s["wall_seconds"]
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
-    xs = [g["env_steps"] for g in geometry]
-    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4))
-    for t in range(W.shape[1]):
-        ax.plot(xs, W[:, t], marker="o", ms=3, label=f"input {t}")
-    ax.set_yscale("log")
-    ax.set_xlabel("env steps")
-    ax.set_title("learned distance weights w_t")
-    ax.legend(fontsize=8)
-    bx.plot(xs, D, marker="o", ms=3)
-    bx.set_xlabel("env steps")
-    bx.set_title("density threshold Delta_s")
-    fig.suptitle(title)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+def _run_seeds(args, cfg: dict, bounds, out: Path) -> tuple[dict, list[int], float]:
+    """Every seed's (GymRun, wall seconds), kept from disk or run now; the seeds that failed
+    or (report-only) are missing; the wall seconds the kept seeds took when they ran."""
+    from navbot.experiments.gym_kind import command_tasks
+    from navbot.experiments.harness import run_tasks
+    from navbot.gym_brain import GymRun
+
+    seeds = list(range(args.seed, args.seed + args.seeds))
+    tasks = command_tasks(
+        args.env_id, seeds, steps=args.steps, eval_every=args.eval_every,
+        eval_episodes=args.eval_episodes, brain=cfg, obs_bounds=bounds,
+        threshold=args.threshold, stop_when_solved=args.stop_when_solved,
+    )  # fmt: skip
+
+    def folder(seed: int) -> Path:
+        return out if args.seeds == 1 else out / f"seed{seed}"
+
+    done: dict[int, tuple] = {}
+    if args.resume or args.report_only:
+        for _, task in tasks:
+            kept = _seed_on_disk(folder(task["seed"]), task)
+            if kept is not None:
+                done[task["seed"]] = kept
+                print(_seed_line(kept[0], kept[1], max(r["mean_return"] for r in kept[0].curve)))
+    kept_wall = sum(w for _, w in done.values())
+    todo = [] if args.report_only else [(t, k) for t, k in tasks if k["seed"] not in done]
+
+    def sink(res) -> None:
+        if res.ok:
+            run, wall = GymRun(**res.value["run"]), res.value["wall_seconds"]
+            _write_seed(folder(run.seed), run, wall, cfg, res.task, args.env_id)
+            done[run.seed] = (run, wall)
+
+    if todo:
+        run_tasks(
+            todo, sink, label=args.env_id, backend=args.backend, workers=args.workers,
+            retries=args.retries, show_progress=not args.quiet,
+        )  # fmt: skip
+    return done, [s for s in seeds if s not in done], kept_wall
 
 
 def run(args) -> int:
@@ -208,60 +325,24 @@ def run(args) -> int:
             file=sys.stderr,
         )
         return 2
-    from navbot.gym_brain import train_gym
     from navbot.io import atomic_write_json
     from navbot.plots import plot_curves
-    from navbot.progress import Progress
 
+    if (args.resume or args.report_only) and args.out is None:
+        raise ValueError("--resume / --report-only need --out DIR (an earlier run's folder)")
     cfg = _brain_config(args.env_id, parse_overrides(args.set))
     bounds = _parse_bounds(args.obs_bounds)
     slug = re.sub(r"[^A-Za-z0-9._-]+", "_", args.env_id)
     name = f"gym-{slug}-s{args.seed}" + (f"-x{args.seeds}" if args.seeds > 1 else "")
     out = args.out or Path("runs") / name
-    runs = []
+    if not args.report_only:
+        _preflight(args.env_id, cfg, bounds)
     t_all = time.perf_counter()
-    for seed in range(args.seed, args.seed + args.seeds):
-        progress = Progress(args.steps, label=f"{args.env_id} seed {seed}", enabled=not args.quiet)
-        t0 = time.perf_counter()
-        res = train_gym(
-            args.env_id,
-            args.steps,
-            seed=seed,
-            eval_every=args.eval_every,
-            eval_episodes=args.eval_episodes,
-            config=cfg,
-            obs_bounds=bounds,
-            stop_when_solved=args.stop_when_solved,
-            progress=progress,
-            threshold=args.threshold,
-        )
-        wall = time.perf_counter() - t0
-        progress.close(ret=f"{res.curve[-1]['mean_return']:.1f}")
-        folder = out if args.seeds == 1 else out / f"seed{seed}"
-        write_curve_csv(folder / "curve.csv", res.curve)
-        summary = {**res.summary(), "wall_seconds": round(wall, 3), "config": cfg}
-        if res.geometry:
-            summary["geometry"] = res.geometry
-            plot_weights(folder / "weights.png", res.geometry, f"{args.env_id} seed {seed}")
-        atomic_write_json(folder / "summary.json", summary)
-        runs.append(res)
-        thr = res.reward_threshold
-        when = (
-            f"reached at {res.solved_at:,} env steps"
-            if res.solved_at is not None
-            else "not reached"
-        )
-        goal = (
-            f"reward threshold {thr}: {when}"
-            if thr is not None
-            else "no reward threshold (none in the env spec; pass --threshold)"
-        )
-        print(
-            f"seed {seed}: {res.curve[-1]['env_steps']:,} env steps "
-            f"({res.curve[-1]['episodes']} episodes), greedy mean return "
-            f"{res.curve[-1]['mean_return']:.2f} (best {summary['best_mean_return']:.2f}); "
-            f"{goal}; {wall:.1f} s wall, {res.cpu_seconds:.1f} s CPU"
-        )
+    done, missing, kept_wall = _run_seeds(args, cfg, bounds, out)
+    runs = [done[s][0] for s in sorted(done)]
+    if not runs:
+        print(f"navbot gym: no finished seed in {out}", file=sys.stderr)
+        return 1
     label = f"{cfg['learner']} NavBrain"
     thr = runs[0].reward_threshold
     if args.stop_when_solved and args.seeds > 1:
@@ -280,7 +361,7 @@ def run(args) -> int:
     if args.seeds > 1:
         total = {
             "env_id": args.env_id,
-            "seeds": list(range(args.seed, args.seed + args.seeds)),
+            "seeds": [r.seed for r in runs],
             "solved_at": [r.solved_at for r in runs],
             "steps_to_solve": solve_summary([r.solved_at for r in runs], args.steps),
             "stable_from": [r.stable_from for r in runs],
@@ -289,16 +370,23 @@ def run(args) -> int:
             "steps_to_stay_solved": solve_summary([r.stable_from for r in runs], args.steps),
             "train_seconds": round(sum(r.train_seconds for r in runs), 3),
             "eval_seconds": round(sum(r.eval_seconds for r in runs), 3),
-            "wall_seconds": round(time.perf_counter() - t_all, 3),
+            # this invocation's wall time, plus what the kept seeds took when they ran
+            "wall_seconds": round(time.perf_counter() - t_all + kept_wall, 3),
             "cpu_seconds": round(sum(r.cpu_seconds for r in runs), 3),
             "config": cfg,
             "eval_every": args.eval_every,
             "eval_episodes": args.eval_episodes,
         }
+        if missing:
+            total["missing_seeds"] = missing
         atomic_write_json(out / "summary.json", total)
         if thr is not None:
             _print_solve_lines(args, total, runs, thr)
         print(f"wrote {out / 'summary.json'}")
     print(f"wrote {out}{'/seed*' if args.seeds > 1 else ''}/curve.csv")
     print(f"wrote {png}")
+    if missing:
+        how = "not on disk" if args.report_only else "failed"
+        print(f"navbot gym: seeds {missing} {how}", file=sys.stderr)
+        return 1
     return 0

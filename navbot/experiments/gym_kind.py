@@ -19,6 +19,10 @@ the threshold), ``stable_from`` (steps from which every later evaluation stays t
 ``best_return``, ``final_return``, ``tail_return`` (mean over the second half), ``items``
 (cases at the end) and ``cpu_seconds``. Plots: ``gym.png`` (median and range of the greedy
 return) and ``weights.png`` (the first seed's learned distance weights, when they moved).
+
+``navbot gym ENV_ID`` runs the same kind: ``command_tasks`` builds its tasks (the whole
+brain config, the solve threshold and ``stop_when_solved`` in each), ``execute`` returns
+the whole ``GymRun`` for them, and the command writes its own folder layout.
 """
 
 from __future__ import annotations
@@ -116,30 +120,23 @@ class GymKind(RunKind):
         return out
 
     def execute(self, task: dict, report: Callable[[float], None]) -> dict:
-        from navbot.gym_brain import default_config, train_gym
+        from navbot.gym_brain import default_config
 
+        if "brain" in task:  # a task of ``navbot gym``
+            return _execute_command(task, report)
         g = task["gym"]
         cfg = default_config(g["env"])
         if task["learner"] != cfg["learner"]:
             cfg = {"learner": task["learner"], "learner_config": {}}
         cfg["learner_config"].update(task["config"])
-
-        class _Progress:
-            def update(self, t, **_kw):
-                report(t / g["steps"])
-
-        run = train_gym(
-            g["env"], g["steps"], seed=task["seed"], eval_every=g["eval_every"],
-            eval_episodes=g["eval_episodes"], config=cfg, obs_bounds=g["obs_bounds"],
-            progress=_Progress(),
-        )  # fmt: skip
+        run = _train(task, cfg, report)
         return {"curve": run.curve, "geometry": run.geometry, "cpu_seconds": run.cpu_seconds}
 
     def write_result(self, run_dir, task_id: str, task: dict, value: dict) -> dict:
         from navbot.io import atomic_write_bytes
 
         csv = f"curves/{task_id}.csv"
-        atomic_write_bytes(run_dir / csv, _csv(value["curve"]))
+        atomic_write_bytes(run_dir / csv, curve_csv(value["curve"]))
         return {"csv": csv, **value}
 
     def report(self, scenario, run_dir, records: list[dict], make_plots: bool = True) -> dict:
@@ -188,22 +185,142 @@ def curve_metrics(curve: list[dict], threshold: float, floor_steps: int) -> dict
     }
 
 
-def _csv(rows: list[dict]) -> bytes:
+class _Report:
+    """``train_gym``'s progress, as the fraction of the task done."""
+
+    def __init__(self, report: Callable[[float], None], steps: int):
+        self.report, self.steps = report, steps
+
+    def update(self, t, **_kw) -> None:
+        self.report(t / self.steps)
+
+
+def _train(task: dict, cfg: dict, report: Callable[[float], None], **options):
+    from navbot.gym_brain import train_gym
+
+    g = task["gym"]
+    return train_gym(
+        g["env"], g["steps"], seed=task["seed"], eval_every=g["eval_every"],
+        eval_episodes=g["eval_episodes"], config=cfg, obs_bounds=g["obs_bounds"],
+        progress=_Report(report, g["steps"]), **options,
+    )  # fmt: skip
+
+
+# -- navbot gym ENV_ID -------------------------------------------------------------------------
+def command_tasks(
+    env_id: str,
+    seeds: list[int],
+    *,
+    steps: int,
+    eval_every: int,
+    eval_episodes: int,
+    brain: dict,
+    obs_bounds,
+    threshold: float | None,
+    stop_when_solved: bool,
+) -> list[tuple[str, dict]]:
+    """The tasks of ``navbot gym``: one a seed, each with the whole brain config."""
+    gym = {
+        "env": env_id, "steps": steps, "eval_every": eval_every, "eval_episodes": eval_episodes,
+        "obs_bounds": obs_bounds, "threshold": threshold, "stop_when_solved": stop_when_solved,
+    }  # fmt: skip
+    return [
+        (
+            f"seed{s}",
+            {
+                "kind": "gym",
+                "run": f"seed{s}",
+                "label": brain["learner"],
+                "seed": s,
+                "gym": gym,
+                "brain": brain,
+            },
+        )  # fmt: skip
+        for s in seeds
+    ]
+
+
+def _execute_command(task: dict, report: Callable[[float], None]) -> dict:
+    import copy
+    import dataclasses
+    import time
+
+    g = task["gym"]
+    t0 = time.perf_counter()
+    run = _train(
+        task,
+        copy.deepcopy(task["brain"]),
+        report,
+        stop_when_solved=g["stop_when_solved"],
+        threshold=g["threshold"],
+    )
+    return {"run": dataclasses.asdict(run), "wall_seconds": time.perf_counter() - t0}
+
+
+# -- curve files -------------------------------------------------------------------------------
+_INT_FIELDS = {"env_steps", "episodes", "items"}
+
+
+def curve_csv(rows: list[dict], lineterminator: str = "\n") -> bytes:
+    """A curve as CSV (the columns of ``CURVE_FIELDS``). ``navbot gym`` writes "\r\n"
+    line ends (the csv module's), scenario runs "\n": each kind's files stay as they were."""
     import csv
     import io
 
     from navbot.gym_brain import CURVE_FIELDS
 
     buf = io.StringIO()
-    wr = csv.DictWriter(buf, fieldnames=list(CURVE_FIELDS), lineterminator="\n")
+    wr = csv.DictWriter(buf, fieldnames=list(CURVE_FIELDS), lineterminator=lineterminator)
     wr.writeheader()
     for r in rows:
         wr.writerow({k: r[k] for k in CURVE_FIELDS})
     return buf.getvalue().encode()
 
 
+def read_curve_csv(path) -> list[dict]:
+    """The rows ``curve_csv`` wrote, with their types (floats are written exactly)."""
+    import csv
+
+    with open(path, newline="") as f:
+        return [
+            {k: int(v) if k in _INT_FIELDS else float(v) for k, v in row.items()}
+            for row in csv.DictReader(f)
+        ]
+
+
+def plot_weights(path, geometry: list[dict], title: str):
+    """The case base's distance weights (and Delta_s) over env steps; None if constant."""
+    import numpy as np
+
+    W = np.array([g["state_weights"] for g in geometry], dtype=float)
+    D = np.array([g["delta_s"] for g in geometry], dtype=float)
+    if np.all(W == W[0]) and np.all(D == D[0]):
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    xs = [g["env_steps"] for g in geometry]
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4))
+    for t in range(W.shape[1]):
+        ax.plot(xs, W[:, t], marker="o", ms=3, label=f"input {t}")
+    ax.set_yscale("log")
+    ax.set_xlabel("env steps")
+    ax.set_title("learned distance weights w_t")
+    ax.legend(fontsize=8)
+    bx.plot(xs, D, marker="o", ms=3)
+    bx.set_xlabel("env steps")
+    bx.set_title("density threshold Delta_s")
+    fig.suptitle(title)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
 def _plot(scenario, run_dir, per: dict[str, list[dict]]) -> list[str]:
-    from navbot.commands.gym import plot_weights
     from navbot.plots import plot_curves
 
     spec = scenario.spec
