@@ -1,6 +1,6 @@
 """House rules on the package itself: no import cycle (function-level imports included), no
-module over 600 lines. Files and cycles that other issues were still splitting when the rules
-came are listed by name; anything new fails."""
+module over 600 lines. No exceptions: the files and cycles allowed when the rules came have
+all been split (issue 13's note)."""
 
 from __future__ import annotations
 
@@ -9,10 +9,6 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent / "navbot"
 MAX_LINES = 600
-#: over the limit when the rule came (issue 13's note names the owners); do not add to it
-LONG: set[str] = set()
-#: cycles that were there when the rule came; do not add to it
-KNOWN_CYCLES: set[frozenset[str]] = set()
 
 
 def _modules() -> dict[str, Path]:
@@ -83,17 +79,17 @@ def test_the_cycle_finder_finds_a_cycle():
     assert import_cycles({"a": {"b"}, "b": set()}) == []
 
 
-def test_no_new_import_cycle():
+def test_no_import_cycle():
     mods = _modules()
     graph = {m: _imports(p, mods) - {m} for m, p in mods.items()}
-    new = [sorted(c) for c in import_cycles(graph) if c not in KNOWN_CYCLES]
-    assert not new, f"import cycles: {new}"
+    cycles = [sorted(c) for c in import_cycles(graph)]
+    assert not cycles, f"import cycles: {cycles}"
 
 
-def test_no_new_module_over_600_lines():
+def test_no_module_over_600_lines():
     long = {
         str(p.relative_to(ROOT)): n
         for p in ROOT.rglob("*.py")
         if (n := len(p.read_text().splitlines())) > MAX_LINES
     }
-    assert not set(long) - LONG, {k: v for k, v in long.items() if k not in LONG}
+    assert not long, long
