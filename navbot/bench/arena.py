@@ -5,7 +5,12 @@ second). Printed side by side in one run, per wall second and per CPU second of 
 process (the latter is what one free core would give on a shared machine): the world
 alone (straight-line policy, no brain), the world with one shared brain learning online
 (act_batch + reward_batch every control step), and the same with greedy-only queries.
-The target is a factor >= 1 for 100 bots.
+The target is a factor >= 5 for 100 bots (issue 12).
+
+The brain's learner is the arena scenarios' case-based configuration. ``--index brute``
+(the default) scans the case base; ``--index grid`` is the hash grid, which gives the same
+active sets and so the same actions and case base (the printed case counts agree), but at
+the arena's 8 inputs one query visits many cells and it is about 2x slower.
 """
 
 from __future__ import annotations
@@ -14,7 +19,14 @@ import time
 
 import numpy as np
 
-DEFAULT_LEARNER = {"tau_s": 0.6, "delta_s": 0.3, "sigma_s": 0.3, "gamma": 0.9, "action_bins": 5}
+DEFAULT_LEARNER = {
+    "tau_s": 0.6,
+    "delta_s": 0.3,
+    "sigma_s": 0.3,
+    "gamma": 0.9,
+    "action_bins": 5,
+    "index": "brute",
+}
 
 
 def add_arguments(p) -> None:
@@ -23,6 +35,9 @@ def add_arguments(p) -> None:
     p.add_argument("--control-every", type=int, default=4, help="physics frames per decision")
     p.add_argument("--layout", default="pillars", help="arena layout")
     p.add_argument("--warmup", type=float, default=20.0, help="simulated seconds before timing")
+    p.add_argument(
+        "--index", default="brute", choices=["brute", "grid"], help="the case base's index"
+    )
 
 
 def _run(world, seconds: float, policy) -> tuple[float, float]:
@@ -47,7 +62,7 @@ def run(args) -> int:
     brain = NavBrain(
         world.observation_space,
         world.action_space,
-        {"learner": "case-based", "learner_config": DEFAULT_LEARNER},
+        {"learner": "case-based", "learner_config": {**DEFAULT_LEARNER, "index": args.index}},
         seed=0,
     )
     ids = list(range(args.bots))
@@ -76,7 +91,8 @@ def run(args) -> int:
     print(
         f"arena {args.layout}: {args.bots} bots, physics {hz} Hz, control every "
         f"{args.control_every} frames ({hz / args.control_every:g} decisions/s per bot), "
-        f"{args.seconds:g} simulated s per mode, cases {brain.stats().get('cases')}"
+        f"{args.seconds:g} simulated s per mode, cases {brain.stats().get('cases')}, "
+        f"index {args.index}"
     )
     print("  real-time factor = simulated s / wall s (and / CPU s of this process, which")
     print("  does not count time lost to other processes on a shared machine)")

@@ -175,18 +175,22 @@ def line_of_sight(grid: Grid, a, b) -> bool:
 
     Sampled every half cell: fine enough for obstacles inflated to at least one cell.
     """
-    a = np.asarray(a, dtype=np.float64)
-    b = np.asarray(b, dtype=np.float64)
-    d = b - a
-    n = max(int(math.ceil(math.hypot(d[0], d[1]) / (0.5 * grid.res))), 1)
-    t = np.arange(n + 1) * (1.0 / n)  # np.linspace(0, 1, n + 1), bit for bit, cheaper
-    t[-1] = 1.0
-    cols = np.floor((a[0] + t * d[0] - grid.origin[0]) / grid.res).astype(np.int64)
-    rows = np.floor((a[1] + t * d[1] - grid.origin[1]) / grid.res).astype(np.int64)
+    ax, ay = float(a[0]), float(a[1])
+    dx, dy = float(b[0]) - ax, float(b[1]) - ay
+    n = max(int(math.ceil(math.hypot(dx, dy) / (0.5 * grid.res))), 1)
+    # plain floats in the order numpy used (t = k * (1 / n), last t exactly 1): the same
+    # cells bit for bit, and no array set-up for segments of a few samples
+    step, res, ox, oy = 1.0 / n, grid.res, grid.origin[0], grid.origin[1]
     R, C = grid.shape
-    if rows.min() < 0 or rows.max() >= R or cols.min() < 0 or cols.max() >= C:
-        return False
-    return not grid.blocked[rows, cols].any()
+    blocked = grid.blocked
+    floor = math.floor
+    for k in range(n + 1):
+        t = 1.0 if k == n else k * step
+        c = floor((ax + t * dx - ox) / res)
+        r = floor((ay + t * dy - oy) / res)
+        if r < 0 or r >= R or c < 0 or c >= C or blocked[r, c]:
+            return False
+    return True
 
 
 def smooth_path(grid: Grid, points: list) -> list[np.ndarray]:

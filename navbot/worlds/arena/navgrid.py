@@ -28,8 +28,10 @@ class NavGrid:
     def __init__(self, width: float, height: float, config) -> None:
         self.width, self.height = width, height
         self.config = config
-        self.fields: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
-        self._by_goal: dict[tuple[float, float], tuple[np.ndarray, np.ndarray]] = {}
+        # per goal cell: (distance field, hint waypoints, the distances as a flat list of
+        # floats, which per-bot Python lookups read ~10x faster than numpy scalars)
+        self.fields: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, list]] = {}
+        self._by_goal: dict[tuple[float, float], tuple[np.ndarray, np.ndarray, list]] = {}
 
     def rebuild(self, layout: dict) -> None:
         """Recompute the grid, its regions and drop every cached field."""
@@ -67,6 +69,9 @@ class NavGrid:
 
     def field(self, goal_xy) -> tuple[np.ndarray, np.ndarray]:
         """(distance in m, hint waypoint flat index) for the goal's cell, cached."""
+        return self._entry(goal_xy)[:2]
+
+    def _entry(self, goal_xy) -> tuple[np.ndarray, np.ndarray, list]:
         key = (float(goal_xy[0]), float(goal_xy[1]))
         hit = self._by_goal.get(key)
         if hit is not None:  # the same goal point as last time: skip the cell lookup
@@ -97,8 +102,10 @@ class NavGrid:
         if len(self.fields) > 4096:
             self.fields.clear()
             self._by_goal.clear()
-        self.fields[cell] = self._by_goal[key] = (dist, hint)
-        return dist, hint
+            self._descents.clear()
+        hit = (dist, hint, dist.ravel().tolist())
+        self.fields[cell] = self._by_goal[key] = hit
+        return hit
 
     def hint_point(self, goal, pos) -> np.ndarray:
         """The route-hint waypoint for a bot at ``pos``: ``hint_lookahead`` cells ahead."""
@@ -134,26 +141,34 @@ class NavGrid:
 
     def geodesic(self, goal_xy, xy) -> float:
         """Distance field value at ``xy`` for a goal at ``goal_xy``, bilinear between cells."""
-        dist, _ = self.field(goal_xy)
+        dist, _, d = self._entry(goal_xy)
         res = self.grid.res
         u = float(xy[0]) / res - 0.5
         v = float(xy[1]) / res - 0.5
         c0, r0 = int(math.floor(u)), int(math.floor(v))
         fu, fv = u - c0, v - r0
+        rows, cols = dist.shape
         tot = wsum = 0.0
-        for dr, dc, w in ((0, 0, (1 - fu) * (1 - fv)), (0, 1, fu * (1 - fv))):
-            tot, wsum = _acc(dist, r0 + dr, c0 + dc, w, tot, wsum)
-        for dr, dc, w in ((1, 0, (1 - fu) * fv), (1, 1, fu * fv)):
-            tot, wsum = _acc(dist, r0 + dr, c0 + dc, w, tot, wsum)
+        for dr, dc, w in (
+            (0, 0, (1 - fu) * (1 - fv)),
+            (0, 1, fu * (1 - fv)),
+            (1, 0, (1 - fu) * fv),
+            (1, 1, fu * fv),
+        ):
+            r, c = r0 + dr, c0 + dc
+            if 0 <= r < rows and 0 <= c < cols and w > 0:
+                x = d[r * cols + c]
+                if x != math.inf:  # distances are >= 0 or inf, never nan
+                    tot, wsum = tot + w * x, wsum + w
         if wsum <= 1e-9:
             cell = self.free_cell_near(xy)
-            d = dist[cell]
-            return float(d + np.linalg.norm(self.grid.centre(cell) - np.asarray(xy)))
+            dc_ = dist[cell]
+            return float(dc_ + np.linalg.norm(self.grid.centre(cell) - np.asarray(xy)))
         return tot / wsum
 
     def shortest_path(self, start_xy, goal_xy) -> list[np.ndarray] | None:
         """A taut shortest route (world points) from the field's descent, or None."""
-        dist, _ = self.field(goal_xy)
+        dist, _, d = self._entry(goal_xy)
         cell = self.free_cell_near(start_xy)
         if not math.isfinite(dist[cell]):
             return None
@@ -162,15 +177,13 @@ class NavGrid:
         rows, cols = dist.shape
         while cell != goal_cell and len(cells) < rows * cols:
             r, c = cell
-            nxt = min(
-                (
-                    (dist[r + dr, c + dc], (r + dr, c + dc))
-                    for dr, dc in NEIGH
-                    if 0 <= r + dr < rows and 0 <= c + dc < cols
-                ),
-                key=lambda t: t[0],
-            )
-            cell = nxt[1]
+            best = None  # the first in-grid neighbour of least distance, as min() picks it
+            for dr, dc in NEIGH:
+                rr, cc = r + dr, c + dc
+                if 0 <= rr < rows and 0 <= cc < cols:
+                    v = d[rr * cols + cc]
+                    if best is None or v < best:
+                        best, cell = v, (rr, cc)
             cells.append(cell)
         pts = [np.asarray(start_xy, dtype=np.float64)]
         pts += [self.grid.centre(cc) for cc in cells[1:-1]]
@@ -183,13 +196,6 @@ class NavGrid:
         if path is None:
             return math.inf
         return max(path_length(path) - self.config.goal_radius, 0.0) / speed
-
-
-def _acc(dist, r, c, w, tot, wsum):
-    rows, cols = dist.shape
-    if 0 <= r < rows and 0 <= c < cols and math.isfinite(dist[r, c]) and w > 0:
-        return tot + w * dist[r, c], wsum + w
-    return tot, wsum
 
 
 def components(blocked: np.ndarray) -> np.ndarray:

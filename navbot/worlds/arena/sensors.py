@@ -54,17 +54,18 @@ def cast_rays(
     ca, sa = np.cos(angles), np.sin(angles)
     ends_x = pos[:, :1] + reach * (ex[:, :1] * ca - ex[:, 1:] * sa)
     ends_y = pos[:, 1:] + reach * (ex[:, :1] * sa + ex[:, 1:] * ca)
-    alpha = np.ones(ends_x.shape)
     raw = _raw_query(space)
+    if raw is not None:  # one flat loop over (bot, ray) pairs, plain tuples
+        k = len(angles)
+        starts = [(px, py) for px, py in pos.tolist() for _ in range(k)]
+        ends = list(zip(ends_x.ravel().tolist(), ends_y.ravel().tolist()))
+        alpha = np.array(raw(starts, ends, flt)).reshape(ends_x.shape)
+        return np.clip((alpha * reach - bot_radius) / ray_range, 0.0, 1.0)
+    alpha = np.ones(ends_x.shape)
     query = space.segment_query_first
     for i, (px, py) in enumerate(pos.tolist()):
         exs, eys = ends_x[i].tolist(), ends_y[i].tolist()
         for k in range(len(exs)):
-            if raw is not None:
-                a = raw((px, py), (exs[k], eys[k]), flt)
-                if a is not None:
-                    alpha[i, k] = a
-                continue
             hit = query((px, py), (exs[k], eys[k]), 0.0, flt)
             if hit is not None:
                 alpha[i, k] = hit.alpha
@@ -73,7 +74,9 @@ def cast_rays(
 
 def _raw_query(space: pymunk.Space):
     """The same chipmunk call as ``segment_query_first`` without its Python wrapper objects
-    (a third of the world's step with 100 bots); None if this pymunk lays it out otherwise."""
+    (a third of the world's step with 100 bots), over lists of (start, end) points: each
+    ray's first-hit alpha, 1 where it hits nothing; None if this pymunk lays it out
+    otherwise."""
     try:
         from pymunk._chipmunk import ffi, lib
 
@@ -84,21 +87,25 @@ def _raw_query(space: pymunk.Space):
     except (ImportError, AttributeError):  # pragma: no cover - other pymunk layouts
         return None
 
-    def first_alpha(start, end, flt):
-        if query(cp_space, start, end, 0.0, flt, info) == null:
-            return None
-        return info.alpha
+    def first_alphas(starts, ends, flt) -> list[float]:
+        out = []
+        for start, end in zip(starts, ends):
+            out.append(1.0 if query(cp_space, start, end, 0.0, flt, info) == null else info.alpha)
+        return out
 
-    return first_alpha
+    return first_alphas
 
 
-def frame_axes(world, idx: list[int]) -> tuple[np.ndarray, np.ndarray]:
-    """The frames of bots ``idx``: waypoint-aligned for discs, heading-aligned for cars."""
+def frame_axes(world, idx: list[int], pos=None) -> tuple[np.ndarray, np.ndarray]:
+    """The frames of bots ``idx``: waypoint-aligned for discs, heading-aligned for cars
+    (``pos``: their positions, when the caller has read them already)."""
     if world.config.body == "car":
         ang = np.array([world.bots[i].body.angle for i in idx], dtype=np.float64)
         ex = np.stack([np.cos(ang), np.sin(ang)], axis=1).reshape(-1, 2)
         return ex, np.stack([-ex[:, 1], ex[:, 0]], axis=1)
-    pos = np.array([world.bots[i].body.position for i in idx], dtype=np.float64).reshape(-1, 2)
+    if pos is None:
+        pos = np.array([world.bots[i].body.position for i in idx], dtype=np.float64)
+        pos = pos.reshape(-1, 2)
     return basis(world._targets(idx) - pos)
 
 
@@ -128,7 +135,7 @@ def observe(world, idx: list[int]) -> np.ndarray:
     pos = np.array([b.body.position for b in bots], dtype=np.float64).reshape(-1, 2)
     vel = np.array([b.body.velocity for b in bots], dtype=np.float64).reshape(-1, 2)
     goals = np.array([b.goal for b in bots]).reshape(-1, 2)
-    ex, ey = frame_axes(world, idx)
+    ex, ey = frame_axes(world, idx, pos)
     k = 4 if c.body == "car" else 3
     out = np.empty((len(idx), world.observation_space.dim))
     out[:, 0] = np.minimum(np.hypot(*(goals - pos).T) / c.distance_scale, 1.0)
