@@ -108,7 +108,9 @@ def test_grid_value_errors_name_the_key_or_value(text, words):
 
 def test_out_of_range_value_is_refused_before_any_run(tmp_path):
     sc, _ = load_sweep(write(tmp_path, TINY))
-    with pytest.raises(ValueError, match=r"learners\.tab\.config.*alpha must lie in \(0, 1\]"):
+    with pytest.raises(
+        ValueError, match=r"learners\.tab\.config\.alpha: expected a number in \(0, 1\], got 2"
+    ):
         run_sweep(sc, parse_grid("alpha=0.5,2"), out=tmp_path / "o", workers=0, show_progress=False)
     assert not (tmp_path / "o").exists()
 

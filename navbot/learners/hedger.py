@@ -61,6 +61,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from navbot.config import check, setting
 from navbot.learners.base import Learner, rng_from_state_array, rng_state_array
 from navbot.spaces import Box, Discrete, check_array
 
@@ -72,60 +73,35 @@ MAX_CANDIDATES = 4096  # Box action candidates per search stage
 
 @dataclass
 class HedgerConfig:
-    k: int = 12
+    k: int = setting(12, lo=1, hi=MAX_K)
     """neighbours retrieved for one LWR prediction (the k nearest within max_distance)"""
-    min_points: int = 5
+    min_points: int = setting(5, lo=1)
     """LWR minimum set size: fewer neighbours within max_distance give q_default"""
-    max_distance: float = 0.3
+    max_distance: float = setting(0.3, lo=0.0, lo_open=True)
     """LWR distance threshold D in normalized joint units"""
-    bandwidth: float = 0.1
+    bandwidth: float = setting(0.1, lo=0.0, lo_open=True)
     """Gaussian LWR bandwidth h in normalized joint units"""
-    ridge: float = 1e-3
+    ridge: float = setting(1e-3, lo=0.0)
     """ridge regularisation of the LWR slopes (weights normalised to sum 1)"""
     q_default: float = -100.0
     """value predicted outside the IVH or with too few points (-100 = -1 / (1 - gamma))"""
-    alpha: float = 1.0
+    alpha: float = setting(1.0, lo=0.0, lo_open=True, hi=1.0)
     """Q-learning step size, also the neighbour update rate"""
-    gamma: float = 0.99
+    gamma: float = setting(0.99, lo=0.0, hi=1.0)
     """discount factor"""
-    epsilon: float = 0.05
+    epsilon: float = setting(0.05, lo=0.0, hi=1.0)
     """probability of a uniform random action while exploring"""
-    action_weight: float = 1.0
+    action_weight: float = setting(1.0, lo=0.0, lo_open=True)
     """scale of the range-normalized action in the joint distance"""
-    action_candidates: int = 9
+    action_candidates: int = setting(9, lo=2)
     """coarse (and fine) grid size per action dimension for a Box action search"""
-    novelty_radius: float = 0.0
+    novelty_radius: float = setting(0.0, lo=0.0)
     """store a point only if no stored point is this close (0 = store at every step)"""
 
     def __post_init__(self) -> None:
-        for name in ("k", "min_points", "action_candidates"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ValueError(f"hedger {name} must be an integer >= 1, got {v!r}")
-        if self.k > MAX_K:
-            raise ValueError(f"hedger k must be <= {MAX_K}, got {self.k!r}")
+        check(self, "hedger")  # types and the bounds above
         if self.min_points > self.k:
             raise ValueError(f"hedger min_points ({self.min_points}) must not exceed k ({self.k})")
-        if self.action_candidates < 2:
-            raise ValueError(
-                f"hedger action_candidates must be >= 2, got {self.action_candidates!r}"
-            )
-        for name in ("max_distance", "bandwidth", "action_weight"):
-            v = getattr(self, name)
-            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
-                raise ValueError(f"hedger {name} must be a finite number > 0, got {v!r}")
-        for name in ("ridge", "novelty_radius"):
-            v = getattr(self, name)
-            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
-                raise ValueError(f"hedger {name} must be a finite number >= 0, got {v!r}")
-        if not (isinstance(self.q_default, int | float) and math.isfinite(self.q_default)):
-            raise ValueError(f"hedger q_default must be a finite number, got {self.q_default!r}")
-        if not 0 < self.alpha <= 1:
-            raise ValueError(f"hedger alpha must lie in (0, 1], got {self.alpha!r}")
-        if not 0 <= self.gamma <= 1:
-            raise ValueError(f"hedger gamma must lie in [0, 1], got {self.gamma!r}")
-        if not 0 <= self.epsilon <= 1:
-            raise ValueError(f"hedger epsilon must lie in [0, 1], got {self.epsilon!r}")
 
 
 class GrowingIndex:

@@ -51,11 +51,11 @@ from __future__ import annotations
 
 import itertools
 import json
-import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
+from navbot.config import check, setting
 from navbot.learners.base import Learner, rng_from_state_array, rng_state_array
 from navbot.learners.hedger import GrowingIndex
 from navbot.spaces import Box, Discrete, check_array
@@ -69,77 +69,43 @@ MAX_ACTIVE = 4096
 
 @dataclass
 class SarsaLambdaConfig:
-    tau_s: float = 0.1
+    tau_s: float = setting(0.1, lo=0.0, lo_open=True)
     """activation radius: cases closer than this (normalized units) take part"""
-    delta_s: float = 0.03
+    delta_s: float = setting(0.03, lo=0.0, lo_open=True)
     """density threshold: a case is stored when none lies within this distance"""
-    state_width: float = 0.05
+    state_width: float = setting(0.05, lo=0.0, lo_open=True)
     """width of the Gaussian state kernel Ks (normalized units)"""
-    action_width: float = 0.0
+    action_width: float = setting(0.0, lo=0.0)
     """width of the Gaussian action kernel Ka (normalized units); 0 = nearest grid action"""
-    rho: float = 0.8
+    rho: float = setting(0.8, lo=0.0, hi=1.0)
     """eq. 5 mixing: weight of the per-action values q_ij against the case average Q_i"""
-    alpha: float = 0.3
+    alpha: float = setting(0.3, lo=0.0, lo_open=True, hi=1.0)
     """step size (divided by |grad|^2 when normalized)"""
     normalized: bool = True
     """normalized-LMS step: divide alpha by the squared gradient norm of the current step"""
-    gamma: float = 0.99
+    gamma: float = setting(0.99, lo=0.0, hi=1.0)
     """discount factor"""
-    lam: float = 0.9
+    lam: float = setting(0.9, lo=0.0, hi=1.0)
     """trace decay lambda"""
-    traces: str = "replacing"
+    traces: str = setting("replacing", choices=TRACE_KINDS)
     """'replacing' (e = max(gamma lambda e, grad)) or 'accumulating' (e = gamma lambda e + grad)"""
-    epsilon: float = 0.05
+    epsilon: float = setting(0.05, lo=0.0, hi=1.0)
     """probability of a uniform random action while exploring"""
     q_init: float = 0.0
     """values of a case created where no case is active (0 is optimistic)"""
-    action_bins: int = 3
+    action_bins: int = setting(3, lo=2, hi=MAX_GRID)
     """grid actions per dimension when the action space is a Box"""
-    max_active: int = 64
+    max_active: int = setting(64, lo=1, hi=MAX_ACTIVE)
     """at most this many nearest cases are activated"""
-    state_weights: list[float] = field(default_factory=list)
+    state_weights: list[float] = setting(default_factory=list, lo=0.0, lo_open=True)
     """per-dimension weights of the normalized distance (empty = all 1)"""
 
     def __post_init__(self) -> None:
-        for name in ("tau_s", "delta_s", "state_width"):
-            v = getattr(self, name)
-            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
-                raise ValueError(f"sarsa-lambda {name} must be a finite number > 0, got {v!r}")
+        check(self, "sarsa-lambda")  # types and the bounds above
         if self.delta_s > self.tau_s:
             raise ValueError(
                 f"sarsa-lambda delta_s ({self.delta_s}) must not exceed tau_s ({self.tau_s}): "
                 "a new case must lie among the activated ones"
-            )
-        if not (math.isfinite(self.action_width) and self.action_width >= 0):
-            raise ValueError(f"sarsa-lambda action_width must be >= 0, got {self.action_width!r}")
-        for name, lo_open in (("rho", False), ("alpha", True), ("gamma", False), ("lam", False)):
-            v = getattr(self, name)
-            if not (0 < v <= 1 if lo_open else 0 <= v <= 1):
-                form = "(0, 1]" if lo_open else "[0, 1]"
-                raise ValueError(f"sarsa-lambda {name} must lie in {form}, got {v!r}")
-        if self.traces not in TRACE_KINDS:
-            raise ValueError(
-                f"sarsa-lambda traces must be one of {TRACE_KINDS}, got {self.traces!r}"
-            )
-        if not 0 <= self.epsilon <= 1:
-            raise ValueError(f"sarsa-lambda epsilon must lie in [0, 1], got {self.epsilon!r}")
-        if not (isinstance(self.q_init, int | float) and math.isfinite(self.q_init)):
-            raise ValueError(f"sarsa-lambda q_init must be a finite number, got {self.q_init!r}")
-        for name, lo, hi in (("action_bins", 2, MAX_GRID), ("max_active", 1, MAX_ACTIVE)):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
-                raise ValueError(
-                    f"sarsa-lambda {name} must be an integer in [{lo}, {hi}], got {v!r}"
-                )
-        if not isinstance(self.normalized, bool):
-            raise ValueError(
-                f"sarsa-lambda normalized must be true or false, got {self.normalized!r}"
-            )
-        w = np.asarray(self.state_weights, dtype=np.float64)
-        if w.ndim != 1 or not np.all(np.isfinite(w)) or np.any(w <= 0):
-            raise ValueError(
-                f"sarsa-lambda state_weights must be a list of positive numbers, got "
-                f"{self.state_weights!r}"
             )
 
 

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from navbot.config import check, setting
 from navbot.learners.base import Learner, rng_from_state_array, rng_state_array
 from navbot.spaces import Box, Discrete
 
@@ -24,30 +25,21 @@ MAX_ENTRIES = 50_000_000
 
 @dataclass
 class TabularConfig:
-    bins: int = 100
+    bins: int = setting(100, lo=2)
     """cells per state dimension"""
-    alpha: float = 0.5
+    alpha: float = setting(0.5, lo=0.0, lo_open=True, hi=1.0)
     """step size"""
-    gamma: float = 0.99
+    gamma: float = setting(0.99, lo=0.0, hi=1.0)
     """discount factor"""
-    epsilon: float = 0.05
+    epsilon: float = setting(0.05, lo=0.0, hi=1.0)
     """probability of a random action while exploring"""
     q_init: float = 0.0
     """initial Q-value of every cell (0 is optimistic under -1 rewards)"""
-    action_bins: int = 3
+    action_bins: int = setting(3, lo=2)
     """actions per dimension when the action space is a Box"""
 
     def __post_init__(self) -> None:
-        if not isinstance(self.bins, int) or self.bins < 2:
-            raise ValueError(f"tabular bins must be an integer >= 2, got {self.bins!r}")
-        if not 0 < self.alpha <= 1:
-            raise ValueError(f"tabular alpha must lie in (0, 1], got {self.alpha!r}")
-        if not 0 <= self.gamma <= 1:
-            raise ValueError(f"tabular gamma must lie in [0, 1], got {self.gamma!r}")
-        if not 0 <= self.epsilon <= 1:
-            raise ValueError(f"tabular epsilon must lie in [0, 1], got {self.epsilon!r}")
-        if not isinstance(self.action_bins, int) or self.action_bins < 2:
-            raise ValueError(f"tabular action_bins must be an integer >= 2, got {self.action_bins}")
+        check(self, "tabular")  # types and the bounds above
 
 
 class TabularQ(Learner):
