@@ -107,6 +107,52 @@ def test_served_brain_matches_in_process_brain(served):
         assert st[k] == ls[k], k
 
 
+def test_busy_poll_server_and_client_act_as_blocking_ones():
+    """A busy-polling server and client (navbot.serve.busy_poll) give the same actions as
+    in-process NavBrain, also for a request after the polling window has run out."""
+    with ServerThread(ServeConfig(port=0, busy_poll=0.0005)) as st:
+        c = _client(st, busy_poll=0.0005)
+        c.create("bp", OBS_SPACE, ACT_SPACE, seed=5)
+        local = NavBrain(OBS_SPACE, ACT_SPACE, seed=5)
+        world = MountainCar(max_episode_steps=50)
+        obs, _ = world.reset(seed=1)
+        for t in range(60):
+            if t % 30 == 29:
+                time.sleep(0.005)  # past both windows: both sides block, then wake
+            a = c.act(obs.tolist())
+            assert a == local.act(obs)
+            obs2, r, term, trunc, _ = world.step(a)
+            fo = obs2.tolist() if trunc else None
+            c.reward(r, terminal=term, truncated=trunc, final_obs=fo)
+            local.reward(r, terminal=term, truncated=trunc, final_obs=fo)
+            obs = world.reset()[0] if term or trunc else obs2
+        assert c.stats()["brain"]["transitions"] == local.stats()["transitions"]
+        c.close()
+    for bad in (-1.0, 0.5, float("nan")):
+        with pytest.raises(ValueError, match="busy_poll"):
+            ServeConfig(busy_poll=bad)
+    with pytest.raises(ValueError, match="busy_poll"):
+        Client(port=1, busy_poll=1.0)
+
+
+def test_busy_poll_selector_returns_events_and_honours_timeouts():
+    import selectors
+
+    from navbot.serve.busy_poll import BusyPollSelector
+
+    a, b = socket.socketpair()
+    sel = BusyPollSelector(0.001)
+    sel.register(a, selectors.EVENT_READ)
+    assert sel.select(0.002) == []  # nothing to read: returns after the timeout
+    b.send(b"x")
+    assert [key.fileobj for key, _ in sel.select(None)] == [a]
+    a.recv(1)
+    assert sel.select(0) == []
+    sel.close()
+    a.close()
+    b.close()
+
+
 def test_connections_share_a_brain_with_namespaced_agents(served):
     """Two game instances both use agent 0: their transitions never mix."""
     a, b = _client(served), _client(served)

@@ -59,12 +59,28 @@ def add_arguments(p) -> None:
         default="latency,batch,throughput,floor,fuzz",
         help="which figures to measure, comma-separated",
     )
+    p.add_argument(
+        "--busy-poll-us",
+        type=float,
+        default=200.0,
+        help="also time a second server started with this --busy-poll-us, its client "
+        "polling as long (0: skip those rows)",
+    )
+    p.add_argument(
+        "--placement",
+        choices=("os", "spread", "same"),
+        default="os",
+        help="CPUs of the server(s) and this process: os leaves it to the scheduler; spread "
+        "pins the servers to the last CPU and this process to the first (what an idle "
+        "machine's scheduler does); same pins all to the first",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", default=None, help="also write the figures to this JSON file")
 
 
-def _start_server(store: str) -> tuple[subprocess.Popen, int]:
+def _start_server(store: str, busy_poll_us: float = 0.0) -> tuple[subprocess.Popen, int]:
     cmd = [sys.executable, "-m", "navbot", "serve", "--port", "0", "--max-message-bytes", "65536"]
+    cmd += ["--busy-poll-us", f"{busy_poll_us:g}"]
     env = dict(os.environ)
     root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
@@ -107,11 +123,11 @@ class _Local:
 class _Remote:
     """One bot ticking a served brain: sequential (two round trips) or pipelined (one)."""
 
-    def __init__(self, port: int, name: str, seed: int, pipelined: bool):
+    def __init__(self, port: int, name: str, seed: int, pipelined: bool, busy_poll: float = 0.0):
         from navbot.serve import Client
         from navbot.worlds import MountainCar
 
-        self.c = Client(port=port, timeout=300)
+        self.c = Client(port=port, timeout=300, busy_poll=busy_poll)
         self.c.create(name, OBS, ACTS, seed=seed, preset=PRESET["preset"])
         self.world = MountainCar(max_episode_steps=200)
         self.obs = self.world.reset(seed=seed)[0]
@@ -183,11 +199,13 @@ class _LocalBatch:
 
 
 class _RemoteBatch(_LocalBatch):
-    def __init__(self, port: int, name: str, bots: int, seed: int, pipelined: bool):
+    def __init__(
+        self, port: int, name: str, bots: int, seed: int, pipelined: bool, busy_poll: float = 0.0
+    ):
         super().__init__(bots, seed)
         from navbot.serve import Client
 
-        self.c = Client(port=port, timeout=300)
+        self.c = Client(port=port, timeout=300, busy_poll=busy_poll)
         self.c.create(name, OBS, ACTS, seed=seed, preset=PRESET["preset"])
         self.pipelined = pipelined
         self.last = None
@@ -222,6 +240,20 @@ class _RemoteBatch(_LocalBatch):
             fresh = self.rng.uniform(self.box.low, self.box.high, size=self.S.shape)
             self.S = np.where(term[:, None], fresh, S2)
         return out
+
+
+def _place(placement: str, server_pids: list[int]) -> str:
+    """Pin the servers and this process as ``--placement`` says; returns what was done."""
+    if placement == "os":
+        return "os"
+    cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+    if len(cpus) < 2:
+        return f"os ({placement} needs 2 CPUs and sched_setaffinity)"
+    server_cpu = cpus[-1] if placement == "spread" else cpus[0]
+    for pid in server_pids:
+        os.sched_setaffinity(pid, {server_cpu})
+    os.sched_setaffinity(0, {cpus[0]})
+    return f"{placement} (servers on CPU {server_cpu}, bench on CPU {cpus[0]})"
 
 
 def _server_cpu(bot) -> float:
@@ -380,119 +412,148 @@ def _pct(x: np.ndarray) -> tuple[float, float]:
     return float(np.percentile(x, 50)), float(np.percentile(x, 99))
 
 
+def _latency_part(args, res: dict, port: int, busy_port: int | None, busy_row: str) -> None:
+    spin = args.busy_poll_us / 1e6
+    bots = {
+        "in-process": _Local(args.seed),
+        "served": _Remote(port, "lat1", args.seed, pipelined=False),
+        "served, pipelined": _Remote(port, "lat1p", args.seed, pipelined=True),
+    }
+    if busy_port is not None:
+        bots[busy_row] = _Remote(busy_port, "lat1b", args.seed, False, busy_poll=spin)
+    one, one_cpu = _round_robin(bots, args.ticks, args.rounds)
+    print(f"  one bot, act+reward, {len(one['in-process'])} ticks (us, wall):")
+    _report_latencies(res, "one", one, ratio_digits=1)
+    _print_cpu(res, "one", one_cpu)
+    for row in ("served", busy_row) if busy_port is not None else ("served",):
+        p50 = res[f"one_{row}"]["p50_us"]
+        res["floor_one_bot_p50" + ("" if row == "served" else "_busy_poll")] = p50 <= 150
+        print(f"    floor: {row} p50 {p50:.1f} us <= 150 us: {'met' if p50 <= 150 else 'MISSED'}")
+
+
+def _batch_part(args, res: dict, port: int, busy_port: int | None, busy_row: str) -> None:
+    n, seed = args.bots, args.seed
+    bots = {
+        "in-process": _LocalBatch(n, seed),
+        "served": _RemoteBatch(port, "bat", n, seed, pipelined=False),
+        "served, pipelined": _RemoteBatch(port, "batp", n, seed, True),
+    }
+    if busy_port is not None:
+        bots[busy_row] = _RemoteBatch(busy_port, "batb", n, seed, False, args.busy_poll_us / 1e6)
+    bat, bat_cpu = _round_robin(bots, args.batch_ticks, args.rounds)
+    print(
+        f"  {n} bots per message, act_batch+reward_batch, "
+        f"{len(bat['in-process'])} ticks (us, wall):"
+    )
+    base = _report_latencies(res, "batch", bat, ratio_digits=2)
+    _print_cpu(res, "batch", bat_cpu)
+    ratio = res["batch_served"]["p50_us"] / base[0]
+    res["batch_ratio"] = ratio
+    res["floor_batch"] = ratio <= 3.0
+    print(
+        f"    floor: served / in-process p50 {ratio:.2f}x <= 3x: "
+        f"{'met' if ratio <= 3 else 'MISSED'}"
+    )
+
+
+def _throughput_part(args, res: dict, port: int, clients: list[int]) -> None:
+    print(f"  throughput, clients sharing one brain, {args.client_ticks} ticks each:")
+    res["throughput"] = []
+    for n in clients:
+        t = _throughput(port, f"tp{n}", n, args.client_ticks, args.seed)
+        res["throughput"].append(t)
+        print(
+            f"    {n:>4} client(s): {t['ticks_per_s']:9,.0f} act+reward ticks/s "
+            f"({t['seconds']:.1f} s), stats match: {t['stats_match']}"
+        )
+
+
+def _floor_part(args, res: dict, port: int) -> None:
+    print(f"  floor run: {args.floor_clients} clients x {args.floor_ticks} ticks ...", flush=True)
+    t = _throughput(port, "floor", args.floor_clients, args.floor_ticks, args.seed, progress=True)
+    res["floor_run"] = t
+    print(
+        f"    {t['sent_acts']:,} acts sent, brain ticks {t['brain_ticks']:,}, transitions "
+        f"{t['brain_transitions']:,}, dropped {t['brain_dropped']}, pending "
+        f"{t['brain_pending']}, errors {t['errors']}, terminals {t['brain_terminals']}/"
+        f"{t['sent_terminals']}, truncations {t['brain_truncations']}/"
+        f"{t['sent_truncations']}; {t['ticks_per_s']:,.0f} ticks/s over {t['seconds']:.0f} s"
+    )
+    print(f"    floor: no error, no lost transition, stats match: {t['stats_match']}")
+
+
+def _fuzz_part(args, res: dict, port: int) -> None:
+    from navbot.serve.fuzz import run_fuzz
+
+    f = run_fuzz(port, args.fuzz, seed=args.seed, max_bytes=65536)
+    res["fuzz"] = f
+    clean = (
+        f["error_replies"] == args.fuzz
+        and f["ok_replies"] == f["internal"] == f["hangs"] == f["crashes"] == 0
+        and f["state_changed"] == 0
+        and f["server_alive"]
+    )
+    res["floor_fuzz"] = clean
+    print(
+        f"  fuzz: {f['sent']:,} malformed lines, {f['error_replies']:,} error replies, "
+        f"{f['ok_replies']} accepted, {f['internal']} internal, {f['crashes']} crashes, "
+        f"{f['hangs']} hangs, {f['state_changed']} state changes ({f['seconds']:.1f} s): "
+        f"{'clean' if clean else 'NOT CLEAN'}"
+    )
+
+
+def _load() -> float:
+    return os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+
+
 def run(args) -> int:
     from navbot.io import atomic_write_json
-    from navbot.serve.fuzz import run_fuzz
+    from navbot.warmup import warmup
 
     clients = [int(s) for s in str(args.clients).split(",") if s.strip()]
     if args.ticks < args.rounds or args.rounds < 1 or args.bots < 1 or not clients:
         raise ValueError("--ticks must be >= --rounds >= 1, --bots >= 1, --clients non-empty")
+    if not 0 <= args.busy_poll_us <= 10_000:
+        raise ValueError(f"--busy-poll-us must be in [0, 10000], got {args.busy_poll_us}")
     PRESET["preset"] = args.preset
     parts = {x.strip() for x in str(args.parts).split(",") if x.strip()}
     unknown = parts - {"latency", "batch", "throughput", "floor", "fuzz"}
     if unknown:
         raise ValueError(f"--parts: unknown part(s) {sorted(unknown)}")
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    load = _load()
     store = tempfile.mkdtemp(prefix="navbot-bench-serve-")  # the fuzz saves its brain here
     server, port = _start_server(store)
+    servers, busy_port = [server], None
+    if args.busy_poll_us > 0 and parts & {"latency", "batch"}:
+        busy, busy_port = _start_server(store, args.busy_poll_us)
+        servers.append(busy)
+    busy_row = f"served, busy-poll {args.busy_poll_us:g} us"
     res: dict = {"load_average_start": load, "cores": os.cpu_count(), "preset": args.preset}
+    res["placement"] = _place(args.placement, [s.pid for s in servers])
+    warmup()  # compiled kernels here too before anything is timed, not their Python twins
     try:
         print(
             f"navbot serve bench: server pid {server.pid} on 127.0.0.1:{port}; "
-            f"preset {args.preset}; 1-min load average {load:.1f} on {os.cpu_count()} cores"
+            f"preset {args.preset}; placement {res['placement']}; "
+            f"1-min load average {load:.1f} on {os.cpu_count()} cores"
         )
         if "latency" in parts:
-            one, one_cpu = _round_robin(
-                {
-                    "in-process": _Local(args.seed),
-                    "served": _Remote(port, "lat1", args.seed, pipelined=False),
-                    "served, pipelined": _Remote(port, "lat1p", args.seed, pipelined=True),
-                },
-                args.ticks,
-                args.rounds,
-            )
-            print(f"  one bot, act+reward, {len(one['in-process'])} ticks (us, wall):")
-            _report_latencies(res, "one", one, ratio_digits=1)
-            _print_cpu(res, "one", one_cpu)
-            p50 = res["one_served"]["p50_us"]
-            res["floor_one_bot_p50"] = p50 <= 150.0
-            print(
-                f"    floor: served p50 {p50:.1f} us <= 150 us: {'met' if p50 <= 150 else 'MISSED'}"
-            )
-
+            _latency_part(args, res, port, busy_port, busy_row)
         if "batch" in parts:
-            bat, bat_cpu = _round_robin(
-                {
-                    "in-process": _LocalBatch(args.bots, args.seed),
-                    "served": _RemoteBatch(port, "bat", args.bots, args.seed, pipelined=False),
-                    "served, pipelined": _RemoteBatch(port, "batp", args.bots, args.seed, True),
-                },
-                args.batch_ticks,
-                args.rounds,
-            )
-            print(
-                f"  {args.bots} bots per message, act_batch+reward_batch, "
-                f"{len(bat['in-process'])} ticks (us, wall):"
-            )
-            base = _report_latencies(res, "batch", bat, ratio_digits=2)
-            _print_cpu(res, "batch", bat_cpu)
-            ratio = res["batch_served"]["p50_us"] / base[0]
-            res["batch_ratio"] = ratio
-            res["floor_batch"] = ratio <= 3.0
-            print(
-                f"    floor: served / in-process p50 {ratio:.2f}x <= 3x: "
-                f"{'met' if ratio <= 3 else 'MISSED'}"
-            )
-
+            _batch_part(args, res, port, busy_port, busy_row)
         if "throughput" in parts:
-            print(f"  throughput, clients sharing one brain, {args.client_ticks} ticks each:")
-            res["throughput"] = []
-            for n in clients:
-                t = _throughput(port, f"tp{n}", n, args.client_ticks, args.seed)
-                res["throughput"].append(t)
-                print(
-                    f"    {n:>4} client(s): {t['ticks_per_s']:9,.0f} act+reward ticks/s "
-                    f"({t['seconds']:.1f} s), stats match: {t['stats_match']}"
-                )
+            _throughput_part(args, res, port, clients)
         if args.floor_ticks > 0 and "floor" in parts:
-            print(
-                f"  floor run: {args.floor_clients} clients x {args.floor_ticks} ticks ...",
-                flush=True,
-            )
-            t = _throughput(
-                port, "floor", args.floor_clients, args.floor_ticks, args.seed, progress=True
-            )
-            res["floor_run"] = t
-            print(
-                f"    {t['sent_acts']:,} acts sent, brain ticks {t['brain_ticks']:,}, transitions "
-                f"{t['brain_transitions']:,}, dropped {t['brain_dropped']}, pending "
-                f"{t['brain_pending']}, errors {t['errors']}, terminals {t['brain_terminals']}/"
-                f"{t['sent_terminals']}, truncations {t['brain_truncations']}/"
-                f"{t['sent_truncations']}; {t['ticks_per_s']:,.0f} ticks/s over "
-                f"{t['seconds']:.0f} s"
-            )
-            print(f"    floor: no error, no lost transition, stats match: {t['stats_match']}")
+            _floor_part(args, res, port)
         if args.fuzz > 0 and "fuzz" in parts:
-            f = run_fuzz(port, args.fuzz, seed=args.seed, max_bytes=65536)
-            res["fuzz"] = f
-            clean = (
-                f["error_replies"] == args.fuzz
-                and f["ok_replies"] == f["internal"] == f["hangs"] == f["crashes"] == 0
-                and f["state_changed"] == 0
-                and f["server_alive"]
-            )
-            res["floor_fuzz"] = clean
-            print(
-                f"  fuzz: {f['sent']:,} malformed lines, {f['error_replies']:,} error replies, "
-                f"{f['ok_replies']} accepted, {f['internal']} internal, {f['crashes']} crashes, "
-                f"{f['hangs']} hangs, {f['state_changed']} state changes ({f['seconds']:.1f} s): "
-                f"{'clean' if clean else 'NOT CLEAN'}"
-            )
+            _fuzz_part(args, res, port)
     finally:
-        server.terminate()
-        server.wait(60)
+        for srv in servers:
+            srv.terminate()
+        for srv in servers:
+            srv.wait(60)
         shutil.rmtree(store, ignore_errors=True)
-    res["load_average_end"] = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    res["load_average_end"] = _load()
     print(f"  (1-min load average at the end {res['load_average_end']:.1f})")
     if args.json:
         atomic_write_json(args.json, res)

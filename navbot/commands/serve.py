@@ -6,6 +6,8 @@ import os
 
 from navbot.commands.common import nonnegative_int, positive_int
 
+BUSY_POLL_US = 200.0  # measured: docs/notes/issue-15.md (session 3)
+
 
 def register(sub) -> None:
     p = sub.add_parser(
@@ -33,6 +35,13 @@ def register(sub) -> None:
     p.add_argument(
         "--max-plan-updates", type=positive_int, default=10_000, help="cap of its max_updates"
     )
+    p.add_argument(
+        "--busy-poll-us",
+        type=float,
+        default=BUSY_POLL_US,
+        help="microseconds to poll without blocking after a request, so that the next one "
+        "finds the server awake (0: block at once; see docs/protocol.md)",
+    )
     p.set_defaults(func=run)
 
 
@@ -52,5 +61,6 @@ def run(args) -> int:
         max_brains=args.max_brains,
         max_plan_seconds=args.max_plan_seconds,
         max_plan_updates=args.max_plan_updates,
+        busy_poll=args.busy_poll_us / 1e6,
     )
     return serve(config, log=lambda text: print(text, flush=True))

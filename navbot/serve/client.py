@@ -12,13 +12,18 @@ come back in order (one round trip for a reward and the next act).
 from __future__ import annotations
 
 import json
+import os
+import selectors
 import socket
+import time
 
 import numpy as np
 
 from navbot.serve.protocol import PROTOCOL_VERSION
 
 __all__ = ["Client", "ServeError"]
+
+_yield = getattr(os, "sched_yield", lambda: None)
 
 
 class ServeError(ValueError):
@@ -47,10 +52,18 @@ class Client:
         token: str | None = None,
         timeout: float | None = 30.0,
         version: str = PROTOCOL_VERSION,
+        busy_poll: float = 0.0,
     ):
+        if not isinstance(busy_poll, int | float) or not 0 <= busy_poll <= 0.01:
+            raise ValueError(f"busy_poll must be in [0, 0.01] seconds, got {busy_poll!r}")
         self.sock = socket.create_connection((host, port), timeout=timeout)
         self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self.busy_poll = float(busy_poll)
         self._buf = b""
+        self._dec = json.JSONDecoder().decode
+        self._poll = selectors.DefaultSelector() if busy_poll > 0 else None
+        if self._poll is not None:
+            self._poll.register(self.sock, selectors.EVENT_READ)
         self._enc = json.JSONEncoder(separators=(",", ":"), default=_default).encode
         hello = {"op": "hello", "v": version, "client": "navbot.serve.Client"}
         if token is not None:
@@ -68,13 +81,22 @@ class Client:
         self.sock.sendall(data)
 
     def receive(self) -> dict:
-        """The next reply, as a dict (errors are not raised here)."""
+        """The next reply, as a dict (errors are not raised here). With ``busy_poll``, the
+        socket is polled without blocking that many seconds first (navbot.serve.busy_poll
+        says why)."""
         buf = self._buf
+        end = None
         while True:
             nl = buf.find(b"\n")
             if nl >= 0:
                 self._buf = buf[nl + 1 :]
-                return json.loads(buf[:nl])
+                return self._dec(buf[:nl].decode())
+            if end is None and self.busy_poll > 0:
+                end = time.monotonic() + self.busy_poll
+            if end is not None and time.monotonic() < end:
+                if not self._poll.select(0):  # recv itself would wait out the timeout first
+                    _yield()
+                    continue
             chunk = self.sock.recv(1 << 16)
             if not chunk:
                 self._buf = buf
@@ -162,6 +184,9 @@ class Client:
         return self.request({"op": "close"})["abandoned"]
 
     def close(self) -> None:
+        if self._poll is not None:
+            self._poll.close()
+            self._poll = None
         try:
             self.sock.close()
         except OSError:

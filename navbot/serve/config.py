@@ -36,14 +36,18 @@ class ServeConfig:
     """largest max_seconds of one plan request (every client waits meanwhile)"""
     max_plan_updates: int = 10_000
     """largest max_updates of one plan request"""
+    busy_poll: float = 0.0
+    """seconds the event loop polls without blocking after a request (navbot.serve.busy_poll)"""
 
     def __post_init__(self) -> None:
         if not isinstance(self.port, int) or not 0 <= self.port <= 65535:
             raise ValueError(f"serve port must be an integer in 0..65535, got {self.port!r}")
-        for name in ("autosave", "max_rate", "max_plan_seconds"):
+        for name in ("autosave", "max_rate", "max_plan_seconds", "busy_poll"):
             v = getattr(self, name)
             if not isinstance(v, int | float) or not np.isfinite(v) or v < 0:
                 raise ValueError(f"serve {name} must be a finite number >= 0, got {v!r}")
+        if self.busy_poll > 0.01:
+            raise ValueError(f"serve busy_poll must be at most 0.01 s, got {self.busy_poll!r}")
         if self.max_rate <= 0:
             raise ValueError(f"serve max_rate must be > 0, got {self.max_rate!r}")
         for name in ("max_message_bytes", "burst", "max_brains", "max_agents", "max_plan_updates"):

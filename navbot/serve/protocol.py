@@ -83,10 +83,15 @@ def _no_constants(name: str):
     raise ValueError(f"{name} is not JSON")
 
 
+# one decoder and one encoder for every line (json.loads/dumps with options build new ones)
+_decode = json.JSONDecoder(parse_constant=_no_constants).decode
+_encode = json.JSONEncoder(separators=(",", ":"), allow_nan=False).encode
+
+
 def decode_request(line: bytes) -> dict:
     """Parse one request line (without its newline) into a dict with a str ``op``."""
     try:
-        msg = json.loads(line, parse_constant=_no_constants)
+        msg = _decode(line.decode())  # UTF-8 only (json.loads would also take UTF-16/32)
     except (ValueError, RecursionError) as exc:  # JSONDecodeError and UnicodeDecodeError
         text = str(exc)
         raise ProtocolError("malformed", f"not a JSON line: {text[:200]}") from None
@@ -100,7 +105,7 @@ def decode_request(line: bytes) -> dict:
 
 def encode(obj: dict) -> bytes:
     """One reply line; numpy values become plain JSON, NaN/inf are refused."""
-    return json.dumps(obj, separators=(",", ":"), allow_nan=False).encode() + b"\n"
+    return _encode(obj).encode() + b"\n"
 
 
 def jsonable(value):

@@ -9,6 +9,7 @@ from __future__ import annotations
 import asyncio
 import signal
 
+from navbot.serve.busy_poll import new_event_loop
 from navbot.serve.config import ServeConfig
 from navbot.serve.protocol import PROTOCOL_VERSION
 from navbot.serve.server import Server
@@ -45,7 +46,8 @@ def run(config: ServeConfig, ready=None, log=print) -> int:
         if ready is not None:
             ready(server)
 
-    return asyncio.run(_main(config, announce, log))
+    with asyncio.Runner(loop_factory=lambda: new_event_loop(config.busy_poll)) as runner:
+        return runner.run(_main(config, announce, log))
 
 
 class ServerThread:
@@ -60,7 +62,7 @@ class ServerThread:
 
         self.config = config
         self.server: Server | None = None
-        self._loop = asyncio.new_event_loop()
+        self._loop = new_event_loop(config.busy_poll)
         self._ready = threading.Event()
         self._error: BaseException | None = None
         self._thread = threading.Thread(target=self._run, daemon=True, name="navbot-serve")
