@@ -148,3 +148,63 @@ def test_the_memory_grows_with_cases_added_in_bulk():
     drive(w, L, 300)
     assert L.memory.case_capacity >= L.cases.capacity >= 3000
     assert L.stats()["remembered"] > 0
+
+
+def _drive_pair(A, B, steps, hook=None, seed=0):
+    """Drive two learners through the same Mountain-Car transitions (A's actions)."""
+    w = make_world("mountain-car")
+    obs, _ = w.reset(seed=seed)
+    a = A.act(obs)
+    B.act(obs)
+    for t in range(steps):
+        if hook is not None:
+            hook(t)
+        nxt, r, term, trunc, _ = w.step(a)
+        if term or trunc:
+            for L in (A, B):
+                L.learn(obs, a, r, nxt, term)
+                L.end_episode()
+            obs, _ = w.reset()
+            a = A.act(obs)
+            B.act(obs)
+        else:
+            a_prev = a
+            a = A.learn_act(obs, a_prev, r, nxt)
+            assert B.learn_act(obs, a_prev, r, nxt) == a
+            obs = nxt
+
+
+@pytest.mark.filterwarnings("ignore:case base is full")
+@pytest.mark.parametrize("extra", [{}, {"max_cases": 150}, {"index": "brute"}])
+def test_the_active_set_caches_change_nothing_bit_for_bit(extra):
+    # the replay cache (arena) and the s' -> s reuse against fresh queries every time:
+    # with insertions, LRU evictions, a density change and a bulk insertion on the way
+    _, A = car_learner({**PLAN, **extra}, seed=5)
+    _, B = car_learner({**PLAN, **extra, "replay_cache": 0}, seed=5)
+
+    def hook(t):
+        B.cases.pmeta[0] = -1  # B never reuses the last s' active set
+        if t == 700:
+            for L in (A, B):
+                L.cases.set_density(0.08, 0.02, 0.04)
+        if t == 1000:
+            for L in (A, B):
+                L.cases.add_cases(np.array([[-0.5, 0.0], [-0.4, 0.01]]), np.zeros((2, 3)))
+                L._grow()
+
+    _drive_pair(A, B, 1400, hook)
+    n = A.cases.n
+    assert n == B.cases.n and n > 20
+    np.testing.assert_array_equal(A.cases.Q[:n], B.cases.Q[:n])
+    mem = A.memory
+    hits = (mem.CT >= A.cases.clock[1]).sum()
+    assert hits > 50 and B.memory.AI.size == 0
+    assert A.plan(max_updates=300) == B.plan(max_updates=300) == 300
+    np.testing.assert_array_equal(A.cases.Q[:n], B.cases.Q[:n])
+
+
+def test_replay_cache_is_validated():
+    with pytest.raises(ValueError, match="replay_cache"):
+        CaseBasedConfig(preset="planning", replay_cache=-1)
+    with pytest.raises(ValueError, match="replay_cache"):
+        CaseBasedConfig(preset="planning", replay_cache=1.5)

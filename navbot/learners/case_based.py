@@ -175,7 +175,7 @@ class CaseBasedLearner(Learner):
         if c.replay > 0:
             self.memory = TransitionMemory(
                 self.cases.capacity, N, d, self.grid.shape[1], c.memory, c.replay_recent,
-                self.seed,
+                self.seed, c.replay_cache,
             )  # fmt: skip
             self.plan_params = PlanParams(
                 memory=int(c.memory),
@@ -185,6 +185,7 @@ class CaseBasedLearner(Learner):
                 surprise_reward=float(c.surprise_reward),
                 surprise_case=c.surprise_scope == "case",
             )
+        self._rows = list(self.grid)  # the grid actions' rows, without a view per call
         self._an = np.zeros(self.grid.shape[1])
         self._dshape = (d,)
         self._out1 = (
@@ -225,7 +226,7 @@ class CaseBasedLearner(Learner):
         """The normalized kernel coordinates of an action."""
         if self.discrete:
             if type(action) is int and 0 <= action < self.n_actions:
-                return self.grid[action]
+                return self._rows[action]
             return self.grid[self.action_space.check("action", action)]
         a = self.action_space.check("action", action)
         return (a - self.a_low) / self.a_span
@@ -271,7 +272,7 @@ class CaseBasedLearner(Learner):
     def act(self, state, explore: bool = True):
         s = self._vec("state", state)
         c = self.config
-        if explore and self.rng.random() < c.epsilon:
+        if explore and c.epsilon > 0 and self.rng.random() < c.epsilon:
             if self.discrete:
                 return int(self.rng.integers(self.n_actions))
             return self.a_low + self.rng.random(self.grid.shape[1]) * self.a_span
@@ -330,7 +331,8 @@ class CaseBasedLearner(Learner):
         if not self._r_lo <= reward <= self._r_hi:
             self._widen(reward)
         cb = self.cases
-        if cb.n + 1 > cb.capacity or self._mem_cap != cb.capacity:
+        cap = cb.Z.shape[0]
+        if cb.meta_i[0] >= cap or self._mem_cap != cap:
             self._grow()
         return s, an, reward, s2
 
@@ -472,7 +474,7 @@ class CaseBasedLearner(Learner):
     def _finish_act(self, idx: int, an: np.ndarray, explore: bool):
         """The action ``act`` returns given the greedy (idx, an): the same draws, in order."""
         c = self.config
-        if explore and self.rng.random() < c.epsilon:
+        if explore and c.epsilon > 0 and self.rng.random() < c.epsilon:
             if self.discrete:
                 return int(self.rng.integers(self.n_actions))
             return self.a_low + self.rng.random(self.grid.shape[1]) * self.a_span

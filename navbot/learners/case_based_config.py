@@ -23,6 +23,7 @@ WIDTHS = (1e-6, 1e6)  # tau_s, delta_s, sigma_s, sigma_a, state weights
 MAX_CASES = 10**9
 MAX_GRID = 2048  # grid actions N; the action-kernel table U is N x N
 MAX_FRBA_ITERS = 64
+MAX_CACHE = 2**16  # arena elements per case
 MAX_QUERY_CELLS = 2**16  # hash-grid cells one query may visit
 NORMALIZE = ("nlms", "none", "nlms-residual")
 INITS = ("paper", "interpolate", "constant")
@@ -131,6 +132,10 @@ class CaseBasedConfig:
     surprise_scope: str = "action"
     """planning: a surprise drops that case-action's stale entries ("action") or every
     action's entries of the case ("case")"""
+    replay_cache: int = 128
+    """planning: elements (a case id and a weight, 12 bytes) per case of the arena that
+    caches the replays' active sets (0: query at every replay; the values are the same
+    either way, bit for bit; a replay hits when its two active sets are in the arena)"""
 
     def __post_init__(self) -> None:
         if self.preset != "" and self.preset not in PRESETS:
@@ -223,6 +228,7 @@ def _check_choices(c: CaseBasedConfig) -> None:
         ("replay_recent", 0),
         ("memory", 1),
         ("case_budget", 1),
+        ("replay_cache", 0),
     ):
         v = getattr(c, name)
         if isinstance(v, bool) or not isinstance(v, int) or v < lo:
@@ -260,7 +266,8 @@ def _check_bounds(c: CaseBasedConfig) -> None:
     w = c.state_weights
     if w is not None and not all(lo <= x <= hi for x in w):
         raise ValueError(f"case-based state_weights must lie in [{lo}, {hi}], got {w!r}")
-    for name, top in (("max_cases", MAX_CASES), ("frba_iters", MAX_FRBA_ITERS)):
+    for name, top in (("max_cases", MAX_CASES), ("frba_iters", MAX_FRBA_ITERS),
+                      ("replay_cache", MAX_CACHE)):  # fmt: skip
         if getattr(c, name) > top:
             raise ValueError(f"case-based {name} must be <= {top}, got {getattr(c, name)!r}")
 

@@ -23,6 +23,7 @@ from navbot.learners.casebase_kernels import (
     _action_weights,
     _argmax,
     _best_action,
+    _bucket_of,
     _qbar,
     _query,
     _store,
@@ -123,7 +124,60 @@ _BEST = 5  # the buf row holding the best normalized action
 
 # -- the per-transition kernels -------------------------------------------------------
 @njit(cache=True)
-def _learn_step(ca, cp, ag, ap, lp, s, an, r, s2, terminal, replay):  # noqa: C901 numba kernel
+def _previous(ca, ids, d2):
+    """The active set at ``ca.z`` from the last transition's s' when ``z`` is that s' and
+    no case was stored, evicted or moved since (the change clock): fills ``ids``/``d2``
+    as ``_query`` would and returns its size, else -1."""
+    pm = ca.pmeta
+    k = pm[0]
+    if k < 0 or pm[1] != ca.clock[0]:
+        return -1
+    for t in range(ca.z.size):
+        if ca.z[t] != ca.pz[t]:
+            return -1
+    for p in range(k):
+        ids[p] = ca.pids[p]
+        d2[p] = ca.pd2[p]
+    return k
+
+
+@njit(cache=True)
+def _keep_next(ca, k2):
+    """Keep the active set at s' (``ca.ids2``/``ca.d22``, ``ca.z2``) for ``_previous``."""
+    pm = ca.pmeta
+    pm[0] = k2
+    pm[1] = ca.clock[0]
+    for t in range(ca.z2.size):
+        ca.pz[t] = ca.z2[t]
+    for p in range(k2):
+        ca.pids[p] = ca.ids2[p]
+        ca.pd2[p] = ca.d22[p]
+
+
+@njit(cache=True)
+def _new_case(ca, cp, ag, lp, s, r, k):
+    """Store a case at s (its values by ``lp.init``; u = ``ag.buf[0]``); returns the new
+    size of the active set at s (``ca.ids``/``ca.d2``, re-queried)."""
+    Q = ca.Q
+    N = Q.shape[1]
+    u = ag.buf[0]
+    qnew = ag.buf[4]
+    if lp.init == 1 and k > 0:
+        _weights(ca.d2, k, cp.inv2s2, ca.w)
+        _qbar(Q, ca.ids, ca.w, k, qnew)
+    elif lp.init == 2:
+        for j in range(N):
+            qnew[j] = lp.q_init
+    else:
+        for j in range(N):
+            qnew[j] = r * u[j]
+    if _store(ca, cp, s, ca.z, qnew) >= 0:
+        k = _query(ca, cp, ca.z, ca.ids, ca.d2)
+    return k
+
+
+@njit(cache=True)
+def _learn_step(ca, cp, ag, ap, lp, s, an, r, s2, terminal, replay):
     """One learning step; returns ``(delta, code, k, k2)``, code 1/2 = s/s' not finite.
 
     On return ``ca.ids[:k]``/``ca.d2[:k]`` hold the active set at s and
@@ -134,11 +188,42 @@ def _learn_step(ca, cp, ag, ap, lp, s, an, r, s2, terminal, replay):  # noqa: C9
         return 0.0, 1, 0, 0
     if not terminal and not _to_z(s2, ca.low, ca.factor, ca.z2):
         return 0.0, 2, 0, 0
-    Q = ca.Q
     ids = ca.ids
     w = ca.w
-    ids2 = ca.ids2
-    w2 = ca.w2
+    m = ca.meta[0]
+    uu = _action_weights(an, ag.grid, ap.inv2a2, ag.buf[0])
+    k = -1
+    if not replay:
+        m.tick += 1
+        k = _previous(ca, ids, ca.d2)
+    if k < 0:
+        k = _query(ca, cp, ca.z, ids, ca.d2)
+    dmin = 1e300
+    for p in range(k):
+        if ca.d2[p] < dmin:
+            dmin = ca.d2[p]
+    if not replay and (k == 0 or dmin >= cp.delta2):
+        k = _new_case(ca, cp, ag, lp, s, r, k)
+    ww = _weights(ca.d2, k, cp.inv2s2, w)
+    k2 = 0
+    ww2 = 0.0
+    if not terminal:
+        k2 = _query(ca, cp, ca.z2, ca.ids2, ca.d22)
+        if k2 > 0:
+            ww2 = _weights(ca.d22, k2, cp.inv2s2, ca.w2)
+        if not replay:  # the next tick's s is most likely this s'
+            _keep_next(ca, k2)
+    delta = _apply(ca, ag, ap, lp, ids, w, k, ww, ca.ids2, ca.w2, k2, ww2, uu, r, terminal,
+                   replay)  # fmt: skip
+    return delta, 0, k, k2
+
+
+@njit(cache=True)
+def _apply(ca, ag, ap, lp, ids, w, k, ww, ids2, w2, k2, ww2, uu, r, terminal, replay):  # noqa: C901 numba kernel
+    """The TD update of one transition given its active sets (weights ``w``/``w2``, their
+    squared norms ``ww``/``ww2``) and the action weights ``u = ag.buf[0]`` (squared norm
+    ``uu``); returns delta."""
+    Q = ca.Q
     last = ca.last
     m = ca.meta[0]
     N = Q.shape[1]
@@ -147,44 +232,18 @@ def _learn_step(ca, cp, ag, ap, lp, s, an, r, s2, terminal, replay):  # noqa: C9
     u2 = buf[1]
     qb = buf[2]
     qg = buf[3]
-    qnew = buf[4]
     an2 = buf[_BEST]
     trial = buf[6]
-    uu = _action_weights(an, ag.grid, ap.inv2a2, u)
-    if not replay:
-        m.tick += 1
-    k = _query(ca, cp, ca.z, ids, ca.d2)
-    dmin = 1e300
-    for p in range(k):
-        if ca.d2[p] < dmin:
-            dmin = ca.d2[p]
-    if not replay and (k == 0 or dmin >= cp.delta2):
-        if lp.init == 1 and k > 0:
-            _weights(ca.d2, k, cp.inv2s2, w)
-            _qbar(Q, ids, w, k, qnew)
-        elif lp.init == 2:
-            for j in range(N):
-                qnew[j] = lp.q_init
-        else:
-            for j in range(N):
-                qnew[j] = r * u[j]
-        if _store(ca, cp, s, ca.z, qnew) >= 0:
-            k = _query(ca, cp, ca.z, ids, ca.d2)
-    ww = _weights(ca.d2, k, cp.inv2s2, w)
     _qbar(Q, ids, w, k, qb)
     qsa = lp.q_default
     if k > 0:
         qsa = 0.0
         for j in range(N):
             qsa += u[j] * qb[j]
-    k2 = 0
     boot = 0.0
-    ww2 = 0.0
     uu2 = 0.0
     if not terminal:
-        k2 = _query(ca, cp, ca.z2, ids2, ca.d22)
         if k2 > 0:
-            ww2 = _weights(ca.d22, k2, cp.inv2s2, w2)
             _qbar(Q, ids2, w2, k2, qb)
             _b, boot = _best_action(qb, ag, ap, qg, u2, an2, trial)
             uu2 = _action_weights(an2, ag.grid, ap.inv2a2, u2)
@@ -239,7 +298,7 @@ def _learn_step(ca, cp, ag, ap, lp, s, an, r, s2, terminal, replay):  # noqa: C9
                     Q[i, j] -= a * u2[j]
     if not replay:
         m.updates += 1  # real transitions only (replays are counted by the memory)
-    return delta, 0, k, k2
+    return delta
 
 
 @njit(cache=True)
@@ -264,20 +323,69 @@ def _tick(ca, cp, ag, ap, lp, s, an, r, s2):
 
 
 @njit(cache=True)
-def _greedy_at(ca, cp, ag, ap, lp, s2):
-    """Greedy grid index at s2 (the normalized action is left in ``ag.buf[_BEST]``)."""
-    buf = ag.buf
-    qb = buf[2]
-    _to_z(s2, ca.low, ca.factor, ca.z2)
-    k2 = _query(ca, cp, ca.z2, ca.ids2, ca.d22)
-    if k2 > 0:
-        _weights(ca.d22, k2, cp.inv2s2, ca.w2)
-        _qbar(ca.Q, ca.ids2, ca.w2, k2, qb)
-    else:
-        for j in range(qb.size):
-            qb[j] = lp.q_default
-    b, _v = _best_action(qb, ag, ap, buf[3], buf[1], buf[_BEST], buf[6])
-    return b
+def _replay_entry(ca, cp, ag, ap, lp, mem, e):
+    """Replay remembered transition ``e``: the online update without a new case, with its
+    active sets at s and s' from the cache while no case was stored or evicted within
+    tau_s of either since they were cached (the case base's change clock). The cached ids
+    and weights are the ones a query would give, so the result is the same bit for bit."""
+    terminal = mem.TT[e]
+    A = mem.AI.size
+    if A == 0:
+        _learn_step(ca, cp, ag, ap, lp, mem.TS[e], mem.TA[e], mem.TR[e], mem.TS2[e],
+                    terminal, True)  # fmt: skip
+        return
+    uu = _action_weights(mem.TA[e], ag.grid, ap.inv2a2, ag.buf[0])
+    ct = mem.CT[e]
+    off = mem.COFF[e]
+    k = mem.CK[e, 0]
+    k2 = mem.CK[e, 1]
+    if (
+        ct >= ca.clock[1]
+        and ca.btime[mem.CB[e, 0]] <= ct
+        and (terminal or ca.btime[mem.CB[e, 1]] <= ct)
+        and mem.ahead[0] - off <= A
+    ):
+        pos = off % A
+        _apply(ca, ag, ap, lp, mem.AI[pos : pos + k], mem.AW[pos : pos + k], k, mem.CW[e, 0],
+               mem.AI[pos + k : pos + k + k2], mem.AW[pos + k : pos + k + k2], k2, mem.CW[e, 1],
+               uu, mem.TR[e], terminal, True)  # fmt: skip
+        return
+    if not _to_z(mem.TS[e], ca.low, ca.factor, ca.z):
+        return
+    k = _query(ca, cp, ca.z, ca.ids, ca.d2)
+    ww = _weights(ca.d2, k, cp.inv2s2, ca.w)
+    k2 = 0
+    ww2 = 0.0
+    mask = np.int64(ca.btime.size - 1)
+    if not terminal:
+        _to_z(mem.TS2[e], ca.low, ca.factor, ca.z2)
+        k2 = _query(ca, cp, ca.z2, ca.ids2, ca.d22)
+        if k2 > 0:
+            ww2 = _weights(ca.d22, k2, cp.inv2s2, ca.w2)
+        mem.CB[e, 1] = _bucket_of(ca.z2, cp.cell, ca.ib[3], mask)
+    n = k + k2
+    if n <= A:
+        head = mem.ahead[0]
+        pos = head % A
+        if pos + n > A:  # keep each entry's run contiguous: skip the arena's tail
+            head += A - pos
+            pos = 0
+        for p in range(k):
+            mem.AI[pos + p] = ca.ids[p]
+            mem.AW[pos + p] = ca.w[p]
+        for p in range(k2):
+            mem.AI[pos + k + p] = ca.ids2[p]
+            mem.AW[pos + k + p] = ca.w2[p]
+        mem.COFF[e] = head
+        mem.ahead[0] = head + n
+        mem.CT[e] = ca.clock[0]
+        mem.CK[e, 0] = k
+        mem.CK[e, 1] = k2
+        mem.CB[e, 0] = _bucket_of(ca.z, cp.cell, ca.ib[3], mask)
+        mem.CW[e, 0] = ww
+        mem.CW[e, 1] = ww2
+    _apply(ca, ag, ap, lp, ca.ids, ca.w, k, ww, ca.ids2, ca.w2, k2, ww2, uu, mem.TR[e],
+           terminal, True)  # fmt: skip
 
 
 @njit(cache=True)
@@ -294,15 +402,13 @@ def _replay(ca, cp, ag, ap, lp, mem, pp, n_recent, n_random):
         e = mem.recent[q]
         if mem.stamp[e] != mem.recent_stamp[q]:
             continue  # overwritten or dropped since
-        _learn_step(ca, cp, ag, ap, lp, mem.TS[e], mem.TA[e], mem.TR[e], mem.TS2[e],
-                    mem.TT[e], True)  # fmt: skip
+        _replay_entry(ca, cp, ag, ap, lp, mem, e)
         done += 1
     for _ in range(n_random):
         if mm.nf == 0:
             break
         e = mem.filled[_rand_below(mem.rng, mm.nf)]
-        _learn_step(ca, cp, ag, ap, lp, mem.TS[e], mem.TA[e], mem.TR[e], mem.TS2[e],
-                    mem.TT[e], True)  # fmt: skip
+        _replay_entry(ca, cp, ag, ap, lp, mem, e)
         done += 1
     mm.replays += done
     return done
@@ -321,8 +427,17 @@ def _plan_tick(ca, cp, ag, ap, lp, mem, pp, s, an, r, s2, terminal, want):
         _remember(ca, mem, pp, owner, j, s, an, r, s2, terminal)
     _replay(ca, cp, ag, ap, lp, mem, pp, pp.recent, pp.replay - pp.recent)
     b = 0
-    if want:
-        b = _greedy_at(ca, cp, ag, ap, lp, s2)
+    if want:  # the greedy action at s', whose active set the online update left in pids
+        buf = ag.buf
+        qb = buf[2]
+        k2 = ca.pmeta[0]
+        if k2 > 0:
+            _weights(ca.pd2, k2, cp.inv2s2, ca.w2)
+            _qbar(ca.Q, ca.pids, ca.w2, k2, qb)
+        else:
+            for j in range(qb.size):
+                qb[j] = lp.q_default
+        b, _v = _best_action(qb, ag, ap, buf[3], buf[1], buf[_BEST], buf[6])
     return delta, 0, b
 
 

@@ -88,7 +88,8 @@ META_DTYPE = np.dtype(
 #: the arrays of ``CaseArrays``, in constructor order
 CASE_ARRAYS = (
     "Z", "S", "Q", "last", "nxt", "head", "bmark", "stamp", "meta", "ib", "low", "factor",
-    "ids", "d2", "w", "ids2", "d22", "w2", "z", "z2",
+    "ids", "d2", "w", "ids2", "d22", "w2", "z", "z2", "btime", "clock", "pids", "pd2", "pz",
+    "pmeta",
 )  # fmt: skip
 
 
@@ -107,7 +108,12 @@ class CaseArrays(structref.StructRefProxy):
     stamps, ``stamp`` (1,). ``meta`` (1,) a ``META_DTYPE`` record of counters. Scaling:
     ``low``/``factor`` (d,), ``z = (s - low) * factor``. Scratch: ``ib`` (4, d) int64,
     ``ids``/``d2``/``w`` and ``ids2``/``d22``/``w2`` (cap,) the active sets at s and s',
-    ``z``/``z2`` (d,). The struct shares memory with the ``CaseBase`` attributes of the
+    ``z``/``z2`` (d,). Change clock (not saved; what the planner's active-set cache checks):
+    ``clock`` (2,) [now, time of the last change of the whole geometry], ``btime``
+    (hash-table size,) the time of the last case stored or evicted within tau_s of each
+    bucket's cells. The last real transition's active set at s' (the next tick's s):
+    ``pids``/``pd2`` (cap,), ``pz`` (d,) its z, ``pmeta`` (2,) [size (-1: none), clock].
+    The struct shares memory with the ``CaseBase`` attributes of the
     same names; ``CaseBase`` rebuilds it whenever it reallocates one of them.
     """
 
@@ -198,6 +204,9 @@ class CaseBase:
         self.ib = np.zeros((4, d), dtype=np.int64)
         self.z = np.zeros(d)
         self.z2 = np.zeros(d)
+        self.clock = np.zeros(2, dtype=np.int64)  # never reallocated: it only moves on
+        self.pz = np.zeros(d)
+        self.pmeta = np.array([-1, -1], dtype=np.int64)
         self.params = self._params()
         self._alloc(cap)
         self._rehash()
@@ -216,6 +225,7 @@ class CaseBase:
     def _bundle(self) -> None:
         """(Re)build ``arrays``, the kernels' view of the current arrays."""
         self.arrays = make_bundle(CaseArrays, CASE_ARRAYS, self)
+        self.meta_i = self.meta.view(np.int64)  # meta_i[0] = n, cheaper than the record
 
     # -- storage ----------------------------------------------------------------------
     def _alloc(self, cap: int) -> None:
@@ -231,6 +241,8 @@ class CaseBase:
         self.d22 = np.zeros(cap)
         self.w = np.zeros(cap)
         self.w2 = np.zeros(cap)
+        self.pids = np.zeros(cap, dtype=np.int64)
+        self.pd2 = np.zeros(cap)
 
     @property
     def capacity(self) -> int:
@@ -249,6 +261,9 @@ class CaseBase:
         size = 1 << max(4, int(2 * self.capacity - 1).bit_length())
         self.head = np.full(size, -1, dtype=np.int64)
         self.bmark = np.zeros(size, dtype=np.int64)
+        self.btime = np.zeros(size, dtype=np.int64)
+        self.clock[0] += 1  # every active set may have changed
+        self.clock[1] = self.clock[0]
         self.stamp[0] = 0
         self._bundle()
         if not self.brute:
@@ -344,7 +359,7 @@ class CaseBase:
 
     def nbytes(self) -> int:
         arrays = (self.Z, self.S, self.Q, self.last, self.nxt, self.head, self.bmark)
-        scratch = (self.ids, self.ids2, self.d2, self.d22, self.w, self.w2)
+        scratch = (self.ids, self.ids2, self.d2, self.d22, self.w, self.w2, self.pids, self.pd2)
         return int(sum(a.nbytes for a in arrays + scratch))
 
     def get_state(self) -> dict[str, np.ndarray]:

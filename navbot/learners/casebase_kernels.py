@@ -338,6 +338,7 @@ def _store(ca, cp, s, z, qnew):
                 slot = i
         if not cp.brute:
             _unlink(ca.Z[slot], slot, ca.head, ca.nxt, cp.cell, ca.ib[3])
+        _touch(ca, cp, ca.Z[slot])
         m.evicted += 1
     else:
         slot = n
@@ -350,5 +351,55 @@ def _store(ca, cp, s, z, qnew):
     last[slot] = m.tick
     if not cp.brute:
         _link(z, slot, ca.head, ca.nxt, cp.cell, ca.ib[3])
+    _touch(ca, cp, z)
     m.inserted += 1
     return slot
+
+
+@njit(cache=True)
+def _touch(ca, cp, z):
+    """A case appeared or left at ``z``: advance the clock and stamp every bucket whose
+    cells come within tau_s of ``z`` (the cells a query of any state whose active set
+    changed lies in). Brute force: the whole geometry changed."""
+    clock = ca.clock
+    clock[0] += 1
+    if cp.brute:
+        clock[1] = clock[0]
+        return
+    now = clock[0]
+    btime = ca.btime
+    cell = cp.cell
+    tau2 = cp.tau2
+    tau = math.sqrt(tau2)
+    d = z.size
+    own = ca.ib[0]  # the query's scratch: _store's callers query again after it
+    lo = ca.ib[1]
+    hi = ca.ib[2]
+    cur = ca.ib[3]
+    for t in range(d):
+        own[t] = np.int64(math.floor(z[t] / cell))
+        lo[t] = np.int64(math.floor((z[t] - tau) / cell))
+        hi[t] = np.int64(math.floor((z[t] + tau) / cell))
+        cur[t] = lo[t]
+    mask = np.int64(btime.size - 1)
+    while True:
+        g = 0.0
+        for t in range(d):
+            c = cur[t]
+            if c < own[t]:
+                gap = z[t] - (c + 1) * cell
+                g += gap * gap
+            elif c > own[t]:
+                gap = c * cell - z[t]
+                g += gap * gap
+        if g < tau2:
+            btime[_cell_hash(cur, mask)] = now
+        t = 0
+        while t < d:
+            cur[t] += 1
+            if cur[t] <= hi[t]:
+                break
+            cur[t] = lo[t]
+            t += 1
+        if t == d:
+            return

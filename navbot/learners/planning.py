@@ -77,8 +77,10 @@ MEMORY_META_DTYPE = np.dtype(
 
 MEMORY_ARRAYS = (
     "TS", "TS2", "TA", "TR", "TT", "stamp", "cursor", "filled", "fpos", "recent",
-    "recent_stamp", "meta", "rng",
+    "recent_stamp", "meta", "rng", "CT", "COFF", "CK", "CB", "CW", "AI", "AW", "ahead",
 )  # fmt: skip
+#: the active-set cache's arrays (not saved: it is exact, so it is simply rebuilt)
+CACHE_ARRAYS = ("CT", "COFF", "CK", "CB", "CW", "AI", "AW", "ahead")
 
 
 @structref.register
@@ -95,6 +97,12 @@ class MemoryArrays(structref.StructRefProxy):
     entries in a dense list (uniform draws), ``fpos`` (M,) each entry's place in it (-1);
     ``recent``/``recent_stamp`` (L,) the trajectory ring; ``meta`` a MEMORY_META_DTYPE
     record; ``rng`` (1,) uint64 splitmix64 state.
+
+    The active-set cache: ``CT`` (M,) the case base's clock when entry e's active sets at
+    s and s' were cached (-1: none), ``COFF`` (M,) where they start in the arena (a
+    running element count), ``CK`` (M, 2) their sizes, ``CB`` (M, 2) the hash buckets of
+    s and s', ``CW`` (M, 2) the squared norms of their weights; the arena ``AI`` (A,)
+    int32 case ids and ``AW`` (A,) float64 weights, filled as a ring from ``ahead`` (1,).
     """
 
 
@@ -126,6 +134,7 @@ def _drop(mem, e):
     mem.fpos[e] = -1
     mm.nf -= 1
     mem.stamp[e] = 0
+    mem.CT[e] = -1
     mm.dropped += 1
 
 
@@ -174,6 +183,7 @@ def _remember(ca, mem, pp, owner, j, s, an, r, s2, terminal):
         mem.TA[e, i] = an[i]
     mem.TR[e] = r
     mem.TT[e] = terminal
+    mem.CT[e] = -1
     mm.clock += 1
     mem.stamp[e] = mm.clock
     L = mem.recent.size
@@ -198,7 +208,8 @@ class TransitionMemory:
     """The planner's memory of real transitions, sized with a case base's capacity."""
 
     def __init__(self, case_capacity: int, n_actions: int, dim: int, action_dim: int,
-                 memory: int, recent: int, seed: int):  # fmt: skip
+                 memory: int, recent: int, seed: int, cache: int = 0):  # fmt: skip
+        self.cache = int(cache)  # arena elements per case (0: no active-set cache)
         self.n_actions = int(n_actions)
         self.dim = int(dim)
         self.action_dim = int(action_dim)
@@ -225,6 +236,15 @@ class TransitionMemory:
             "filled": np.zeros(M, dtype=np.int64),
             "fpos": np.full(M, -1, dtype=np.int64),
         }
+        # the cache starts empty at every reallocation (it is exact: values do not change)
+        self.CT = np.full(M, -1, dtype=np.int64)
+        self.COFF = np.zeros(M, dtype=np.int64)
+        self.CK = np.zeros((M, 2), dtype=np.int64)
+        self.CB = np.zeros((M, 2), dtype=np.int64)
+        self.CW = np.zeros((M, 2))
+        self.AI = np.zeros(self.cache * cap, dtype=np.int32)
+        self.AW = np.zeros(self.cache * cap)
+        self.ahead = np.zeros(1, dtype=np.int64)
         if keep:
             ke = keep * self.n_actions * self.memory
             for name, arr in new.items():
