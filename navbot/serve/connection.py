@@ -131,6 +131,8 @@ class Connection(asyncio.Protocol):
             traceback.print_exc(file=sys.stderr)
             rid = msg.get("id") if isinstance(msg, dict) else None
             return self._error(rid, "internal", f"{type(exc).__name__}: {exc}"[:300])
+        if reply.__class__ is bytes:  # a reply line the handler encoded (no id to echo)
+            return reply
         rid = msg.get("id")
         if rid is not None:
             reply["id"] = _scalar_id(rid)

@@ -31,6 +31,9 @@ from navbot.serve.protocol import ProtocolError
 __all__ = ["Server"]
 
 
+_OK_LINE = b'{"ok":true}\n'
+
+
 class _Hosted:
     """A live brain: who uses it, whether it changed since the last save."""
 
@@ -149,7 +152,8 @@ class Server:
         return self._cid
 
     # -- dispatch -----------------------------------------------------------------------
-    def _handle(self, conn: Connection, msg: dict) -> dict:
+    def _handle(self, conn: Connection, msg: dict) -> dict | bytes:
+        """The reply to ``msg``: a dict, or a reply line already encoded."""
         op = msg["op"]
         if not conn.greeted and op != "hello":
             code = "unauthorized" if self.config.token else "hello_required"
@@ -317,7 +321,7 @@ class Server:
             raise ProtocolError("bad_request", f"{op}: missing field {required!r}")
         return hosted
 
-    def _act(self, conn: Connection, msg: dict) -> dict:
+    def _act(self, conn: Connection, msg: dict) -> dict | bytes:
         hosted = self._tick_target(conn, msg, _ACT, "act", "obs")
         obs = P.vector(msg["obs"], "obs")
         explore = msg.get("explore", True)
@@ -336,9 +340,11 @@ class Server:
         if learning:
             conn.keys[hosted.name].add(key)
             hosted.dirty = True
+        if a.__class__ is int and "id" not in msg:  # the common reply, encoded by hand
+            return b'{"ok":true,"action":%d}\n' % a
         return {"ok": True, "action": a if a.__class__ is int else np.asarray(a).tolist()}
 
-    def _reward(self, conn: Connection, msg: dict) -> dict:
+    def _reward(self, conn: Connection, msg: dict) -> dict | bytes:
         hosted = self._tick_target(conn, msg, _REWARD, "reward", "r")
         r = P.number(msg["r"], "r")
         terminal = P.flag(msg.get("terminal", False), "terminal")
@@ -354,7 +360,7 @@ class Server:
         except ValueError as exc:
             raise ProtocolError("bad_value", f"reward: {exc}") from None
         hosted.dirty = True
-        return {"ok": True}
+        return {"ok": True} if "id" in msg else _OK_LINE
 
     def _act_batch(self, conn: Connection, msg: dict) -> dict:
         P.check_fields(msg, _ACT_BATCH, ("obs",))
