@@ -146,14 +146,17 @@ steps = 1000
     [
         (
             BASE + 'config = { alpha = "abc" }\n',
-            'x.toml: learners.tabular.config.alpha: expected a number, got "abc"',
+            'x.toml: learners.tabular.config.alpha: expected a number in (0, 1], got "abc"',
         ),
         (BASE + "config = { bins = 2.5 }\n", "learners.tabular.config.bins: expected an integer"),
         (
             BASE + "config = { nope = 1 }\n",
             "learners.tabular.config.nope: expected one of the keys",
         ),
-        (BASE + "config = { alpha = 7.0 }\n", "learners.tabular.config: expected valid tabular"),
+        (
+            BASE + "config = { alpha = 7.0 }\n",
+            "learners.tabular.config.alpha: expected a number in (0, 1], got 7.0",
+        ),
         (BASE + "stepz = 3\n", "x.toml: learners.tabular.stepz: expected one of the keys"),
         ("stpes = 1\n" + BASE, "x.toml: stpes: expected one of the keys"),
         ("seeds = 0\n" + BASE, "x.toml: seeds: expected an integer count in [1, 10000]"),

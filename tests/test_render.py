@@ -122,14 +122,16 @@ def test_hill_view_draws_a_given_policy_and_lines(tmp_path):
 
 
 def test_headless_demo_writes_frames_and_a_curve(tmp_path):
-    import subprocess
-    import sys
+    import importlib.util
     from pathlib import Path
 
+    # the demo's main in this process (its kernels are loaded already), not a new interpreter
     demo = Path(__file__).resolve().parents[1] / "demos" / "hill_car.py"
-    cmd = [sys.executable, str(demo), "--headless", "--steps", "400", "--eval-every", "200"]
-    cmd += ["--eval-grid", "4", "--frames", "2", "--gif", "--out", str(tmp_path)]
-    subprocess.run(cmd, check=True, capture_output=True, text=True)
+    spec = importlib.util.spec_from_file_location("hill_car_demo", demo)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    argv = ["--headless", "--steps", "400", "--eval-every", "200", "--eval-grid", "4"]
+    assert module.main([*argv, "--frames", "2", "--gif", "--out", str(tmp_path)]) == 0
     names = sorted(p.name for p in tmp_path.iterdir())
     assert names == [
         "curve.csv",

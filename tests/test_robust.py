@@ -38,7 +38,7 @@ def assert_same(a, b):
         ({"learner_config": {"max_cases": 10**30}}, "max_cases"),
         ({"learner_config": {"sigma_s": 1e-300}}, "sigma_s"),
         ({"learner_config": {"frba_iters": 10**9}}, "frba_iters"),
-        ({"learner": "sarsa-lambda", "learner_config": {"alpha": "x"}}, "config"),
+        ({"learner": "sarsa-lambda", "learner_config": {"alpha": "x"}}, "alpha"),
     ],
 )
 def test_configs_that_would_hang_or_overflow_are_refused(config, match):

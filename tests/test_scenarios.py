@@ -30,7 +30,10 @@ def test_scenario_quick(path, tmp_path, tmp_path_factory, monkeypatch):
         pytest.skip(f"learner not in this checkout yet: {exc}")
     assert full.name == scenario.name
     assert scenario.expect, f"{path.name}: declare [quick.expect] assertions for the quick run"
-    run_dir, summary = run_scenario(scenario, out=tmp_path / "run", show_progress=False)
+    # in this test worker (xdist already keeps both cores busy): no pool to start and no
+    # kernels to load again per scenario; serial and pool runs write the same bytes
+    # (test_harness, test_run_kinds)
+    run_dir, summary = run_scenario(scenario, out=tmp_path / "run", workers=0, show_progress=False)
     failed = [r for r in summary["runs"] if not r["ok"]]
     assert not failed, failed[0].get("error")
     assert summary["status"] == "done"
