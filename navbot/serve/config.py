@@ -37,7 +37,7 @@ class ServeConfig:
     max_plan_updates: int = 10_000
     """largest max_updates of one plan request"""
     busy_poll: float = 0.0
-    """seconds the event loop polls without blocking after a request (navbot.serve.busy_poll)"""
+    """seconds the loop polls without blocking after a request (navbot serve: 200 us)"""
 
     def __post_init__(self) -> None:
         if not isinstance(self.port, int) or not 0 <= self.port <= 65535:
