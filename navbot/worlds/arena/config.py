@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 __all__ = ["ArenaConfig", "EXTRA_CHANNELS"]
 
-EXTRA_CHANNELS = {"grip": 1, "slope": 2, "ahead": 1, "current": 2, "turn": 1}
+EXTRA_CHANNELS = {"grip": 1, "slope": 2, "ahead": 1, "current": 2, "turn": 1, "ttc": 1}
 
 
 @dataclass
@@ -46,6 +46,10 @@ class ArenaConfig:
     """align the frame with the next waypoint of the grid route instead of the goal"""
     hint_lookahead: int = 4
     """how many grid cells ahead along the route the hint waypoint lies"""
+    hint_sight: float = 0.0
+    """> 0: the hint waypoint is instead the farthest route cell within this many metres
+    that the bot's cell sees (a straight segment clear of the inflated grid: the taut
+    route), never nearer than hint_lookahead cells; 0: off"""
     progress: str = "geodesic"
     """progress measure for the reward: geodesic (grid distance field) or euclidean"""
     time_cost: float = 0.0
@@ -69,7 +73,8 @@ class ArenaConfig:
     body: str = "disc"
     """disc: holonomic, action = desired velocity; car: heading, action = (throttle, steer)"""
     extra_obs: list = field(default_factory=list)
-    """extra inputs: grip, slope (2: ground push), ahead (rise 1 m ahead), current (2), turn"""
+    """extra inputs: grip, slope (2: ground push), ahead (rise 1 m ahead), current (2), turn,
+    ttc (time to contact along the bot's own velocity)"""
     car_engine: float = 6.0
     """car: engine acceleration at full throttle (m/s^2)"""
     car_brake: float = 12.0
@@ -135,7 +140,7 @@ class ArenaConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not (0 < v < math.inf):
                 raise ValueError(f"arena {name} must be a finite number > 0, got {v!r}")
-        for name in ("goal_min_dist", "plan_margin", "time_cost", "ray_spread_deg"):
+        for name in ("goal_min_dist", "plan_margin", "time_cost", "ray_spread_deg", "hint_sight"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not (0 <= v < math.inf):
                 raise ValueError(f"arena {name} must be a finite number >= 0, got {v!r}")

@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from navbot.planning.astar import FieldSolver, Grid, path_length, smooth_path
+from navbot.planning.astar import FieldSolver, Grid, line_of_sight, path_length, smooth_path
 from navbot.worlds.arena_layouts import clearance
 
 __all__ = ["NavGrid", "components"]
@@ -32,6 +32,8 @@ class NavGrid:
         # floats, which per-bot Python lookups read ~10x faster than numpy scalars)
         self.fields: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, list]] = {}
         self._by_goal: dict[tuple[float, float], tuple[np.ndarray, np.ndarray, list]] = {}
+        self._steps: dict[tuple[int, int], np.ndarray] = {}  # per goal cell: one descent step
+        self._sight: dict[tuple[tuple[int, int], int], int] = {}  # (goal cell, cell): waypoint
 
     def rebuild(self, layout: dict) -> None:
         """Recompute the grid, its regions and drop every cached field."""
@@ -47,6 +49,8 @@ class NavGrid:
         self.labels = components(self.grid.blocked)
         self.fields.clear()
         self._by_goal.clear()
+        self._steps.clear()
+        self._sight.clear()
 
     def free_cell_near(self, xy) -> tuple[int, int]:
         """The cell of ``xy``, or the nearest free one when it is pressed against a wall."""
@@ -102,7 +106,9 @@ class NavGrid:
         if len(self.fields) > 4096:
             self.fields.clear()
             self._by_goal.clear()
-            self._descents.clear()
+            self._steps.clear()
+            self._sight.clear()
+        self._steps[cell] = step
         hit = (dist, hint, dist.ravel().tolist())
         self.fields[cell] = self._by_goal[key] = hit
         return hit
@@ -116,11 +122,49 @@ class NavGrid:
         if not math.isfinite(dist[cell]):
             return goal
         rows, cols = dist.shape
-        w = int(hint[cell[0] * cols + cell[1]])
+        g = self.grid.cell_of(goal)
+        if self.config.hint_sight > 0:
+            w = self._sight_waypoint(g, cell, int(hint[cell[0] * cols + cell[1]]))
+            if w < 0:
+                return goal
+        else:
+            w = int(hint[cell[0] * cols + cell[1]])
         wr, wc = divmod(w, cols)
-        if (wr, wc) == self.grid.cell_of(goal):
+        if (wr, wc) == g:
             return goal
         return self.grid.centre((wr, wc))
+
+    def _sight_waypoint(self, goal_cell, cell, near: int) -> int:
+        """The farthest cell down the route from ``cell`` (within ``hint_sight`` m) that its
+        centre sees, or ``near`` (the lookahead waypoint) when none farther does; -1: the
+        goal itself is in sight. Cached per (goal cell, cell)."""
+        rows, cols = self.grid.shape
+        here = cell[0] * cols + cell[1]
+        key = (goal_cell, here)
+        hit = self._sight.get(key)
+        if hit is not None:
+            return hit
+        step = self._steps[goal_cell]
+        g = goal_cell[0] * cols + goal_cell[1]
+        route, w = [], here
+        for _ in range(max(int(self.config.hint_sight / self.grid.res), 1)):
+            if w == g:
+                break
+            w = int(step[w])
+            route.append(w)
+        out = near
+        at = self.grid.centre(cell)
+        near_k = route.index(near) if near in route else -1
+        for k in range(len(route) - 1, near_k, -1):
+            if line_of_sight(self.grid, at, self.grid.centre(divmod(route[k], cols))):
+                out = route[k]
+                break
+        if out == g:
+            out = -1
+        if len(self._sight) > 200_000:
+            self._sight.clear()
+        self._sight[key] = out
+        return out
 
     def far_point(self, goal, pos, hops: int = 3) -> np.ndarray:
         """The route point ``hops`` hint waypoints ahead (3: about 3 m), or the goal."""
