@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 __all__ = ["ArenaConfig", "EXTRA_CHANNELS"]
 
-EXTRA_CHANNELS = {"grip": 1, "slope": 2, "ahead": 1, "current": 2, "turn": 1, "ttc": 1}
+EXTRA_CHANNELS = {"grip": 1, "slope": 2, "ahead": 1, "current": 2, "turn": 1}
 
 
 @dataclass
@@ -73,8 +73,7 @@ class ArenaConfig:
     body: str = "disc"
     """disc: holonomic, action = desired velocity; car: heading, action = (throttle, steer)"""
     extra_obs: list = field(default_factory=list)
-    """extra inputs: grip, slope (2: ground push), ahead (rise 1 m ahead), current (2), turn,
-    ttc (time to contact along the bot's own velocity)"""
+    """extra inputs: grip, slope (2: ground push), ahead (rise 1 m ahead), current (2), turn"""
     car_engine: float = 6.0
     """car: engine acceleration at full throttle (m/s^2)"""
     car_brake: float = 12.0

@@ -24,7 +24,6 @@ from navbot.worlds.arena.terrain import GRAVITY
 __all__ = ["basis", "cast_rays", "frame_axes", "observation_names", "observe", "ray_angles"]
 
 AHEAD = 1.0  # m: where the "ahead" input reads the height rise
-TTC_SCALE = 1.0  # s: the "ttc" input is time to contact / this, clipped to [0, 1]
 
 
 def basis(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -97,22 +96,6 @@ def _raw_query(space: pymunk.Space):
     return first_alphas
 
 
-def _time_to_contact(world, pos: np.ndarray, vel: np.ndarray) -> np.ndarray:
-    """Seconds until a wall along each bot's own velocity (one ray each) / TTC_SCALE, in
-    [0, 1]; 1 when nothing lies within the ray range or the bot stands still. On ice the
-    velocity, not the waypoint, says where the bot will hit."""
-    c = world.config
-    speed = np.hypot(vel[:, 0], vel[:, 1])
-    moving = speed > 1e-3
-    dirs, _ = basis(np.where(moving[:, None], vel, [[1.0, 0.0]]))
-    one = np.zeros(1)
-    reading = cast_rays(world.space, world._ray_filter, pos, dirs, one, c.bot_radius, c.ray_range)
-    reading = reading[:, 0]
-    clear = reading * c.ray_range
-    t = np.where(moving, clear / np.maximum(speed, 1e-3), np.inf)
-    return np.where(reading >= 1.0, 1.0, np.clip(t / TTC_SCALE, 0.0, 1.0))
-
-
 def frame_axes(world, idx: list[int], pos=None) -> tuple[np.ndarray, np.ndarray]:
     """The frames of bots ``idx``: waypoint-aligned for discs, heading-aligned for cars
     (``pos``: their positions, when the caller has read them already)."""
@@ -136,9 +119,9 @@ def observation_names(config) -> tuple[tuple[str, ...], np.ndarray]:
     names += [f"ray{k}" for k in range(config.n_rays)]
     low += [0.0] * config.n_rays
     for ch in config.extra_obs:
-        if ch in ("grip", "ahead", "turn", "ttc"):
+        if ch in ("grip", "ahead", "turn"):
             names.append(ch)
-            low.append(0.0 if ch in ("grip", "ttc") else -1.0)
+            low.append(0.0 if ch == "grip" else -1.0)
         else:
             names += [f"{ch}_x", f"{ch}_y"]
             low += [-1.0, -1.0]
@@ -170,8 +153,6 @@ def observe(world, idx: list[int]) -> np.ndarray:
         elif ch == "turn":
             far = np.array([world.far_point(i) for i in idx]).reshape(-1, 2) - pos
             out[:, j] = np.arctan2(np.sum(far * ey, axis=1), np.sum(far * ex, axis=1)) / np.pi
-        elif ch == "ttc":
-            out[:, j] = _time_to_contact(world, pos, vel)
         elif ch == "ahead":
             rise = t.height(pos + AHEAD * ex) - t.height(pos)
             out[:, j] = np.clip(rise / (2 * AHEAD), -1.0, 1.0)
