@@ -219,7 +219,7 @@ def test_view_renders_headless_frames(tmp_path: Path):
     assert np.allclose(v.to_world(v._pts([[3.0, 4.0]])[0]), [3.0, 4.0], atol=0.05)
 
 
-@pytest.mark.parametrize("name", ["pillars", "rooms", "change", "team"])
+@pytest.mark.parametrize("name", ["pillars", "rooms", "change", "team", "pillars-route"])
 def test_arena_scenarios_parse(name):
     from navbot.experiments.scenario import load_scenario
 
@@ -238,3 +238,27 @@ def test_a_goal_covered_by_a_moved_pillar_moves_on():
     obs, r, term, trunc, info = w.step(np.zeros((1, 2)))
     assert trunc[0] and not info["events"][0]["reached"]
     assert clearance(w.layout, w.bots[0].goal[None])[0] > w.config.bot_radius
+
+
+def test_hint_sight_waypoint_is_farther_along_the_route_and_in_sight():
+    from navbot.planning.astar import line_of_sight
+
+    start, goal = [1.0, 6.0], [15.0, 6.0]  # the row of pillars lies between them
+    far = Arena({"layout": "pillars", "route_hint": True, "hint_sight": 4.0, "spawn": [start]})
+    far.set_goal(0, goal)
+    p = np.array(start)
+    b = far.hint_point(0)
+    far.config.hint_sight = 0.0  # the same bot and route, the descent hint
+    a = far.hint_point(0)
+    far.config.hint_sight = 4.0
+    # the descent hint is 4 cells ahead (1-1.4 m, from the cell centre); the taut one is
+    # farther (a pillar at (4.75, 6) hides the rest of the route) but still in sight
+    assert np.hypot(*(a - p)) < 1.7
+    assert 2.5 < np.hypot(*(b - p)) <= 4.0 + 0.5
+    assert line_of_sight(far.grid, far.grid.centre(far.grid.cell_of(p)), b)
+    assert far.geodesic(goal, b) < far.geodesic(goal, a)  # nearer the goal along the route
+    # a goal in plain sight within range is the waypoint itself
+    far.set_goal(0, [3.0, 6.0])
+    assert np.allclose(far.hint_point(0), [3.0, 6.0])
+    with pytest.raises(ValueError, match="hint_sight"):
+        Arena({"layout": "pillars", "hint_sight": -1.0})
