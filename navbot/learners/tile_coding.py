@@ -46,10 +46,11 @@ from __future__ import annotations
 import itertools
 import json
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
+from navbot.config import check, setting
 from navbot.learners.base import Learner
 from navbot.learners.tile_coding_kernels import _act_fast, _learn_fast, _q_batch, _tiles
 from navbot.spaces import Box, Discrete, check_array
@@ -64,69 +65,33 @@ MAX_FEATURES = 4_000_000
 
 @dataclass
 class TileCodingConfig:
-    tilings: int = 8
+    tilings: int = setting(8, lo=1)
     """number of overlapping tilings (binary features active per state)"""
-    tiles: int = 8
+    tiles: int = setting(8, lo=1)
     """tiles per state dimension in each tiling, spanning the observation box"""
-    displacement: list[int] = field(default_factory=list)
+    displacement: list[int] = setting(default_factory=list, lo=1)
     """per-dimension shift of successive tilings, in tile/tilings units (empty: 1, 3, 5, ...)"""
-    anchor: str = "low"
+    anchor: str = setting("low", choices=ANCHORS)
     """where tiling 0's tile edges sit: 'low' (the box's low corner) or 'zero' (the origin, as
     S&B's tiles3 code: floor(s * tiles / span + shift))"""
-    alpha: float = 0.2
+    alpha: float = setting(0.2, lo=0.0, lo_open=True, hi=1.0)
     """step size, shared by the tilings: each active weight moves by alpha/tilings * delta"""
-    gamma: float = 1.0
+    gamma: float = setting(1.0, lo=0.0, hi=1.0)
     """discount factor (1 for episodic Mountain-Car)"""
-    lam: float = 0.9
+    lam: float = setting(0.9, lo=0.0, hi=1.0)
     """trace decay lambda"""
-    traces: str = "accumulating"
+    traces: str = setting("accumulating", choices=TRACE_KINDS)
     """'accumulating' (z += 1 at active tiles) or 'replacing' (z = 1 at active tiles)"""
-    epsilon: float = 0.0
+    epsilon: float = setting(0.0, lo=0.0, hi=1.0)
     """probability of a uniform random action while exploring (0: optimism explores)"""
     q_init: float = 0.0
     """initial Q of every state and action (0 is optimistic under -1 rewards)"""
-    action_bins: int = 3
+    action_bins: int = setting(3, lo=2)
     """grid actions per dimension when the action space is a Box"""
 
     def __post_init__(self) -> None:
-        for name, lo in (("tilings", 1), ("tiles", 1), ("action_bins", 2)):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < lo:
-                raise ValueError(f"tile-coding {name} must be an integer >= {lo}, got {v!r}")
-        if not isinstance(self.displacement, list | tuple) or any(
-            isinstance(k, bool) or not isinstance(k, int) or k < 1 for k in self.displacement
-        ):
-            raise ValueError(
-                f"tile-coding displacement must be a list of integers >= 1, got "
-                f"{self.displacement!r}"
-            )
+        check(self, "tile-coding")  # types and the bounds above
         self.displacement = list(self.displacement)
-        for name, lo, hi, lo_open in (
-            ("alpha", 0.0, 1.0, True),
-            ("gamma", 0.0, 1.0, False),
-            ("lam", 0.0, 1.0, False),
-            ("epsilon", 0.0, 1.0, False),
-        ):
-            v = getattr(self, name)
-            ok = (
-                isinstance(v, int | float)
-                and not isinstance(v, bool)
-                and math.isfinite(v)
-                and (v > lo if lo_open else v >= lo)
-                and v <= hi
-            )
-            if not ok:
-                left = "(" if lo_open else "["
-                raise ValueError(f"tile-coding {name} must lie in {left}{lo}, {hi}], got {v!r}")
-        if self.anchor not in ANCHORS:
-            raise ValueError(f"tile-coding anchor must be one of {ANCHORS}, got {self.anchor!r}")
-        if self.traces not in TRACE_KINDS:
-            raise ValueError(
-                f"tile-coding traces must be one of {TRACE_KINDS}, got {self.traces!r}"
-            )
-        v = self.q_init
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-            raise ValueError(f"tile-coding q_init must be a finite number, got {v!r}")
 
 
 class _Memory:
