@@ -85,3 +85,26 @@ def test_js_client_learns_mountain_car():
     assert p.returncode == 0, p.stdout + p.stderr
     assert "# pass 2" in p.stdout and "# fail 0" in p.stdout, p.stdout
     assert "navbot-js: seed 0" in p.stdout
+
+
+def test_js_client_over_websocket():
+    """The JS client's browser transport (WebSocket) against --websocket-port."""
+    node = shutil.which("node")
+    if node is None:
+        pytest.skip("node is not installed: the JS client test needs Node >= 18")
+    pytest.importorskip("websockets", reason="the WebSocket transport needs navbot[websocket]")
+    version = subprocess.run([node, "--version"], capture_output=True, text=True).stdout
+    major = int(version.strip().lstrip("v").split(".")[0])
+    flags = ["--experimental-websocket"] if major < 22 else []
+    with ServerThread(ServeConfig(port=0, websocket_port=0)) as st:
+        env = dict(os.environ, NAVBOT_WS_URL=f"ws://127.0.0.1:{st.server.websocket_port}")
+        p = subprocess.run(
+            [node, *flags, "--test", "test/websocket.test.js"],
+            cwd=ROOT / "clients" / "js",
+            capture_output=True,
+            text=True,
+            env=env,
+            timeout=120,
+        )
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert "# pass 1" in p.stdout and "# fail 0" in p.stdout, p.stdout

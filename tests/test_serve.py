@@ -153,6 +153,55 @@ def test_busy_poll_selector_returns_events_and_honours_timeouts():
     b.close()
 
 
+def test_websocket_transport_speaks_the_same_protocol():
+    """--websocket-port: one request per message, one reply per message, the same checks,
+    brains shared with TCP clients, and a dropped client's pending transition abandoned."""
+    ws_client = pytest.importorskip("websockets.sync.client")
+    with ServerThread(ServeConfig(port=0, websocket_port=0)) as st:
+        url = f"ws://127.0.0.1:{st.server.websocket_port}"
+        with ws_client.connect(url) as ws:
+
+            def call(msg) -> dict:
+                ws.send(msg if isinstance(msg, str) else json.dumps(msg))
+                return json.loads(ws.recv(timeout=30))
+
+            assert call({"op": "act", "obs": [0.0, 0.0]})["error"] == "hello_required"
+            assert call({"op": "hello", "v": "1.0"})["ok"]
+            create = {"op": "create", "name": "w", "seed": 2}
+            create |= {"observation_space": OBS_SPACE, "action_space": ACT_SPACE}
+            assert call(create)["source"] == "new"
+            local = NavBrain(OBS_SPACE, ACT_SPACE, seed=2)
+            world = MountainCar(max_episode_steps=40)
+            obs, _ = world.reset(seed=0)
+            for _ in range(60):
+                a = call({"op": "act", "obs": obs.tolist()})["action"]
+                assert a == local.act(obs)
+                obs2, r, term, trunc, _ = world.step(a)
+                msg = {"op": "reward", "r": r, "terminal": term, "truncated": trunc}
+                if trunc:
+                    msg["final_obs"] = obs2.tolist()
+                assert call(msg)["ok"]
+                local.reward(r, terminal=term, truncated=trunc, final_obs=obs2 if trunc else None)
+                obs = world.reset()[0] if term or trunc else obs2
+            assert call("{not json")["error"] == "malformed"
+            assert call({"op": "act", "obs": [1.0, "x"]})["error"] == "bad_request"
+            ws.send('{"op":"stats","id":1}\n{"op":"stats","id":2}')  # two lines, two replies
+            replies = [json.loads(ws.recv(timeout=30)) for _ in range(2)]
+            assert [x["id"] for x in replies] == [1, 2]
+            assert replies[0]["brain"]["transitions"] == local.stats()["transitions"]
+            assert call({"op": "act", "obs": [-0.5, 0.0]})["ok"]  # left pending
+        tcp = _client(st)
+        tcp.load("w")
+        for _ in range(100):
+            if tcp.stats()["brain"]["abandoned"] == 1:
+                break
+            time.sleep(0.02)
+        assert tcp.stats()["brain"]["abandoned"] == 1
+    for bad in (-1, 70000, True, "80"):
+        with pytest.raises(ValueError, match="websocket_port"):
+            ServeConfig(websocket_port=bad)
+
+
 def test_connections_share_a_brain_with_namespaced_agents(served):
     """Two game instances both use agent 0: their transitions never mix."""
     a, b = _client(served), _client(served)

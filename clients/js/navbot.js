@@ -50,8 +50,8 @@ export async function tcpTransport(host, port) {
 }
 
 /**
- * A browser transport: one JSON message per WebSocket text message, for a server or a
- * proxy that speaks WebSocket (navbot serve itself speaks TCP lines).
+ * A browser transport: one JSON message per WebSocket text message
+ * (`navbot serve --websocket-port`).
  * @param {string} url
  * @returns {Promise<import("./navbot.d.ts").Transport>}
  */

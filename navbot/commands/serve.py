@@ -36,6 +36,13 @@ def register(sub) -> None:
         "--max-plan-updates", type=positive_int, default=10_000, help="cap of its max_updates"
     )
     p.add_argument(
+        "--websocket-port",
+        type=nonnegative_int,
+        default=None,
+        help="also serve WebSocket clients (browser games) on this port; needs the "
+        "websockets package (pip install 'navbot[websocket]')",
+    )
+    p.add_argument(
         "--busy-poll-us",
         type=float,
         default=BUSY_POLL_US,
@@ -62,5 +69,6 @@ def run(args) -> int:
         max_plan_seconds=args.max_plan_seconds,
         max_plan_updates=args.max_plan_updates,
         busy_poll=args.busy_poll_us / 1e6,
+        websocket_port=args.websocket_port,
     )
     return serve(config, log=lambda text: print(text, flush=True))

@@ -36,12 +36,18 @@ class ServeConfig:
     """largest max_seconds of one plan request (every client waits meanwhile)"""
     max_plan_updates: int = 10_000
     """largest max_updates of one plan request"""
+    websocket_port: int | None = None
+    """also serve WebSocket clients on this port (0: any free one; None: TCP only)"""
     busy_poll: float = 0.0
     """seconds the loop polls without blocking after a request (navbot serve: 200 us)"""
 
     def __post_init__(self) -> None:
-        if not isinstance(self.port, int) or not 0 <= self.port <= 65535:
-            raise ValueError(f"serve port must be an integer in 0..65535, got {self.port!r}")
+        for name in ("port", "websocket_port"):
+            v = getattr(self, name)
+            if name == "websocket_port" and v is None:
+                continue
+            if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= 65535:
+                raise ValueError(f"serve {name} must be an integer in 0..65535, got {v!r}")
         for name in ("autosave", "max_rate", "max_plan_seconds", "busy_poll"):
             v = getattr(self, name)
             if not isinstance(v, int | float) or not np.isfinite(v) or v < 0:

@@ -39,9 +39,10 @@ def run(config: ServeConfig, ready=None, log=print) -> int:
 
     def announce(server: Server) -> None:
         store = config.store or "nowhere (no --dir)"
+        ws = f", WebSocket on port {server.websocket_port}" if server.websocket_port else ""
         log(
             f"navbot serve: listening on {config.host}:{server.port} "
-            f"(protocol {PROTOCOL_VERSION}, saving to {store}, autosave {config.autosave:g}s)"
+            f"(protocol {PROTOCOL_VERSION}, saving to {store}, autosave {config.autosave:g}s{ws})"
         )
         if ready is not None:
             ready(server)

@@ -27,6 +27,7 @@ from navbot.brain import NavBrain
 from navbot.serve.config import ServeConfig
 from navbot.serve.connection import Connection
 from navbot.serve.protocol import ProtocolError
+from navbot.serve.websocket import start_websocket
 
 __all__ = ["Server"]
 
@@ -76,7 +77,9 @@ class Server:
         self.connections_total = 0
         self._server = None
         self._autosave_task = None
+        self._ws = None
         self.port = None
+        self.websocket_port = None
         if self.config.store is not None:
             Path(self.config.store).mkdir(parents=True, exist_ok=True)
         self._handlers = {
@@ -102,6 +105,9 @@ class Server:
             lambda: Connection(self), self.config.host, self.config.port, reuse_address=True
         )
         self.port = self._server.sockets[0].getsockname()[1]
+        if self.config.websocket_port is not None:
+            self._ws = await start_websocket(self, self.config.host, self.config.websocket_port)
+            self.websocket_port = self._ws.sockets[0].getsockname()[1]
         if self.config.store is not None and self.config.autosave > 0:
             self._autosave_task = asyncio.ensure_future(self._autosave_loop())
 
@@ -111,10 +117,17 @@ class Server:
             self._autosave_task.cancel()
         if self._server is not None:
             self._server.close()
+        if self._ws is not None:
+            self._ws.close()
         saved = self.save_all()
         for conn in list(self._conns.values()):
             conn.transport.close()
         await asyncio.sleep(0)
+        if self._ws is not None:
+            try:
+                await asyncio.wait_for(self._ws.wait_closed(), 5)
+            except TimeoutError:  # a client that does not answer the closing handshake
+                pass
         return saved
 
     async def _autosave_loop(self) -> None:
