@@ -179,38 +179,56 @@ def _patch(owner: int | None) -> list[tuple[object, str, object]]:
 
 
 # -- driving every learner kind -------------------------------------------------------------
+def _brain_configs() -> list[dict]:
+    """A brain config per learner kind and, for a learner with presets, per preset: a
+    preset can switch kernels (model-free ticks use others than planning ones)."""
+    from navbot.learners import LEARNERS
+
+    out = []
+    for name, (_, cfg_cls) in LEARNERS.items():
+        out.append({"learner": name})
+        out += [{"learner": name, "preset": p} for p in getattr(cfg_cls, "PRESETS", {})]
+    return out
+
+
 def _drive_all(brain_cls: type) -> None:
-    """A few ticks of a tiny brain per learner kind and action kind, plus save/load."""
+    """A few ticks of a tiny brain per learner kind, preset and action kind, plus save/load."""
     import tempfile
 
     import numpy as np
-
-    from navbot.learners import LEARNERS
 
     obs_space = {"low": [-1.0, -1.0], "high": [1.0, 1.0]}
     rng = np.random.default_rng(0)
     states = rng.uniform(-1.0, 1.0, (40, 2))
     with tempfile.TemporaryDirectory(prefix="navbot-warmup-") as tmp:
-        for name in LEARNERS:
+        for config in _brain_configs():
             for act_space in ({"n": 3}, {"low": [-1.0], "high": [1.0]}):
                 try:
-                    brain = brain_cls(obs_space, act_space, {"learner": name}, seed=0)
+                    brain = brain_cls(obs_space, act_space, config, seed=0)
                 except ValueError:  # a learner that does not take this action kind
                     continue
-                for t, s in enumerate(states[:20]):
-                    brain.act(s)
-                    trunc = t == 14
-                    final = s if trunc else None
-                    brain.reward(-1.0, terminal=t == 9, truncated=trunc, final_obs=final)
-                brain.act(states[0], explore=False)
-                ids = list(range(4))
-                brain.act_batch(states[20:24], agent_ids=ids)
-                brain.reward_batch(np.full(4, -1.0), agent_ids=ids)
-                brain.act_batch(states[24:], explore=False)
-                brain.explain(states[0])
-                path = Path(tmp) / f"{name}.npz"
+                _drive(brain, states)
+                path = Path(tmp) / "brain.npz"
                 brain.save(path)
                 brain_cls.load(path).act(states[1])
+
+
+def _drive(brain, states) -> None:
+    """The calls a game makes: act and reward (terminal and truncated), greedy act, batches
+    of agents, explain."""
+    import numpy as np
+
+    for t, s in enumerate(states[:20]):
+        brain.act(s)
+        trunc = t == 14
+        final = s if trunc else None
+        brain.reward(-1.0, terminal=t == 9, truncated=trunc, final_obs=final)
+    brain.act(states[0], explore=False)
+    ids = list(range(4))
+    brain.act_batch(states[20:24], agent_ids=ids)
+    brain.reward_batch(np.full(4, -1.0), agent_ids=ids)
+    brain.act_batch(states[24:], explore=False)
+    brain.explain(states[0])
 
 
 def _compile_in_child() -> bool:

@@ -50,3 +50,28 @@ def test_warmup_status_and_cli(capsys):
 def test_brain_rejects_unknown_warmup_mode():
     with pytest.raises(ValueError, match="warmup must be"):
         NavBrain({"low": [0.0], "high": [1.0]}, {"n": 2}, warmup="later")
+
+
+def test_warmup_compiles_what_every_preset_and_learner_calls():
+    # a kernel signature added after warm-up is a compile (or cache load) stall in a game
+    from navbot.kernels import _dispatchers, _kernel_modules
+    from navbot.learners import LEARNERS
+
+    warmup()
+
+    def signatures() -> int:
+        return sum(len(d.signatures) for d in _dispatchers(_kernel_modules()).values())
+
+    before = signatures()
+    configs = [{"learner": "case-based", "preset": p} for p in LEARNERS["case-based"][1].PRESETS]
+    for config in [*configs, *({"learner": n} for n in LEARNERS)]:
+        _drive_config(config)
+    assert signatures() == before
+
+
+def _drive_config(config):
+    brain = NavBrain({"low": [-1.0, -1.0], "high": [1.0, 1.0]}, {"n": 3}, config, seed=1)
+    for t in range(30):
+        brain.act(np.array([0.1 * (t % 7) - 0.3, 0.2]))
+        brain.reward(-1.0, terminal=t == 20)
+    brain.act_batch(np.zeros((3, 2)), explore=False)
