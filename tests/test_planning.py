@@ -108,15 +108,80 @@ def test_plan_budget_and_validation():
     assert M.plan(max_updates=10) == 0
 
 
+def _warm_spread(L, n=40):
+    """Teach the memory the world's typical within-slot mismatch: the same small jitter
+    (1e-4 in velocity) in n case-actions far from the tests' state."""
+    for i in range(n):
+        s = np.array([-1.1 + 0.02 * i, 0.05])
+        for t in range(4):
+            L.learn(s, 1, -1.0, s + [0.0, 0.001 + 1e-4 * (t % 2)], False)
+    assert L.memory.spread[1] >= 100  # warm: surprise is now judged
+
+
 def test_surprise_drops_the_stale_transitions_of_a_case_action():
-    _, L = car_learner({**PLAN, "surprise": 0.005})
+    _, L = car_learner({**PLAN, "surprise": 3.0, "shift_min": 0})
+    _warm_spread(L)
     s = np.array([-0.5, 0.0])
     for _ in range(3):  # the same transition, three times
         L.learn(s, 2, -1.0, s + [0.0, 0.001], False)
-    assert L.memory.counters()["dropped"] == 0
+    dropped = L.memory.counters()["dropped"]
+    L.learn(s, 2, -1.0, s + [0.0, 0.00105], False)  # within the typical mismatch: kept
+    assert L.memory.counters()["dropped"] == dropped
     L.learn(s, 2, -1.0, s + [0.0, -0.001], False)  # the engine now pushes the other way
-    assert L.memory.counters()["dropped"] == 3
-    assert L.stats()["remembered"] == 1
+    assert L.memory.counters()["dropped"] == dropped + 4
+    assert L.stats()["remembered"] == L.memory.counters()["nf"]
+
+
+def test_the_surprise_threshold_follows_the_world_scale():
+    # the same change, in a world whose displacements are all 100x larger, is judged alike
+    drops = []
+    for scale in (1.0, 100.0):
+        w = Box([-120.0, -7.0], [50.0, 7.0]) if scale > 1 else Box([-1.2, -0.07], [0.5, 0.07])
+        L = make_learner("case-based", w, Discrete(3), {**PLAN, "surprise": 3.0}, 0)
+        for i in range(40):
+            s = np.array([-1.1 + 0.02 * i, 0.05]) * scale
+            for t in range(4):
+                L.learn(s, 1, -1.0, s + np.array([0.0, 0.001 + 1e-4 * (t % 2)]) * scale, False)
+        s = np.array([-0.5, 0.0]) * scale
+        for _ in range(3):
+            L.learn(s, 2, -1.0, s + np.array([0.0, 0.001]) * scale, False)
+        L.learn(s, 2, -1.0, s + np.array([0.0, -0.001]) * scale, False)
+        drops.append(L.memory.counters()["dropped"])
+    assert drops[0] == drops[1] > 0
+
+
+def test_a_reversed_engine_shifts_the_memory_and_swaps_the_values():
+    # every case remembers what left (0) and right (2) do; then the engine reverses: left
+    # does what right did and vice versa, everywhere (a consistent displacement)
+    _, L = car_learner({**PLAN, "surprise": 3.0})
+    rng = np.random.default_rng(0)
+    states = np.column_stack([rng.uniform(-1.1, 0.3, 120), rng.uniform(-0.05, 0.05, 120)])
+
+    def visit(push):
+        for s in states:
+            for a in (0, 2):
+                x = s + rng.normal(0.0, [0.003, 0.0003])  # around the case's centre
+                dv = (a - 1) * 0.001 * push - 0.0025 * np.cos(3 * x[0])
+                L.learn(x, a, -1.0, x + [x[1] + dv, dv], False)
+
+    for _ in range(3):
+        visit(1.0)
+    q = L.cases.Q[: L.cases.n].copy()
+    assert L.memory.spread[2] == 0  # no shift while the world stays the same
+    visit(-1.0)
+    assert L.memory.spread[2] == 2 and L.memory.spread[3] == 1  # both shifted, one swap
+    n = q.shape[0]
+    # the swapped values are the old ones of the other action, moved on by what was
+    # learned after the swap (the last visits)
+    moved = np.abs(L.cases.Q[:n, 0] - q[:, 2]).mean()
+    assert moved < 0.5 * np.abs(q[:, 0] - q[:, 2]).mean()
+    # the remembered transitions of the older visits now say what the new engine does
+    mem = L.memory
+    f = mem.filled[: mem.counters()["nf"]]
+    acts = (f // mem.memory) % 3
+    dv = mem.TS2[f, 1] - mem.TS[f, 1] + 0.0025 * np.cos(3 * mem.TS[f, 0])
+    np.testing.assert_allclose(dv[acts == 0], 0.001, atol=3e-4)
+    np.testing.assert_allclose(dv[acts == 2], -0.001, atol=3e-4)
 
 
 def test_planning_learns_sooner_than_model_free():
@@ -129,15 +194,17 @@ def test_planning_learns_sooner_than_model_free():
 
 
 def test_a_surprise_can_drop_every_action_of_the_case():
-    _, L = car_learner({**PLAN, "surprise": 0.005, "surprise_scope": "case"})
+    _, L = car_learner({**PLAN, "surprise": 3.0, "surprise_scope": "case", "shift_min": 0})
+    _warm_spread(L)
     s = np.array([-0.5, 0.0])
     L.learn(s, 0, -1.0, s + [0.0, -0.001], False)
     for _ in range(2):
         L.learn(s, 2, -1.0, s + [0.0, 0.001], False)
-    assert L.stats()["remembered"] == 3
+    before = L.memory.counters()["dropped"]
+    nf = L.memory.counters()["nf"]
     L.learn(s, 2, -1.0, s + [0.0, -0.001], False)  # surprise in action 2 ...
-    assert L.memory.counters()["dropped"] == 3  # ... drops action 0's entry too
-    assert L.stats()["remembered"] == 1
+    assert L.memory.counters()["dropped"] == before + 3  # ... drops action 0's entry too
+    assert L.memory.counters()["nf"] == nf - 2
 
 
 def test_the_memory_grows_with_cases_added_in_bulk():

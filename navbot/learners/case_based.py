@@ -184,6 +184,8 @@ class CaseBasedLearner(Learner):
                 surprise2=float(c.surprise) ** 2,
                 surprise_reward=float(c.surprise_reward),
                 surprise_case=c.surprise_scope == "case",
+                shift_min=int(c.shift_min),
+                remap=bool(c.remap),
             )
         self._rows = list(self.grid)  # the grid actions' rows, without a view per call
         self._an = np.zeros(self.grid.shape[1])

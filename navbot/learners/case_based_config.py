@@ -39,10 +39,10 @@ PRESETS: dict[str, dict] = {
     "model-free": {"update": "direct", "normalize": "nlms", "alpha": 0.3,
                    "init": "interpolate", "epsilon": 0.0, "replay": 0},
     # model-free + planning: replay of real transitions per case and action (issue 11)
-    # (measured: docs/notes/issue-11.md; surprise is in normalized state units per step)
+    # (measured: docs/notes/issue-11.md; surprise is relative to the learned within-case spread)
     "planning": {"update": "direct", "normalize": "nlms", "alpha": 0.1, "delta_s": 0.02,
                  "init": "interpolate", "epsilon": 0.0, "replay": 30, "replay_recent": 0,
-                 "memory": 4, "surprise": 0.007},
+                 "memory": 4, "surprise": 3.0, "shift_min": 40, "remap": True},
 }  # fmt: skip
 #: what NavBrain uses when neither the brain nor the learner config names a preset
 DEFAULT_PRESET = "planning"
@@ -122,7 +122,8 @@ class CaseBasedConfig:
     """planning: real transitions remembered per case and grid action (newest kept)"""
     surprise: float = setting(0.0, lo=0.0)
     """planning: drop a case-action's remembered transitions whose displacement z(s') - z(s)
-    differs from a new one's by more than this (normalized state units; 0: off)"""
+    differs from a new one's by more than this many times the world's typical mismatch
+    within a case-action (a running RMS learned as it plays: no world's units; 0: off)"""
     surprise_reward: float = setting(0.0, lo=0.0)
     """planning: ... or whose reward differs by more than this (0: off)"""
     value_bound: bool = False
@@ -133,10 +134,17 @@ class CaseBasedConfig:
     surprise_scope: str = setting("action", choices=("action", "case"))
     """planning: a surprise drops that case-action's stale entries ("action") or every
     action's entries of the case ("case")"""
-    replay_cache: int = setting(128, lo=0, hi=MAX_CACHE)
+    replay_cache: int = setting(256, lo=0, hi=MAX_CACHE)
     """planning: elements (a case id and a weight, 12 bytes) per case of the arena that
     caches the replays' active sets (0: query at every replay; the values are the same
     either way, bit for bit; a replay hits when its two active sets are in the arena)"""
+    shift_min: int = setting(40, lo=0)
+    """planning: when this many of an action's surprises (a decaying count, at least a
+    quarter of its compared transitions) agree on one displacement everywhere (a reversed
+    or weaker engine), its older remembered transitions are shifted by it (0: never)"""
+    remap: bool = True
+    """planning: when two shifted actions now do what the other did (swapped controls),
+    they swap their values"""
 
     def __post_init__(self) -> None:
         if self.preset != "" and self.preset not in PRESETS:

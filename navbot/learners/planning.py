@@ -17,13 +17,12 @@ Each tick, after the online update, the tick's planning budget is spent on
   learner's own seeded splitmix64 stream, saved with the memory, so runs repeat bit for
   bit).
 
-Change tracking ("surprise"): when a new transition lands in a case-action slot whose
-remembered transitions disagree with it -- the normalized displacement ``z(s') - z(s)``
-differs by more than ``surprise`` (normalized state units), or the terminal flag or
-the reward differ by more than ``surprise_reward`` -- those stale entries are dropped at
-once, so the case re-learns from the first visit after a change. 0 turns a test off.
-With ``surprise_scope = "case"`` a surprise drops the entries of every action of that case
-(a change of the world rarely spares the other actions).
+Change tracking (``navbot.learners.planning_change``): a new transition that disagrees
+with its slot's remembered ones (``surprise`` times the world's typical within-slot
+mismatch, learned as it plays; or the terminal flag; or a reward farther than
+``surprise_reward``) drops the stale entries; a change that one action's surprises show
+everywhere alike shifts that action's older entries (``shift_min``); two actions that
+swapped their effects swap their values (``remap``).
 
 The memory is sized with the case base's capacity (``cases * N * memory`` entries) and
 grows with it.
@@ -41,6 +40,14 @@ from numba import njit, types
 from numba.experimental import structref
 
 from navbot.learners.casebase import make_bundle
+from navbot.learners.planning_change import (
+    SHIFT_KEEP,
+    SURPRISE_RING,
+    _compare,
+    _decay_shift,
+    _drop,
+    _maybe_shift,
+)
 
 __all__ = [
     "MEMORY_META_DTYPE",
@@ -67,6 +74,11 @@ class PlanParams(NamedTuple):
     """reward mismatch that drops stale entries; 0: off"""
     surprise_case: bool
     """a surprise drops the entries of every action of the case, not only this action's"""
+    shift_min: int
+    """surprises of one action (decaying count) that, when they are most of its
+    comparisons and agree on one displacement, shift its older entries; 0: never"""
+    remap: bool
+    """a shifted action that now does what another one did takes that one's values"""
 
 
 #: the memory's counters: filled entries, recent-ring cursor, stored, replays, dropped, clock
@@ -77,7 +89,8 @@ MEMORY_META_DTYPE = np.dtype(
 
 MEMORY_ARRAYS = (
     "TS", "TS2", "TA", "TR", "TT", "stamp", "cursor", "filled", "fpos", "recent",
-    "recent_stamp", "meta", "rng", "CT", "COFF", "CK", "CB", "CW", "AI", "AW", "ahead",
+    "recent_stamp", "meta", "rng", "spread", "shift", "dsum", "effects", "qsnap", "remap_t",
+    "sring", "slot_t", "CT", "COFF", "CK", "CB", "CW", "AI", "AW", "ahead",
 )  # fmt: skip
 #: the active-set cache's arrays (not saved: it is exact, so it is simply rebuilt)
 CACHE_ARRAYS = ("CT", "COFF", "CK", "CB", "CW", "AI", "AW", "ahead")
@@ -122,23 +135,6 @@ def _rand_below(rng, n):
 
 
 @njit(cache=True)
-def _drop(mem, e):
-    """Empty entry ``e`` (swap-remove from the filled list)."""
-    mm = mem.meta[0]
-    p = mem.fpos[e]
-    if p < 0:
-        return
-    last = mem.filled[mm.nf - 1]
-    mem.filled[p] = last
-    mem.fpos[last] = p
-    mem.fpos[e] = -1
-    mm.nf -= 1
-    mem.stamp[e] = 0
-    mem.CT[e] = -1
-    mm.dropped += 1
-
-
-@njit(cache=True)
 def _remember(ca, mem, pp, owner, j, s, an, r, s2, terminal):
     """Store one real transition under (owner case, grid action j); drop stale entries."""
     mm = mem.meta[0]
@@ -146,30 +142,16 @@ def _remember(ca, mem, pp, owner, j, s, an, r, s2, terminal):
     cj = owner * (ca.Q.shape[1]) + j
     base = cj * m
     d = s.size
-    factor = ca.factor
-    surprised = False
     if pp.surprise2 > 0.0 or pp.surprise_reward > 0.0:
-        for t in range(m):
-            e = base + t
-            if mem.stamp[e] == 0:
-                continue
-            stale = mem.TT[e] != terminal
-            if not stale and pp.surprise_reward > 0.0:
-                stale = abs(mem.TR[e] - r) > pp.surprise_reward
-            if not stale and pp.surprise2 > 0.0 and not terminal:
-                dd = 0.0
-                for i in range(d):
-                    diff = ((s2[i] - s[i]) - (mem.TS2[e, i] - mem.TS[e, i])) * factor[i]
-                    dd += diff * diff
-                stale = dd > pp.surprise2
-            if stale:
-                _drop(mem, e)
-                surprised = True
-        if surprised and pp.surprise_case:
-            N = ca.Q.shape[1]
-            for e in range(owner * N * m, (owner + 1) * N * m):
-                if mem.stamp[e] != 0:
-                    _drop(mem, e)
+        for jj in range(mem.shift.shape[0]):  # the shift statistics forget as they go
+            _decay_shift(mem.shift[jj], SHIFT_KEEP)
+        if _compare(ca, mem, pp, base, j, s, r, s2, terminal):
+            _maybe_shift(ca, mem, pp, j)
+            if pp.surprise_case:
+                N = ca.Q.shape[1]
+                for e in range(owner * N * m, (owner + 1) * N * m):
+                    if mem.stamp[e] != 0:
+                        _drop(mem, e)
     e = base + mem.cursor[cj] % m
     mem.cursor[cj] += 1
     if mem.fpos[e] < 0:
@@ -217,6 +199,19 @@ class TransitionMemory:
         self.meta = np.zeros(1, dtype=MEMORY_META_DTYPE)
         self.recent = np.zeros(max(0, int(recent)) + 1, dtype=np.int64)
         self.recent_stamp = np.zeros_like(self.recent)
+        # [typical squared within-slot mismatch, comparisons behind it, shifts, remaps]
+        self.spread = np.zeros(4)
+        # the actions' old effects (N, N, d), the clock of each action's value snapshot
+        # and (last) of the change they belong to; the snapshot itself is qsnap
+        self.effects = np.zeros((self.n_actions, self.n_actions, self.dim))
+        self.remap_t = np.full((self.n_actions + 1, 2), -(10**12), dtype=np.int64)
+        self.remap_t[:, 1] = -1  # [clock, partner action]: j waits for j' to swap
+        # per grid action: [compared transitions, surprising ones, (unused), sum and sum of
+        # squares of the surprising mean mismatches (d each)]; they decay (SHIFT_KEEP)
+        self.shift = np.zeros((self.n_actions, 3 + 2 * self.dim))
+        self.dsum = np.zeros(self.dim)  # scratch
+        # per action: the clocks of its last SURPRISE_RING surprises, then the write count
+        self.sring = np.zeros((self.n_actions, SURPRISE_RING + 1), dtype=np.int64)
         ss = np.random.SeedSequence([int(seed), 0x504C414E])  # "PLAN"
         self.rng = ss.generate_state(1, dtype=np.uint64)
         self.case_capacity = 0
@@ -233,9 +228,14 @@ class TransitionMemory:
             "TT": np.zeros(M, dtype=np.bool_),
             "stamp": np.zeros(M, dtype=np.int64),
             "cursor": np.zeros(cap * self.n_actions, dtype=np.int64),
+            "slot_t": np.zeros(cap * self.n_actions, dtype=np.int64),
             "filled": np.zeros(M, dtype=np.int64),
             "fpos": np.full(M, -1, dtype=np.int64),
         }
+        old = getattr(self, "qsnap", None)
+        self.qsnap = np.zeros((cap, self.n_actions))
+        if old is not None and keep:
+            self.qsnap[:keep] = old[:keep]
         # the cache starts empty at every reallocation (it is exact: values do not change)
         self.CT = np.full(M, -1, dtype=np.int64)
         self.COFF = np.zeros(M, dtype=np.int64)
@@ -249,7 +249,7 @@ class TransitionMemory:
             ke = keep * self.n_actions * self.memory
             for name, arr in new.items():
                 old = getattr(self, name)
-                n = keep * self.n_actions if name == "cursor" else ke
+                n = keep * self.n_actions if name in ("cursor", "slot_t") else ke
                 arr[:n] = old[:n]
         for name, arr in new.items():
             setattr(self, name, arr)
@@ -279,11 +279,18 @@ class TransitionMemory:
             "TT": self.TT[:M].copy(),
             "stamp": self.stamp[:M].copy(),
             "cursor": self.cursor[: n_cases * self.n_actions].copy(),
+            "slot_t": self.slot_t[: n_cases * self.n_actions].copy(),
             "filled": self.filled[:nf].copy(),
             "recent": self.recent.copy(),
             "recent_stamp": self.recent_stamp.copy(),
             "meta": self.meta.view(np.int64).copy(),
             "rng": self.rng.copy(),
+            "spread": self.spread.copy(),
+            "shift": self.shift.copy(),
+            "effects": self.effects.copy(),
+            "remap_t": self.remap_t.copy(),
+            "qsnap": self.qsnap[:n_cases].copy(),
+            "sring": self.sring.copy(),
         }
 
     def set_state(self, state: dict, n_cases: int, case_capacity: int) -> None:
@@ -311,16 +318,59 @@ class TransitionMemory:
             raise ValueError("saved planning memory indexes outside its transitions")
         if np.any(meta < 0):
             raise ValueError(f"saved planning memory counters are out of range: {meta}")
+        if "spread" in state:
+            spread = np.asarray(state["spread"], dtype=np.float64)
+            shift = np.asarray(state["shift"], dtype=np.float64)
+            if spread.shape != self.spread.shape or shift.shape != self.shift.shape:
+                raise ValueError(
+                    f"saved planning memory spread/shift have shapes {spread.shape}/"
+                    f"{shift.shape}, expected {self.spread.shape}/{self.shift.shape}"
+                )
+            if not (np.all(np.isfinite(spread)) and np.all(np.isfinite(shift))) or np.any(
+                spread < 0
+            ):
+                raise ValueError("saved planning memory spread/shift must be finite (spread >= 0)")
+            effects = np.asarray(state["effects"], dtype=np.float64)
+            remap_t = np.asarray(state["remap_t"], dtype=np.int64)
+            qsnap = np.asarray(state["qsnap"], dtype=np.float64)
+            sring = np.asarray(state["sring"], dtype=np.int64)
+            if (
+                sring.shape != self.sring.shape
+                or np.any(sring < 0)
+                or effects.shape != self.effects.shape
+                or remap_t.shape != self.remap_t.shape
+                or qsnap.shape != (n_cases, self.n_actions)
+                or not (np.all(np.isfinite(effects)) and np.all(np.isfinite(qsnap)))
+            ):
+                raise ValueError("saved planning memory effects/remap_t/qsnap are malformed")
         self.case_capacity = 0
         self._alloc(int(case_capacity))
         for name in ("TS", "TS2", "TA", "TR", "TT", "stamp", "cursor"):
             getattr(self, name)[: len(state[name])] = state[name]
+        if "slot_t" in state:  # absent in older saves
+            slot_t = np.asarray(state["slot_t"], dtype=np.int64)
+            if slot_t.shape != (n_cases * self.n_actions,):
+                raise ValueError(f"saved planning memory slot_t has shape {slot_t.shape}")
+            self.slot_t[: len(slot_t)] = slot_t
         self.filled[: len(filled)] = filled
         self.fpos[filled] = np.arange(len(filled))
         self.recent[:] = state["recent"]
         self.recent_stamp[:] = state["recent_stamp"]
         self.meta[:] = meta.view(MEMORY_META_DTYPE)
         self.rng[:] = np.asarray(state["rng"], dtype=np.uint64)
+        self.spread[:] = 0.0
+        self.shift[:] = 0.0
+        self.effects[:] = 0.0
+        self.remap_t[:, 0] = -(10**12)
+        self.remap_t[:, 1] = -1
+        self.sring[:] = 0
+        if "spread" in state:  # absent in saves before the relative surprise
+            self.spread[:] = spread
+            self.shift[:] = shift
+            self.effects[:] = effects
+            self.remap_t[:] = remap_t
+            self.qsnap[:n_cases] = qsnap
+            self.sring[:] = sring
         self.arrays = make_bundle(MemoryArrays, MEMORY_ARRAYS, self)
 
 

@@ -1,0 +1,260 @@
+"""Change tracking for the planner's memory (``navbot.learners.planning``).
+
+Surprise: a new transition is compared with the ones its case-action slot remembers. The
+displacement mismatch ``|(z(s') - z(s)) - (z(s'_e) - z(s_e))|`` (normalized units) is
+judged against ``surprise`` times the world's typical mismatch within a slot, a running
+RMS of the mismatches that were not surprising (``spread[0]``): the threshold carries no
+world's units. Stale entries (and, with ``surprise_scope = "case"``, every entry of the
+case) are dropped, so the case re-learns from its first visit after a change.
+
+Shift: when one action's surprises are at least ``SHIFT_SHARE`` of its compared
+transitions, number ``shift_min`` (decaying counts) and agree on one displacement (their
+spread is small against their mean), the world changed the same way everywhere (a
+reversed or weaker engine): that action's entries older than the change (the oldest
+surprise of the newest dense run) are shifted by the mean mismatch, so the memory of
+regions not yet revisited describes the new world at once.
+
+Remap: if the shift of action j equals what another action j' used to do differently
+(``effects``, measured from the memory before the change), j now does what j' did. When
+j' then shifts the other way, the two swapped (inverted controls): they swap the values
+they had when the first of them shifted.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__: list[str] = []
+
+WARM = 100.0  # comparisons before the typical within-slot mismatch is trusted
+SURPRISE_RING = 64  # the last surprises of an action, whose dense run dates a change
+SURPRISE_GAP = 64  # remembered transitions between two surprises of one dense run
+TINY = 1e-12  # squared mismatch (normalized) below which nothing is a surprise: rounding
+SPREAD_WINDOW = 1000.0  # comparisons the running mean of that mismatch spans
+SHIFT_KEEP = 1.0 - 1.0 / 500.0  # per remembered transition: the shift statistics' memory
+SHIFT_SHARE = 0.25  # of the compared transitions of an action that must be surprises
+REMAP_WINDOW = 20000  # remembered transitions within which shifts belong to one change
+
+
+@njit(cache=True)
+def _drop(mem, e):
+    """Empty entry ``e`` (swap-remove from the filled list)."""
+    mm = mem.meta[0]
+    p = mem.fpos[e]
+    if p < 0:
+        return
+    last = mem.filled[mm.nf - 1]
+    mem.filled[p] = last
+    mem.fpos[last] = p
+    mem.fpos[e] = -1
+    mm.nf -= 1
+    mem.stamp[e] = 0
+    mem.CT[e] = -1
+    mm.dropped += 1
+
+
+@njit(cache=True)
+def _compare(ca, mem, pp, base, j, s, r, s2, terminal):
+    """Compare a new transition with its slot's remembered ones; drop the stale ones.
+
+    Displacements are compared in normalized units against ``surprise`` times the
+    world's typical within-slot mismatch (``spread[0]``, a running mean of the squared
+    mismatches that were not surprising), so the threshold carries no world's units.
+    Each surprising transition adds one sample, its mean mismatch, to action j's shift
+    statistics (after a drop its slot holds only new entries: one sample per slot and
+    change). Returns True on a surprise.
+    """
+    m = pp.memory
+    d = s.size
+    factor = ca.factor
+    sp = mem.spread
+    st = mem.shift[j]
+    dsum = mem.dsum
+    for i in range(d):
+        dsum[i] = 0.0
+    surprised = False
+    compared = 0
+    moved = 0
+    for t in range(m):
+        e = base + t
+        if mem.stamp[e] == 0:
+            continue
+        stale = mem.TT[e] != terminal
+        if not stale and pp.surprise_reward > 0.0:
+            stale = abs(mem.TR[e] - r) > pp.surprise_reward
+        if not stale and pp.surprise2 > 0.0 and not terminal:
+            compared += 1
+            dd = 0.0
+            for i in range(d):
+                diff = ((s2[i] - s[i]) - (mem.TS2[e, i] - mem.TS[e, i])) * factor[i]
+                dd += diff * diff
+            if sp[1] >= WARM and dd > pp.surprise2 * sp[0] and dd > TINY:
+                stale = True
+                moved += 1
+                for i in range(d):
+                    dsum[i] += ((s2[i] - s[i]) - (mem.TS2[e, i] - mem.TS[e, i])) * factor[i]
+            else:
+                sp[1] += 1.0
+                sp[0] += (dd - sp[0]) / min(sp[1], SPREAD_WINDOW)
+        if stale:
+            _drop(mem, e)
+            surprised = True
+    if compared > 0:
+        st[0] += 1.0
+    if surprised:
+        mem.slot_t[base // m] = mem.meta[0].clock
+    if moved > 0:
+        st[1] += 1.0
+        ring = mem.sring[j]
+        R = ring.size - 1
+        ring[ring[R] % R] = mem.meta[0].clock  # the clocks of the last R surprises
+        ring[R] += 1
+        for i in range(d):
+            mu = dsum[i] / moved
+            st[3 + i] += mu
+            st[3 + d + i] += mu * mu
+    return surprised
+
+
+@njit(cache=True)
+def _maybe_shift(ca, mem, pp, j):
+    """Shift action j's older remembered transitions when most of its comparisons
+    everywhere disagree by one consistent displacement (a reversed or weaker engine):
+    s' += the mean mismatch, for the entries remembered before the first surprise."""
+    st = mem.shift[j]
+    n = st[1]
+    if pp.shift_min <= 0 or n < pp.shift_min or n < SHIFT_SHARE * st[0]:
+        return
+    d = ca.factor.size
+    mean2 = 0.0
+    var = 0.0
+    for i in range(d):
+        mu = st[3 + i] / n
+        mean2 += mu * mu
+        var += st[3 + d + i] / n - mu * mu
+    if var > 0.25 * mean2 or mean2 <= pp.surprise2 * mem.spread[0]:
+        _decay_shift(st, 0.0)  # a local change: surprise drops its entries, no shift
+        return
+    m = pp.memory
+    N = ca.Q.shape[1]
+    t0 = _change_start(mem.sring[j])
+    now = mem.meta[0].clock
+    if now - mem.remap_t[N, 0] > REMAP_WINDOW:  # a new change: the actions' old effects
+        _old_effects(ca, mem, pp, t0)
+        mem.remap_t[N, 0] = now
+    if pp.remap:
+        _remap(ca, mem, pp, j, n, now)
+    for q in range(mem.meta[0].nf):
+        e = mem.filled[q]
+        if (e // m) % N != j or mem.TT[e] or mem.stamp[e] >= t0 or mem.slot_t[e // m] >= t0:
+            continue  # new, or in a slot whose old entries a surprise dropped: new
+        for i in range(d):
+            mem.TS2[e, i] += st[3 + i] / n / ca.factor[i]
+        mem.CT[e] = -1
+    mem.spread[2] += 1.0
+    _decay_shift(st, 0.0)
+
+
+@njit(cache=True)
+def _change_start(ring):
+    """The clock of the oldest surprise in the newest dense run of an action's surprises
+    (consecutive ones at most SURPRISE_GAP remembered transitions apart)."""
+    R = ring.size - 1
+    k = min(ring[R], R)
+    t0 = ring[(ring[R] - 1) % R]
+    for q in range(2, k + 1):
+        t = ring[(ring[R] - q) % R]
+        if t0 - t > SURPRISE_GAP:
+            break
+        t0 = t
+    return t0
+
+
+@njit(cache=True)
+def _old_effects(ca, mem, pp, t0):  # noqa: C901 numba kernel
+    """``effects[j, j']``: the mean, over the cases remembering both, of the difference
+    between the displacements of actions j' and j, from entries older than ``t0``."""
+    m = pp.memory
+    N = ca.Q.shape[1]
+    d = ca.factor.size
+    eff = mem.effects
+    eff[:] = 0.0
+    cnt = np.zeros((N, N))
+    mean = np.zeros((N, d))
+    has = np.zeros(N, dtype=np.bool_)
+    for c in range(ca.meta[0].n):
+        for j in range(N):
+            k = 0
+            for i in range(d):
+                mean[j, i] = 0.0
+            for t in range(m):
+                e = (c * N + j) * m + t
+                if mem.stamp[e] == 0 or mem.stamp[e] >= t0 or mem.TT[e]:
+                    continue
+                if mem.slot_t[c * N + j] >= t0:
+                    continue
+                k += 1
+                for i in range(d):
+                    mean[j, i] += (mem.TS2[e, i] - mem.TS[e, i]) * ca.factor[i]
+            has[j] = k > 0
+            for i in range(d):
+                mean[j, i] /= max(k, 1)
+        for j in range(N):
+            for jj in range(N):
+                if has[j] and has[jj] and j != jj:
+                    cnt[j, jj] += 1.0
+                    for i in range(d):
+                        eff[j, jj, i] += mean[jj, i] - mean[j, i]
+    for j in range(N):
+        for jj in range(N):
+            for i in range(d):
+                eff[j, jj, i] /= max(cnt[j, jj], 1.0)
+
+
+@njit(cache=True)
+def _remap(ca, mem, pp, j, n, now):
+    """If action j's consistent mismatch is what another action j' used to do differently
+    (j now acts as j' did: inverted or swapped controls), j takes j''s former values."""
+    st = mem.shift[j]
+    N = ca.Q.shape[1]
+    d = ca.factor.size
+    best = -1
+    bd = pp.surprise2 * mem.spread[0]
+    for jj in range(N):
+        if jj == j:
+            continue
+        dd = 0.0
+        for i in range(d):
+            diff = st[3 + i] / n - mem.effects[j, jj, i]
+            dd += diff * diff
+        if dd <= bd:
+            bd = dd
+            best = jj
+    if best < 0:
+        return
+    Q = ca.Q
+    nc = ca.meta[0].n
+    rt = mem.remap_t
+    if rt[best, 1] == j and now - rt[best, 0] <= REMAP_WINDOW:
+        # j' shifted just before and does what j did: the actions swapped their effects,
+        # so they swap the values they had then (the snapshot taken at j''s shift)
+        for c in range(nc):
+            Q[c, j] = mem.qsnap[c, best]
+            Q[c, best] = mem.qsnap[c, j]
+        rt[best, 1] = -1
+    else:  # wait for j' (it may still do what it did): keep both columns as they are now
+        for c in range(nc):
+            mem.qsnap[c, j] = Q[c, j]
+            mem.qsnap[c, best] = Q[c, best]
+        rt[j, 0] = now
+        rt[j, 1] = best
+        return
+    mem.spread[3] += 1.0
+
+
+@njit(cache=True)
+def _decay_shift(st, keep):
+    for i in range(st.size):
+        if i != 2:
+            st[i] *= keep
