@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from navbot.brain import NavBrain
-from navbot.serve import Client, ServeConfig, ServeError, ServerThread
+from navbot.serve import PROTOCOL_VERSION, Client, ServeConfig, ServeError, ServerThread
 from navbot.serve.fuzz import ACT_SPACE, OBS_SPACE, run_fuzz
 from navbot.worlds import MountainCar
 
@@ -64,11 +64,12 @@ def test_hello_first_and_version_refusal(served):
     f.write(b'{"op": "hello", "v": "2.0"}\n')
     f.flush()
     reply = json.loads(f.readline())
-    assert reply["error"] == "version" and "1.0" in reply["message"] and "2.0" in reply["message"]
+    assert reply["error"] == "version" and "2.0" in reply["message"]
+    assert PROTOCOL_VERSION in reply["message"]
     assert f.readline() == b""  # refused: the server closed the connection
     s.close()
     c = _client(served, version="1.7")  # another minor version of the same major is served
-    assert c.hello["v"] == "1.0"
+    assert c.hello["v"] == PROTOCOL_VERSION
     c.close()
 
 
@@ -105,6 +106,38 @@ def test_served_brain_matches_in_process_brain(served):
     ls = local.stats()
     for k in ("cases", "ticks", "transitions", "terminals", "truncations", "dropped", "pending"):
         assert st[k] == ls[k], k
+
+
+def test_reward_act_is_reward_then_act_and_refuses_atomically(served):
+    """reward_act (protocol 1.1) learns exactly as reward + act; a refused one changes
+    nothing, not even the reward part."""
+    c = _client(served)
+    c.create("ra", OBS_SPACE, ACT_SPACE, seed=4)
+    local = NavBrain(OBS_SPACE, ACT_SPACE, seed=4)
+    world = MountainCar(max_episode_steps=60)
+    obs, _ = world.reset(seed=2)
+    a = c.reward_act(None, obs.tolist())
+    assert a == local.act(obs)
+    for _ in range(150):
+        obs2, r, term, trunc, _ = world.step(a)
+        fo = obs2.tolist() if trunc else None
+        obs = world.reset()[0] if term or trunc else obs2
+        a = c.reward_act(r, obs.tolist(), terminal=term, truncated=trunc, final_obs=fo)
+        local.reward(r, terminal=term, truncated=trunc, final_obs=obs2 if trunc else None)
+        assert a == local.act(obs)
+    before = _state(served, "ra")
+    for msg, code in (
+        ({"r": -1.0, "obs": [0.1]}, "bad_value"),  # the act part would refuse: no reward
+        ({"r": -1.0, "obs": [0.1, "x"]}, "bad_request"),
+        ({"r": 1e300, "obs": [0.1, 0.0]}, "bad_value"),  # the brain refuses the reward
+        ({"terminal": True, "obs": [0.1, 0.0]}, "bad_request"),  # terminal without r
+        ({"r": -1.0, "obs": [0.1, 0.0], "explore": 1}, "bad_request"),
+        ({"r": -1.0, "obs": [0.1, 0.0], "agent": "nobody"}, "bad_value"),
+    ):
+        with pytest.raises(ServeError, match=code):
+            c.request({"op": "reward_act", **msg})
+    assert _same(before, _state(served, "ra"))
+    c.close()
 
 
 def test_busy_poll_server_and_client_act_as_blocking_ones():

@@ -87,6 +87,12 @@ export class NavBotClient {
     r: number,
     options?: { agent?: AgentId; terminal?: boolean; truncated?: boolean; finalObs?: number[] },
   ): Promise<void>;
+  /** reward the agent's last action, then act on obs: one message a tick (protocol 1.1) */
+  rewardAct(
+    r: number | null,
+    obs: number[],
+    options?: { agent?: AgentId; terminal?: boolean; truncated?: boolean; finalObs?: number[] },
+  ): Promise<Action>;
   actBatch(
     obs: number[][],
     options?: { agents?: AgentId[]; explore?: boolean; learn?: boolean },

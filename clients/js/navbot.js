@@ -2,7 +2,7 @@
 // One JSON object per line; every request gets one reply, in order. See docs/readme/serve.md.
 /// <reference path="./navbot.d.ts" />
 
-export const PROTOCOL_VERSION = "1.0";
+export const PROTOCOL_VERSION = "1.1";
 
 /** An error reply from the server; `code` is one of the protocol's error codes. */
 export class NavBotError extends Error {
@@ -148,6 +148,19 @@ export class NavBotClient {
     if (truncated) msg.truncated = true;
     if (finalObs !== undefined) msg.final_obs = finalObs;
     await this.request(msg);
+  }
+
+  /**
+   * Report this agent's reward `r` for its last action and act on `obs`: one message and
+   * one reply a tick (protocol 1.1). `r` null: act only (the agent's first tick).
+   */
+  async rewardAct(r, obs, { agent = 0, terminal = false, truncated = false, finalObs } = {}) {
+    const msg = { op: "reward_act", obs, agent };
+    if (r !== null && r !== undefined) msg.r = r;
+    if (terminal) msg.terminal = true;
+    if (truncated) msg.truncated = true;
+    if (finalObs !== undefined) msg.final_obs = finalObs;
+    return (await this.request(msg)).action;
   }
 
   /** Actions for many bots at once: `obs` is an array of observations. */

@@ -121,9 +121,11 @@ class _Local:
 
 
 class _Remote:
-    """One bot ticking a served brain: sequential (two round trips) or pipelined (one)."""
+    """One bot ticking a served brain. ``mode``: "sequential" (act, then reward: two round
+    trips), "pipelined" (the reward and the next act in one write: one round trip) or
+    "reward_act" (one message and one reply a tick)."""
 
-    def __init__(self, port: int, name: str, seed: int, pipelined: bool, busy_poll: float = 0.0):
+    def __init__(self, port: int, name: str, seed: int, mode: str, busy_poll: float = 0.0):
         from navbot.serve import Client
         from navbot.worlds import MountainCar
 
@@ -131,39 +133,43 @@ class _Remote:
         self.c.create(name, OBS, ACTS, seed=seed, preset=PRESET["preset"])
         self.world = MountainCar(max_episode_steps=200)
         self.obs = self.world.reset(seed=seed)[0]
-        self.pipelined = pipelined
-        self.last = None  # pipelined: the reward message still to send with the next act
+        self.mode = mode
+        self.last = None  # pipelined, reward_act: the reward still to send with the next act
+
+    def _send_act(self, c, o) -> int:
+        if self.mode == "reward_act":
+            msg = {"op": "reward_act", "obs": o}
+            if self.last is not None:
+                msg |= self.last
+            return c.check(c.request(msg))["action"]
+        if self.last is None:
+            c.send({"op": "act", "obs": o})
+        else:
+            c.send_many([{"op": "reward", **self.last}, {"op": "act", "obs": o}])
+            c.check(c.receive())
+        return c.check(c.receive())["action"]
 
     def run(self, ticks: int) -> np.ndarray:
         pc, out = time.perf_counter_ns, np.empty(ticks, dtype=np.int64)
         c, world, obs = self.c, self.world, self.obs
+        one_trip = self.mode != "sequential"
         for t in range(ticks):
             o = obs.tolist()
-            if self.pipelined:
-                t0 = pc()
-                if self.last is None:
-                    c.send({"op": "act", "obs": o})
-                else:
-                    c.send_many([self.last, {"op": "act", "obs": o}])
-                    c.check(c.receive())
-                a = c.check(c.receive())["action"]
-                t1 = t2 = pc()
-            else:
-                t0 = pc()
-                a = c.act(o)
-                t1 = pc()
+            t0 = pc()
+            a = self._send_act(c, o) if one_trip else c.act(o)
+            t1 = pc()
             nxt, r, term, trunc, _ = world.step(a)
-            msg = {"op": "reward", "r": r}
+            msg = {"r": r}
             if term:
                 msg["terminal"] = True
             if trunc:
                 msg["truncated"], msg["final_obs"] = True, nxt.tolist()
-            if self.pipelined:
+            if one_trip:
                 self.last = msg
                 out[t] = t1 - t0
             else:
                 t2 = pc()
-                c.check(c.request(msg))
+                c.check(c.request({"op": "reward", **msg}))
                 out[t] = t1 - t0 + pc() - t2
             obs = world.reset()[0] if term or trunc else nxt
         self.obs = obs
@@ -387,7 +393,7 @@ def _report_latencies(res: dict, prefix: str, times: dict, ratio_digits: int) ->
         p50, p99 = _pct(v)
         res[f"{prefix}_{k}"] = {"p50_us": p50, "p99_us": p99}
         ratio = f"{p50 / base[0]:.{ratio_digits}f}"
-        print(f"    {k:<18} p50 {p50:8.1f}  p99 {p99:8.1f}  ({ratio}x in-process)")
+        print(f"    {k:<26} p50 {p50:8.1f}  p99 {p99:8.1f}  ({ratio}x in-process)")
     return base
 
 
@@ -416,19 +422,28 @@ def _latency_part(args, res: dict, port: int, busy_port: int | None, busy_row: s
     spin = args.busy_poll_us / 1e6
     bots = {
         "in-process": _Local(args.seed),
-        "served": _Remote(port, "lat1", args.seed, pipelined=False),
-        "served, pipelined": _Remote(port, "lat1p", args.seed, pipelined=True),
+        "served": _Remote(port, "lat1", args.seed, "sequential"),
+        "served, pipelined": _Remote(port, "lat1p", args.seed, "pipelined"),
+        "served, reward_act": _Remote(port, "lat1r", args.seed, "reward_act"),
     }
     if busy_port is not None:
-        bots[busy_row] = _Remote(busy_port, "lat1b", args.seed, False, busy_poll=spin)
+        bots[busy_row] = _Remote(busy_port, "lat1b", args.seed, "sequential", busy_poll=spin)
     one, one_cpu = _round_robin(bots, args.ticks, args.rounds)
     print(f"  one bot, act+reward, {len(one['in-process'])} ticks (us, wall):")
     _report_latencies(res, "one", one, ratio_digits=1)
     _print_cpu(res, "one", one_cpu)
-    for row in ("served", busy_row) if busy_port is not None else ("served",):
-        p50 = res[f"one_{row}"]["p50_us"]
-        res["floor_one_bot_p50" + ("" if row == "served" else "_busy_poll")] = p50 <= 150
-        print(f"    floor: {row} p50 {p50:.1f} us <= 150 us: {'met' if p50 <= 150 else 'MISSED'}")
+    rows = {"served": "", "served, reward_act": "_reward_act", busy_row: "_busy_poll"}
+    for row, suffix in rows.items():
+        if row not in one:
+            continue
+        got = res[f"one_{row}"]
+        p50 = got["p50_us"]
+        res["floor_one_bot_p50" + suffix] = p50 <= 150
+        print(
+            f"    floor: {row} p50 {p50:.1f} us <= 150 us: {'met' if p50 <= 150 else 'MISSED'}"
+            f" (CPU a tick: server {got['cpu_server_us']:.1f} + client "
+            f"{got['cpu_client_us']:.1f} us)"
+        )
 
 
 def _batch_part(args, res: dict, port: int, busy_port: int | None, busy_row: str) -> None:

@@ -150,6 +150,20 @@ class Client:
             msg["final_obs"] = final_obs
         self.request(msg)
 
+    def reward_act(self, r, obs, agent=0, terminal=False, truncated=False, final_obs=None):
+        """reward ``r`` for the agent's last action, then act on ``obs``: one round trip and
+        one message a tick. ``r=None``: act only (the agent's first tick)."""
+        msg = {"op": "reward_act", "obs": obs, "agent": agent}
+        if r is not None:
+            msg["r"] = r
+        if terminal:
+            msg["terminal"] = True
+        if truncated:
+            msg["truncated"] = True
+        if final_obs is not None:
+            msg["final_obs"] = final_obs
+        return self.request(msg)["action"]
+
     def act_batch(self, obs, agents=None, explore=True, learn=None) -> list:
         msg = {"op": "act_batch", "obs": obs, "explore": explore}
         if agents is not None:

@@ -29,7 +29,7 @@ __all__ = [
     "jsonable",
 ]
 
-PROTOCOL_VERSION = "1.0"
+PROTOCOL_VERSION = "1.1"
 """major.minor; a server serves every minor version of its major version"""
 
 OPS = (
@@ -38,6 +38,7 @@ OPS = (
     "load",
     "act",
     "reward",
+    "reward_act",
     "act_batch",
     "reward_batch",
     "plan",

@@ -20,19 +20,15 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 import navbot.serve.protocol as P
 from navbot.brain import NavBrain
 from navbot.serve.config import ServeConfig
 from navbot.serve.connection import Connection
 from navbot.serve.protocol import ProtocolError
+from navbot.serve.tick import TickOps
 from navbot.serve.websocket import start_websocket
 
 __all__ = ["Server"]
-
-
-_OK_LINE = b'{"ok":true}\n'
 
 
 class _Hosted:
@@ -46,12 +42,6 @@ class _Hosted:
         self.saves = 0
 
 
-_ACT = frozenset({"op", "id", "brain", "obs", "agent", "explore", "learn"})
-_REWARD = frozenset({"op", "id", "brain", "r", "agent", "terminal", "truncated", "final_obs"})
-_ACT_BATCH = frozenset({"op", "id", "brain", "obs", "agents", "explore", "learn"})
-_REWARD_BATCH = frozenset(
-    {"op", "id", "brain", "rewards", "agents", "terminal", "truncated", "final_obs"}
-)
 _CREATE = frozenset(
     {"op", "id", "name", "observation_space", "action_space", "config", "preset", "seed"}
 )
@@ -62,7 +52,7 @@ _PLAN = frozenset({"op", "id", "brain", "args"})
 _HELLO = frozenset({"op", "id", "v", "token", "client"})
 
 
-class Server:
+class Server(TickOps):
     """Hosts named NavBrains for many connections; see the module docstring."""
 
     def __init__(self, config: ServeConfig | None = None, log=None):
@@ -88,6 +78,7 @@ class Server:
             "load": self._load,
             "act": self._act,
             "reward": self._reward,
+            "reward_act": self._reward_act,
             "act_batch": self._act_batch,
             "reward_batch": self._reward_batch,
             "plan": self._plan,
@@ -189,17 +180,6 @@ class Server:
             raise ProtocolError("no_brain", f"brain {name!r:.80} is not open on this connection")
         return hosted
 
-    def _key(self, conn: Connection, hosted: _Hosted, agent, learn: bool):
-        """The namespaced brain agent id; refuses a new agent beyond max_agents."""
-        key = f"{conn.cid}/i{agent}" if agent.__class__ is int else f"{conn.cid}/s{agent}"
-        if learn and len(conn.keys[hosted.name]) >= self.config.max_agents:
-            if key not in conn.keys[hosted.name]:
-                raise ProtocolError(
-                    "limit", f"more than {self.config.max_agents} agents on one connection"
-                )
-        return key
-
-    # -- ops ----------------------------------------------------------------------------
     def _hello(self, conn: Connection, msg: dict) -> dict:
         P.check_fields(msg, _HELLO, ("v",))
         P.check_version(msg["v"])
@@ -321,116 +301,6 @@ class Server:
             source = "saved"
         self._attach(conn, hosted)
         return {"ok": True, "brain": name, "source": source, **_spaces(hosted.brain)}
-
-    def _tick_target(self, conn: Connection, msg: dict, fields, op: str, required: str):
-        """The brain an act/reward message is for, after its fields are checked (the
-        connection's current brain unless the message names one)."""
-        if not fields.issuperset(msg):
-            P.check_fields(msg, fields)
-        hosted = self._hosted(conn, msg) if "brain" in msg else conn.current
-        if hosted is None:
-            hosted = self._hosted(conn, msg)
-        if required not in msg:
-            raise ProtocolError("bad_request", f"{op}: missing field {required!r}")
-        return hosted
-
-    def _act(self, conn: Connection, msg: dict) -> dict | bytes:
-        hosted = self._tick_target(conn, msg, _ACT, "act", "obs")
-        obs = P.vector(msg["obs"], "obs")
-        explore = msg.get("explore", True)
-        if explore is not True:
-            explore = P.flag(explore, "explore")
-        learn = msg.get("learn")
-        if learn is not None:
-            learn = P.flag(learn, "learn")
-        agent = P.agent(msg.get("agent", 0))
-        learning = explore if learn is None else learn
-        key = self._key(conn, hosted, agent, learning)
-        try:
-            a = hosted.brain.act(obs, explore=explore, agent_id=key, learn=learn)
-        except ValueError as exc:
-            raise ProtocolError("bad_value", f"act: {exc}") from None
-        if learning:
-            conn.keys[hosted.name].add(key)
-            hosted.dirty = True
-        if a.__class__ is int and "id" not in msg:  # the common reply, encoded by hand
-            return b'{"ok":true,"action":%d}\n' % a
-        return {"ok": True, "action": a if a.__class__ is int else np.asarray(a).tolist()}
-
-    def _reward(self, conn: Connection, msg: dict) -> dict | bytes:
-        hosted = self._tick_target(conn, msg, _REWARD, "reward", "r")
-        r = P.number(msg["r"], "r")
-        terminal = P.flag(msg.get("terminal", False), "terminal")
-        truncated = P.flag(msg.get("truncated", False), "truncated")
-        final = msg.get("final_obs")
-        if final is not None:
-            final = P.vector(final, "final_obs")
-        key = self._key(conn, hosted, P.agent(msg.get("agent", 0)), False)
-        try:
-            hosted.brain.reward(
-                float(r), terminal=terminal, truncated=truncated, agent_id=key, final_obs=final
-            )
-        except ValueError as exc:
-            raise ProtocolError("bad_value", f"reward: {exc}") from None
-        hosted.dirty = True
-        return {"ok": True} if "id" in msg else _OK_LINE
-
-    def _act_batch(self, conn: Connection, msg: dict) -> dict:
-        P.check_fields(msg, _ACT_BATCH, ("obs",))
-        hosted = self._hosted(conn, msg)
-        obs = P.matrix(msg["obs"], "obs")
-        n = len(obs)
-        explore = P.flag(msg.get("explore", True), "explore")
-        learn = msg.get("learn")
-        if learn is not None:
-            learn = P.flag(learn, "learn")
-        learning = explore if learn is None else learn
-        ids = P.agents(msg["agents"], n) if "agents" in msg else list(range(n))
-        keys = self._keys(conn, hosted, ids, learning)
-        try:
-            A = hosted.brain.act_batch(obs, agent_ids=keys, explore=explore, learn=learn)
-        except ValueError as exc:
-            raise ProtocolError("bad_value", f"act_batch: {exc}") from None
-        if learning:
-            self._record(conn, hosted, keys)
-            hosted.dirty = True
-        return {"ok": True, "actions": A.tolist()}
-
-    def _keys(self, conn: Connection, hosted: _Hosted, ids: list, learn: bool) -> list:
-        cid = conn.cid
-        keys = [f"{cid}/i{a}" if a.__class__ is int else f"{cid}/s{a}" for a in ids]
-        if learn:
-            known = conn.keys[hosted.name]
-            new = sum(1 for k in keys if k not in known)
-            if new and len(known) + new > self.config.max_agents:
-                raise ProtocolError(
-                    "limit", f"more than {self.config.max_agents} agents on one connection"
-                )
-        return keys
-
-    def _record(self, conn: Connection, hosted: _Hosted, keys: list) -> None:
-        conn.keys[hosted.name].update(keys)
-
-    def _reward_batch(self, conn: Connection, msg: dict) -> dict:
-        P.check_fields(msg, _REWARD_BATCH, ("rewards",))
-        hosted = self._hosted(conn, msg)
-        rewards = P.vector(msg["rewards"], "rewards")
-        n = len(rewards)
-        terminal = P.flags(msg.get("terminal", False), n, "terminal")
-        truncated = P.flags(msg.get("truncated", False), n, "truncated")
-        final = msg.get("final_obs")
-        if final is not None:
-            final = P.matrix(final, "final_obs")
-        ids = P.agents(msg["agents"], n) if "agents" in msg else list(range(n))
-        keys = self._keys(conn, hosted, ids, False)
-        try:
-            hosted.brain.reward_batch(
-                rewards, terminal=terminal, truncated=truncated, agent_ids=keys, final_obs=final
-            )
-        except ValueError as exc:
-            raise ProtocolError("bad_value", f"reward_batch: {exc}") from None
-        hosted.dirty = True
-        return {"ok": True}
 
     def _plan(self, conn: Connection, msg: dict) -> dict:
         P.check_fields(msg, _PLAN)

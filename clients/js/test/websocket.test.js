@@ -22,7 +22,7 @@ function step([x, v], action) { // navbot's Mountain-Car (navbot/worlds/mountain
 
 test("the WebSocket transport carries the protocol: ticks, batches, errors", { skip }, async () => {
   const c = await NavBotClient.connect({ url: URL });
-  assert.equal(c.hello.v, "1.0");
+  assert.equal(c.hello.v, "1.1");
   await c.create(`js-ws-${process.pid}`, OBS, { n: 3 }, { seed: 1 });
   await assert.rejects(c.act([0.1]), (e) => e instanceof NavBotError && e.code === "bad_value");
   await assert.rejects(c.request({ op: "fly" }), (e) => e.code === "unknown_op");
@@ -41,6 +41,17 @@ test("the WebSocket transport carries the protocol: ticks, batches, errors", { s
     s = term ? [-0.5, 0.0] : s2;
   }
   await reward;
+  let a = await c.rewardAct(null, s, { agent: "one" }); // protocol 1.1: one message a tick
+  for (let t = 0; t < 100; t++) {
+    const [s2, term] = step(s, a);
+    s = term ? [-0.5, 0.0] : s2;
+    a = await c.rewardAct(-1, s, { agent: "one", terminal: term });
+    sent += 1;
+    if (term) terminals += 1;
+  }
+  await c.reward(-1, { agent: "one", terminal: true });
+  sent += 1;
+  terminals += 1;
   const cars = Array.from({ length: 8 }, (_, i) => [-1.0 + 0.1 * i, 0.0]);
   const agents = cars.map((_, i) => `car${i}`);
   for (let t = 0; t < 20; t++) {
