@@ -27,8 +27,11 @@ the whole ``GymRun`` for them, and the command writes its own folder layout.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
+from dataclasses import dataclass
 
+from navbot.config import setting
 from navbot.experiments.harness import RunKind, ok_records_by_label
 
 # bounds a typo cannot exceed: 10^8 environment steps, 10^4 evaluation episodes
@@ -45,6 +48,27 @@ GYM_METRICS = {
 }  # fmt: skip
 
 
+@dataclass(frozen=True)
+class GymSettings:
+    """The gym kind's scalar keys (``obs_bounds`` is checked by hand: "auto" or two arrays)."""
+
+    env: str
+    """a registered Gymnasium id"""
+    steps: int = setting(lo=1, hi=MAX_STEPS)
+    """env steps per seed"""
+    eval_every: int = setting(5000, lo=1, hi=MAX_STEPS)
+    """env steps between greedy evaluations"""
+    eval_episodes: int = setting(100, lo=1, hi=MAX_EPISODES)
+    """seeded episodes per evaluation"""
+    threshold: float | None = None
+    """solve level (None: the env spec's reward_threshold)"""
+    floor_steps: int | None = setting(None, lo=1, hi=MAX_STEPS)
+    """"solved within" budget of ``held`` (None: steps)"""
+
+
+_GYM_TABLES = {"seeds", "obs_bounds", "learners"}
+
+
 class GymKind(RunKind):
     """``kind = "gym"``: ``train_gym`` runs (learners x seeds), metrics over seeds, plots."""
 
@@ -55,7 +79,8 @@ class GymKind(RunKind):
         from navbot.learners import LEARNERS
 
         ctx.only(raw, "", GYM_KEYS)
-        env = ctx.str(raw, "env", "")
+        top = ctx.read(GymSettings, {k: v for k, v in raw.items() if k not in _GYM_TABLES}, "")
+        env = top.env
         try:
             import gymnasium
 
@@ -67,12 +92,9 @@ class GymKind(RunKind):
         except Exception:
             ctx.fail("env", 'a registered Gymnasium id, e.g. "CartPole-v1"', env)
         seeds = ctx.seeds(raw)
-        threshold = ctx.number(raw, "threshold", "", optional=True)
-        if threshold is None:
-            threshold = spec.reward_threshold
+        threshold = top.threshold if top.threshold is not None else spec.reward_threshold
         if threshold is None:
             ctx.fail("threshold", f"a number ({env} has no reward_threshold in its spec)", None)
-        steps = ctx.int(raw, "steps", "", maximum=MAX_STEPS)
         bounds = raw.get("obs_bounds")
         pair = isinstance(bounds, list) and len(bounds) == 2
         if (
@@ -82,12 +104,9 @@ class GymKind(RunKind):
         ):
             ctx.fail("obs_bounds", '"auto" or [[low...], [high...]]', bounds)
         base = {
-            "env": env,
-            "steps": steps,
-            "eval_every": ctx.int(raw, "eval_every", "", default=5000, maximum=MAX_STEPS),
-            "eval_episodes": ctx.int(raw, "eval_episodes", "", default=100, maximum=MAX_EPISODES),
+            **dataclasses.asdict(top),
             "threshold": float(threshold),
-            "floor_steps": ctx.int(raw, "floor_steps", "", default=steps, maximum=MAX_STEPS),
+            "floor_steps": top.steps if top.floor_steps is None else top.floor_steps,
             "obs_bounds": bounds,
         }
         learners_raw = raw.get("learners", {"case-based": {}})
