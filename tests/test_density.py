@@ -140,3 +140,47 @@ def test_config_rejects_bad_density_settings(config, match):
 def test_a_given_delta_above_the_rules_tau_names_both():
     with pytest.raises(ValueError, match="density rule"):
         CaseBasedLearner(Box(np.zeros(4), np.ones(4)), Discrete(2), CaseBasedConfig(delta_s=0.9), 0)
+
+
+def test_case_density_shrinks_delta_by_its_dth_root_and_keeps_adaptation_on():
+    for d in (2, 6):
+        obs = Box(np.zeros(d), np.ones(d))
+        L = CaseBasedLearner(obs, Discrete(2), CaseBasedConfig(case_density=2.25), 0)
+        tau, delta, sigma = density_for(d)
+        assert L.cases.delta_s == pytest.approx(delta / 2.25 ** (1 / d))
+        assert (L.cases.tau_s, L.cases.sigma_s) == (tau, sigma)
+        assert L.density is not None and L.density.guard
+    # the planning preset's Mountain-Car lengths are exactly the measured ones
+    box2 = Box(np.zeros(2), np.ones(2))
+    two = CaseBasedLearner(box2, Discrete(3), CaseBasedConfig("planning"), 0)
+    assert (two.cases.tau_s, two.cases.delta_s, two.cases.sigma_s) == (0.1, 0.02, 0.05)
+    with pytest.raises(ValueError, match="case_density"):
+        CaseBasedConfig(case_density=0)
+    with pytest.raises(ValueError, match="density rule"):  # Delta_s would exceed tau_s
+        CaseBasedLearner(box2, Discrete(2), CaseBasedConfig(case_density=0.01), 0)
+
+
+def _explored(config: dict, reward: float, steps: int = 400) -> int:
+    """How many of ``steps`` actions differ from the greedy one (2 actions, one state)."""
+    L = CaseBasedLearner(Box(np.zeros(2), np.ones(2)), Discrete(2), CaseBasedConfig(**config), 3)
+    s = np.full(2, 0.5)
+    off = 0
+    for _ in range(steps):
+        a = L.act(s)
+        off += a != L.act(s, explore=False)
+        L.learn(s, a, reward, s, False)
+    return off
+
+
+def test_epsilon_decays_and_waits_for_pessimistic_defaults():
+    flat = _explored({"epsilon": 0.5}, -1.0, 2000)
+    decayed = _explored({"epsilon": 0.5, "epsilon_decay": 100}, -1.0, 2000)
+    assert 0 < decayed < 0.5 * flat
+    # Q = q_default = 0 is optimistic under -1 rewards: no epsilon; +1 rewards switch it on
+    when = {"epsilon": 0.5, "epsilon_when": "pessimistic"}
+    assert _explored(when, -1.0) == 0 and _explored(when, 1.0) > 50
+    assert _explored({**when, "q_default": 200.0}, 1.0) == 0
+    with pytest.raises(ValueError, match="epsilon_when"):
+        CaseBasedConfig(epsilon_when="sometimes")
+    with pytest.raises(ValueError, match="epsilon_decay"):
+        CaseBasedConfig(epsilon_decay=-1.0)

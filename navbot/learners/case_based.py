@@ -39,7 +39,8 @@ Kernels
 
 Exploration: with probability ``epsilon`` a uniformly random action (a grid index, or a
 point of the box); otherwise the greedy one, plus Gaussian noise of ``noise_std`` (in
-normalized action units, clipped to the box) for Box actions. All draws come from the
+normalized action units, clipped to the box) for Box actions. Epsilon may decay and wait for
+pessimistic defaults (``CaseBasedConfig.epsilon_at``). All draws come from the
 learner's seeded generator.
 """
 
@@ -124,6 +125,8 @@ class CaseBasedLearner(Learner):
         self.n_actions = N = len(self.grid)
         inv2a2 = 1.0 / (2.0 * c.sigma_a**2)
         rule = density_for(d, c.case_budget)
+        if c.case_density != 1.0:
+            rule = (rule[0], rule[1] / c.case_density ** (1.0 / d), rule[2])
         tau, delta, sigma = (rule[k] if v is None else v for k, v in
                              enumerate((c.tau_s, c.delta_s, c.sigma_s)))  # fmt: skip
         if delta > tau:
@@ -260,7 +263,7 @@ class CaseBasedLearner(Learner):
         """Epsilon-random and Gaussian exploration, in place, for a batch."""
         m = idx.shape[0]
         c = self.config
-        rand = self.rng.random(m) < c.epsilon
+        rand = self.rng.random(m) < self._epsilon()
         if self.discrete:
             picks = self.rng.integers(self.n_actions, size=m)
             idx[rand] = picks[rand]
@@ -270,11 +273,14 @@ class CaseBasedLearner(Learner):
             noise = self.rng.normal(0.0, 1.0, an.shape) * c.noise_std
             an[:] = np.where(rand[:, None], uni, np.clip(an + noise, 0.0, 1.0))
 
+    def _epsilon(self) -> float:
+        return self.config.epsilon_at(int(self.cases.meta[0]["updates"]), self._r_hi)
+
     # -- the Learner interface --------------------------------------------------------
     def act(self, state, explore: bool = True):
         s = self._vec("state", state)
         c = self.config
-        if explore and c.epsilon > 0 and self.rng.random() < c.epsilon:
+        if explore and c.epsilon > 0 and self.rng.random() < self._epsilon():
             if self.discrete:
                 return int(self.rng.integers(self.n_actions))
             return self.a_low + self.rng.random(self.grid.shape[1]) * self.a_span
@@ -476,7 +482,7 @@ class CaseBasedLearner(Learner):
     def _finish_act(self, idx: int, an: np.ndarray, explore: bool):
         """The action ``act`` returns given the greedy (idx, an): the same draws, in order."""
         c = self.config
-        if explore and c.epsilon > 0 and self.rng.random() < c.epsilon:
+        if explore and c.epsilon > 0 and self.rng.random() < self._epsilon():
             if self.discrete:
                 return int(self.rng.integers(self.n_actions))
             return self.a_low + self.rng.random(self.grid.shape[1]) * self.a_span

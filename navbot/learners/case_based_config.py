@@ -40,8 +40,11 @@ PRESETS: dict[str, dict] = {
                    "init": "interpolate", "epsilon": 0.0, "replay": 0},
     # model-free + planning: replay of real transitions per case and action (issue 11)
     # (measured: docs/notes/issue-11.md; surprise is relative to the learned within-case spread)
-    "planning": {"update": "direct", "normalize": "nlms", "alpha": 0.1, "delta_s": 0.02,
-                 "init": "interpolate", "epsilon": 0.0, "replay": 30, "replay_recent": 0,
+    # Delta_s = the density rule's / case_density^(1/d): 0.02 at 2-D; epsilon waits for a
+    # reward that makes Q = 0 pessimistic (CartPole's +1; never Mountain-Car's -1; issue 17)
+    "planning": {"update": "direct", "normalize": "nlms", "alpha": 0.1, "case_density": 2.25,
+                 "init": "interpolate", "epsilon": 0.1, "epsilon_decay": 5000,
+                 "epsilon_when": "pessimistic", "replay": 30, "replay_recent": 0,
                  "memory": 4, "surprise": 3.0, "shift_min": 40, "remap": True},
 }  # fmt: skip
 #: what NavBrain uses when neither the brain nor the learner config names a preset
@@ -65,6 +68,10 @@ class CaseBasedConfig:
     case_budget: int = setting(DEFAULT_BUDGET, lo=1)
     """cases allowed at 50k learning steps, growing as sqrt(steps): sets the density rule's
     lengths and the budget guard (see navbot.learners.density)"""
+    case_density: float = setting(1.0, lo=0.0, lo_open=True, hi=1e6)
+    """when delta_s is None: Delta_s = the density rule's Delta_s / case_density^(1/d), d
+    inputs (about case_density times more cases; tau_s and sigma_s keep the rule's), so a
+    preset's density follows the number of inputs; the budget guard still caps the count"""
     adapt_density: bool | None = None
     """budget guard: widen tau_s, Delta_s, sigma_s when the cases outgrow the budget
     (None: on when all three lengths come from the density rule)"""
@@ -96,6 +103,13 @@ class CaseBasedConfig:
     """Q where no case is active (0 is optimistic under -1 rewards)"""
     epsilon: float = setting(0.05, lo=0.0, hi=1.0)
     """probability of a uniformly random action while exploring"""
+    epsilon_decay: float = setting(0.0, lo=0.0)
+    """harmonic decay of epsilon: epsilon / (1 + t / epsilon_decay), t = learning updates so
+    far (0: constant)"""
+    epsilon_when: str = setting("always", choices=("always", "pessimistic"))
+    """"always", or "pessimistic": epsilon only once a reward r > (1 - gamma) q_default has
+    been seen, i.e. once Q = q_default where no case is active is no longer optimistic
+    (before, the optimism explores: Mountain-Car's -1 rewards never switch it on)"""
     noise_std: float = setting(0.1, lo=0.0)
     """Gaussian exploration noise on Box actions (normalized action units; 0 = none)"""
     action_bins: int = setting(7, lo=2)
@@ -153,6 +167,17 @@ class CaseBasedConfig:
             )
         check(self, "case-based")  # types and the bounds above
         _check_relations(self)
+
+    def epsilon_at(self, updates: int, r_max: float) -> float:
+        """epsilon after ``updates`` learning updates, ``r_max`` the largest reward seen:
+        0 while epsilon_when="pessimistic" and Q = q_default is still optimistic (no reward
+        above (1 - gamma) q_default yet: Mountain-Car's -1 rewards never switch it on,
+        CartPole's +1 do), then epsilon / (1 + updates / epsilon_decay)."""
+        if self.epsilon_when == "pessimistic" and not r_max > (1.0 - self.gamma) * self.q_default:
+            return 0.0
+        if self.epsilon_decay > 0.0:
+            return self.epsilon / (1.0 + updates / self.epsilon_decay)
+        return self.epsilon
 
     def check_sizes(self, dim: int, n_grid: int) -> None:
         """Refuse sizes that would make one query visit too many index cells, or the action

@@ -21,7 +21,8 @@ Budget guard (:class:`DensityController`)
     before and after, the allowance grows as ``budget * sqrt(t / 50k)``, so the case count
     grows sublinearly with steps. Every ``adapt_every`` steps, if the count exceeds the
     allowance by more than 10 % and the cases stored in the last window exceed the
-    allowance's growth over it (``room``), all three lengths grow by
+    allowance's growth over it (``room``), and the count is above a quarter of the budget
+    (no early widening of a small base), all three lengths grow by
     ``min(1.25, (new / room)^(1 / d))`` (``Delta_s`` at most 0.5): new cases are then
     stored more sparsely, where the visited states are (a case is only ever stored at a
     visited state; stored cases are never removed, hence the rate test). The guard
@@ -196,7 +197,9 @@ class DensityController:
         # the schedule's growth over this window; stored cases are never removed, so the
         # guard reacts to the insertion rate, not only to the total (no runaway widening)
         room = allowed - self.target(max(steps - self.adapt_every, 0))
-        if self.guard and n > 1.1 * allowed and new_cases > room:
+        # a base under a quarter of the budget is never thinned: a task that explores fast
+        # (Mountain-Car fills its box in ~2k steps) is not widened by the early sqrt schedule
+        if self.guard and n > max(1.1 * allowed, self.case_budget / 4) and new_cases > room:
             factor = min(1.25, (new_cases / max(room, 1.0)) ** (1.0 / self.dim))
             factor = min(factor, MAX_DELTA / cb.delta_s)
             factor = max(factor, 1.0)
