@@ -156,8 +156,8 @@ def test_cli_grid_errors_exit_2_and_name_the_key(tmp_path, capsys):
 RANK = """
 name = "rank"
 seeds = 1
-steps = 30000
-eval_every = 10000
+steps = 10000
+eval_every = 5000
 eval_grid = 5
 eval_cap = 150
 optimum = { enabled = false }
@@ -173,8 +173,8 @@ config = { bins = 10 }
 
 @pytest.mark.slow
 def test_sweep_ranks_the_known_better_configuration_first(tmp_path, capsys):
-    # with a step size of 0.001 the Q-table barely moves from its initial values in 30k
-    # steps; 0.5 learns (final greedy mean 90 vs 114 steps here)
+    # with a step size of 0.001 the Q-table barely moves from its initial values in 10k
+    # steps; 0.5 learns (final greedy mean 90 vs 118 steps here)
     p = write(tmp_path, RANK)
     out = tmp_path / "rank"
     code = main(

@@ -7,8 +7,11 @@ The experiment itself (training, evaluation schedule, metrics) is in
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
+from dataclasses import dataclass
 
+from navbot.config import setting
 from navbot.experiments.arena_eval import (
     apply_change,
     check_change,
@@ -55,6 +58,48 @@ def _fits(ctx, w: str, lt: dict, arena: Arena, change, minutes: float, eval_goal
         eval_pairs(arena, eval_goals, 0)
     except ValueError as exc:
         ctx.fail("eval_goals", f"as many pairs as the layout holds ({exc})", eval_goals)
+
+
+@dataclass(frozen=True)
+class ArenaSettings:
+    """The arena kind's scalar keys at the top of a scenario file."""
+
+    minutes: float = setting(30.0, lo=1e-6)
+    """learning budget in simulated game minutes"""
+    eval_every: float = setting(5.0, lo=1e-6)
+    """game minutes between greedy evaluations"""
+    eval_goals: int = setting(40, lo=1, hi=MAX_EVAL_GOALS)
+    """(start, goal) pairs per evaluation"""
+    eval_bots: int = setting(8, lo=1, hi=MAX_EVAL_BOTS)
+    """bots driven in parallel during an evaluation"""
+    floor_success: float = setting(0.95, lo=0, hi=1)
+    """the success floor"""
+    floor_efficiency: float = setting(1.5, lo=1)
+    """the efficiency floor"""
+    baselines: bool = True
+    """also evaluate A*+steering and the straight-line reference on the same pairs"""
+    tuned_baseline: bool = False
+    """also evaluate A*+steering re-tuned on each phase's pairs"""
+    traces: bool = True
+    """keep the paths of the final evaluation for trace plots"""
+    after_every: float | None = setting(None, lo=1e-6)
+    """game minutes between the evaluations after a change (None: eval_every / 5)"""
+
+
+@dataclass(frozen=True)
+class ArenaLearnerRun:
+    """A learner table's own scalars (None: the file's value)."""
+
+    minutes: float | None = setting(None, lo=1e-6)
+    """its own training budget"""
+    floor_success: float | None = setting(None, lo=0)
+    """its own floor success rate"""
+    floor_efficiency: float | None = setting(None, lo=0)
+    """its own floor efficiency"""
+
+
+_TOP_TABLES = {"seeds", "world", "change", "learners"}
+_LEARNER_TABLES = {"learner", "config", "world", "change"}
 
 
 # -- the scenario kind "arena" -------------------------------------------------------------
@@ -115,15 +160,52 @@ ARENA_METRICS = {
 }
 
 
+def _learner(ctx, w: str, label: str, lt, world: dict, base: dict) -> dict:
+    """One ``[learners.<label>]`` table, checked against its built arena."""
+    from navbot.experiments.scenario import check_config
+    from navbot.learners import LEARNERS
+
+    if not isinstance(lt, dict):
+        ctx.fail(w, "a table (learner, config, world, minutes)", lt)
+    ctx.only(lt, w, ARENA_LEARNER_KEYS)
+    name = lt.get("learner", label)
+    if not isinstance(name, str) or name not in LEARNERS:
+        ctx.fail(f"{w}.learner", f"a learner in {sorted(LEARNERS)}", name)
+    config = check_config(ctx, LEARNERS[name][1], lt.get("config", {}), f"{w}.config", name)
+    over = lt.get("world", {})
+    if not isinstance(over, dict):
+        ctx.fail(f"{w}.world", "a table of arena options", over)
+    wcfg = {**world, **over}
+    mine = ctx.read(ArenaLearnerRun, {k: v for k, v in lt.items() if k not in _LEARNER_TABLES}, w)
+    own = dict(base)
+    own["change"] = lt.get("change", base["change"])
+    for key in ("floor_success", "floor_efficiency"):
+        if getattr(mine, key) is not None:
+            own[key] = getattr(mine, key)
+    try:
+        ArenaRun(**{**own, "world": wcfg, "learner": name, "learner_config": config})
+        arena = Arena(dict(wcfg), seed=0)
+    except ValueError as exc:
+        ctx.fail(f"{w}.world", f"valid arena options ({exc})", show_got=False)
+    minutes = base["minutes"] if mine.minutes is None else mine.minutes
+    _fits(ctx, w, lt, arena, own["change"], minutes, base["eval_goals"])
+    return {
+        "learner": name,
+        "config": config,
+        "world": wcfg,
+        "minutes": minutes,
+        "change": own["change"],
+        "floor_success": own["floor_success"],
+        "floor_efficiency": own["floor_efficiency"],
+    }
+
+
 class ArenaKind(RunKind):
     """``kind = "arena"``: arena runs (learners x seeds), metrics over seeds, a plot."""
 
     metrics = ARENA_METRICS
 
     def parse(self, raw: dict, ctx) -> tuple[dict, list[str]]:
-        from navbot.experiments.scenario import check_config
-        from navbot.learners import LEARNERS
-
         ctx.only(raw, "", ARENA_KEYS)
         seeds = ctx.seeds(raw)  # bounded count, distinct
         world = ctx.table(raw, "world", "", allowed={f for f in ArenaConfig.__dataclass_fields__})
@@ -138,57 +220,16 @@ class ArenaKind(RunKind):
                 check_change(change)
             except ValueError as exc:
                 ctx.fail("change", f"a valid change ({exc})", show_got=False)
-        base = {
-            "minutes": ctx.number(raw, "minutes", "", lo=1e-6, default=30.0),
-            "eval_every": ctx.number(raw, "eval_every", "", lo=1e-6, default=5.0),
-            "eval_goals": ctx.int(raw, "eval_goals", "", default=40, maximum=MAX_EVAL_GOALS),
-            "eval_bots": ctx.int(raw, "eval_bots", "", default=8, maximum=MAX_EVAL_BOTS),
-            "floor_success": ctx.number(raw, "floor_success", "", lo=0, hi=1, default=0.95),
-            "floor_efficiency": ctx.number(raw, "floor_efficiency", "", lo=1, default=1.5),
-            "baselines": ctx.bool(raw, "baselines", "", True),
-            "tuned_baseline": ctx.bool(raw, "tuned_baseline", "", False),
-            "traces": ctx.bool(raw, "traces", "", True),
-            "after_every": ctx.number(raw, "after_every", "", lo=1e-6, optional=True),
-            "change": change,
-        }
+        top = ctx.read(ArenaSettings, {k: v for k, v in raw.items() if k not in _TOP_TABLES}, "")
+        base = {**dataclasses.asdict(top), "change": change}
         _fits(ctx, "", {}, Arena(dict(world), seed=0), change, base["minutes"], base["eval_goals"])
         learners_raw = raw.get("learners")
         if not isinstance(learners_raw, dict) or not learners_raw:
             ctx.fail("learners", "a table of learners, e.g. [learners.case-based]", learners_raw)
-        learners = {}
-        for label, lt in learners_raw.items():
-            w = f"learners.{label}"
-            if not isinstance(lt, dict):
-                ctx.fail(w, "a table (learner, config, world, minutes)", lt)
-            ctx.only(lt, w, ARENA_LEARNER_KEYS)
-            name = lt.get("learner", label)
-            if not isinstance(name, str) or name not in LEARNERS:
-                ctx.fail(f"{w}.learner", f"a learner in {sorted(LEARNERS)}", name)
-            config = check_config(ctx, LEARNERS[name][1], lt.get("config", {}), f"{w}.config", name)
-            over = lt.get("world", {})
-            if not isinstance(over, dict):
-                ctx.fail(f"{w}.world", "a table of arena options", over)
-            wcfg = {**world, **over}
-            own = dict(base)
-            own["change"] = lt.get("change", base["change"])
-            for key in ("floor_success", "floor_efficiency"):
-                own[key] = ctx.number(lt, key, w, lo=0, default=base[key])
-            try:
-                ArenaRun(**{**own, "world": wcfg, "learner": name, "learner_config": config})
-                arena = Arena(dict(wcfg), seed=0)
-            except ValueError as exc:
-                ctx.fail(f"{w}.world", f"valid arena options ({exc})", show_got=False)
-            minutes = ctx.number(lt, "minutes", w, lo=1e-6, default=base["minutes"])
-            _fits(ctx, w, lt, arena, own["change"], minutes, base["eval_goals"])
-            learners[label] = {
-                "learner": name,
-                "config": config,
-                "world": wcfg,
-                "minutes": minutes,
-                "change": own["change"],
-                "floor_success": own["floor_success"],
-                "floor_efficiency": own["floor_efficiency"],
-            }
+        learners = {
+            label: _learner(ctx, f"learners.{label}", label, lt, world, base)
+            for label, lt in learners_raw.items()
+        }
         return {**base, "seeds": seeds, "learners": learners}, list(learners)
 
     def tasks(self, scenario) -> list[tuple[str, dict]]:
