@@ -136,46 +136,6 @@ class Ctx:
                 show_got=False,
             )
 
-    def int(
-        self,
-        d: dict,
-        key: str,
-        where: str,
-        minimum: int = 1,
-        default=None,
-        optional=False,
-        maximum: int | None = None,
-    ):
-        form = (
-            f"an integer >= {minimum}"
-            if maximum is None
-            else f"an integer in [{minimum}, {maximum}]"
-        )
-        if key not in d:
-            if optional:
-                return default
-            if default is None:
-                self.fail(_j(where, key), f"{form} (missing)", show_got=False)
-            return default
-        v = d[key]
-        if isinstance(v, bool) or not isinstance(v, int) or v < minimum:
-            self.fail(_j(where, key), form, v)
-        if maximum is not None and v > maximum:
-            self.fail(_j(where, key), form, v)
-        return v
-
-    def number(self, d: dict, key: str, where: str, lo=None, hi=None, default=None, optional=False):
-        if key not in d:
-            if optional or default is not None:
-                return default
-            self.fail(_j(where, key), "a number (missing)", show_got=False)
-        v = d[key]
-        if isinstance(v, bool) or not isinstance(v, int | float) or v != v:
-            self.fail(_j(where, key), _range("a number", lo, hi), v)
-        if (lo is not None and v < lo) or (hi is not None and v > hi):
-            self.fail(_j(where, key), _range("a number", lo, hi), v)
-        return float(v)
-
     def str(self, d: dict, key: str, where: str, default=None, choices=None):
         if key not in d:
             if default is None:
@@ -186,25 +146,9 @@ class Ctx:
             self.fail(_j(where, key), f"one of {sorted(choices)}" if choices else "a string", v)
         return v
 
-    def bool(self, d: dict, key: str, where: str, default: bool) -> bool:
-        v = d.get(key, default)
-        if not isinstance(v, bool):
-            self.fail(_j(where, key), "true or false", v)
-        return v
-
 
 def _j(where: str, key: str) -> str:
     return f"{where}.{key}" if where else key
-
-
-def _range(what: str, lo, hi) -> str:
-    if lo is not None and hi is not None:
-        return f"{what} in [{lo}, {hi}]"
-    if lo is not None:
-        return f"{what} >= {lo}"
-    if hi is not None:
-        return f"{what} <= {hi}"
-    return what
 
 
 # -- assertions ---------------------------------------------------------------------------
