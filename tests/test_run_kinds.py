@@ -44,6 +44,24 @@ layout = "pillars"
 config = { tau_s = 0.6, delta_s = 0.3, action_bins = 3 }
 """
 
+GYM = """
+name = "tiny-gym"
+kind = "gym"
+env = "MountainCar-v0"
+seeds = 2
+steps = 300
+eval_every = 150
+eval_episodes = 2
+
+[learners.case-based]
+"""
+
+
+def _gym_csv(value: dict) -> bytes:
+    from navbot.experiments.gym_kind import curve_csv
+
+    return curve_csv(value["curve"])
+
 
 @pytest.fixture(autouse=True)
 def _cache(tmp_path_factory, monkeypatch):
@@ -66,10 +84,16 @@ def _direct(scenario, to_csv) -> dict[str, bytes]:
 
 @pytest.mark.parametrize(
     "text,to_csv",
-    [(CURVE, lambda v: curve_csv_bytes(v["rows"])), (ARENA, lambda v: arena_csv(v["arena_rows"]))],
-    ids=["curve", "arena"],
+    [
+        (CURVE, lambda v: curve_csv_bytes(v["rows"])),
+        (ARENA, lambda v: arena_csv(v["arena_rows"])),
+        (GYM, _gym_csv),
+    ],
+    ids=["curve", "arena", "gym"],
 )
 def test_harness_csvs_are_the_kinds_bytes_and_resume_keeps_them(tmp_path, text, to_csv):
+    if text is GYM:
+        pytest.importorskip("gymnasium")
     path = tmp_path / "s.toml"
     path.write_text(text)
     sc = load_scenario(path)
