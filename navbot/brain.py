@@ -67,9 +67,9 @@ from navbot.checks import (
     _inside_check,
     as_space,
 )
+from navbot.config import config_from_dict
 from navbot.io import MAX_BYTES
 from navbot.learners import LEARNERS, make_learner
-from navbot.learners.base import config_from_dict
 from navbot.persistence import FORMAT, VERSION, load_brain, save_brain
 from navbot.spaces import Box, Discrete, check_array, real_array
 

@@ -24,7 +24,16 @@ import types
 import typing
 from typing import Any
 
-__all__ = ["ConfigError", "setting", "read", "check", "check_value", "parse_text", "expected"]
+__all__ = [
+    "ConfigError",
+    "setting",
+    "read",
+    "check",
+    "check_value",
+    "parse_text",
+    "expected",
+    "config_from_dict",
+]
 
 _MISSING = dataclasses.MISSING
 
@@ -267,3 +276,16 @@ def parse_text(hint: Any, text: str, where: str) -> Any:
 
 def _j(where: str, key: str) -> str:
     return f"{where}.{key}" if where else key
+
+
+def config_from_dict(cls, d: dict | None, where: str = "config"):
+    """Build dataclass ``cls`` from ``d``, naming unknown keys and bad values."""
+    d = dict(d or {})
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(d) - set(fields))
+    if unknown:
+        raise ValueError(f"{where}: unknown key(s) {unknown}; expected some of {sorted(fields)}")
+    try:
+        return cls(**d)
+    except TypeError as exc:
+        raise ValueError(f"{where}: {exc}") from exc

@@ -11,7 +11,7 @@ import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from navbot.config import setting
+from navbot.config import config_from_dict, setting
 from navbot.experiments.arena_eval import (
     apply_change,
     check_change,
@@ -22,7 +22,6 @@ from navbot.experiments.arena_eval import (
 from navbot.experiments.arena_train import ROW_FIELDS, ArenaRun, ratio, rows_csv, train_arena
 from navbot.experiments.harness import ok_records_by_label
 from navbot.experiments.kinds import RunKind
-from navbot.learners.base import config_from_dict
 from navbot.worlds.arena import Arena, ArenaConfig
 
 __all__ = [

@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from navbot.config import config_from_dict
 from navbot.experiments.arena_eval import (
     TERRAIN_CHANGES,
     apply_change,
@@ -40,7 +41,6 @@ from navbot.experiments.arena_eval import (
     goal_metrics,
     random_policy,
 )
-from navbot.learners.base import config_from_dict
 from navbot.worlds.arena import Arena, ArenaConfig
 
 __all__ = ["ROW_FIELDS", "ArenaRun", "ratio", "rows_csv", "summarize", "train_arena"]

@@ -364,8 +364,7 @@ def check_config(ctx: Ctx, cfg_cls: type, config: Any, where: str, learner: str)
     dataclass's own range checks run; returns the plain dict."""
     import dataclasses
 
-    from navbot.config import ConfigError, check_value
-    from navbot.learners.base import config_from_dict
+    from navbot.config import ConfigError, check_value, config_from_dict
 
     if not isinstance(config, dict):
         ctx.fail(where, "a table of config values", config)

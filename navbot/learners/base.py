@@ -26,13 +26,13 @@ Optional abilities have defaults here, so callers (NavBrain) never probe with ha
 
 from __future__ import annotations
 
-import dataclasses
 import json
 from abc import ABC, abstractmethod
 from typing import Any
 
 import numpy as np
 
+from navbot.config import config_from_dict  # noqa: F401  (re-exported: its old home)
 from navbot.spaces import Box, Discrete
 
 __all__ = ["Learner", "config_from_dict", "rng_state_array", "rng_from_state_array"]
@@ -115,19 +115,6 @@ class Learner(ABC):
 
     def set_state(self, state: dict[str, np.ndarray]) -> None:
         raise NotImplementedError(f"{self.name} does not support loading")
-
-
-def config_from_dict(cls, d: dict | None, where: str = "config"):
-    """Build dataclass ``cls`` from ``d``, naming unknown keys and bad values."""
-    d = dict(d or {})
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    unknown = sorted(set(d) - set(fields))
-    if unknown:
-        raise ValueError(f"{where}: unknown key(s) {unknown}; expected some of {sorted(fields)}")
-    try:
-        return cls(**d)
-    except TypeError as exc:
-        raise ValueError(f"{where}: {exc}") from exc
 
 
 def rng_state_array(rng: np.random.Generator) -> np.ndarray:

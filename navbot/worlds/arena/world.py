@@ -74,7 +74,7 @@ class Arena(LayoutChanges):
 
     def __init__(self, config: ArenaConfig | dict | None = None, seed: int = 0, **kwargs):
         if isinstance(config, dict) or config is None:
-            from navbot.learners.base import config_from_dict
+            from navbot.config import config_from_dict
 
             config = config_from_dict(ArenaConfig, {**(config or {}), **kwargs}, "arena config")
         elif kwargs:
