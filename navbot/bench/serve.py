@@ -393,7 +393,7 @@ def _report_latencies(res: dict, prefix: str, times: dict, ratio_digits: int) ->
         p50, p99 = _pct(v)
         res[f"{prefix}_{k}"] = {"p50_us": p50, "p99_us": p99}
         ratio = f"{p50 / base[0]:.{ratio_digits}f}"
-        print(f"    {k:<26} p50 {p50:8.1f}  p99 {p99:8.1f}  ({ratio}x in-process)")
+        print(f"    {k:<38} p50 {p50:8.1f}  p99 {p99:8.1f}  ({ratio}x in-process)")
     return base
 
 
@@ -428,11 +428,15 @@ def _latency_part(args, res: dict, port: int, busy_port: int | None, busy_row: s
     }
     if busy_port is not None:
         bots[busy_row] = _Remote(busy_port, "lat1b", args.seed, "sequential", busy_poll=spin)
+        bots[busy_row + ", reward_act"] = _Remote(
+            busy_port, "lat1rb", args.seed, "reward_act", busy_poll=spin
+        )
     one, one_cpu = _round_robin(bots, args.ticks, args.rounds)
     print(f"  one bot, act+reward, {len(one['in-process'])} ticks (us, wall):")
     _report_latencies(res, "one", one, ratio_digits=1)
     _print_cpu(res, "one", one_cpu)
     rows = {"served": "", "served, reward_act": "_reward_act", busy_row: "_busy_poll"}
+    rows[busy_row + ", reward_act"] = "_busy_poll_reward_act"
     for row, suffix in rows.items():
         if row not in one:
             continue
