@@ -74,17 +74,8 @@ def test_js_client_learns_mountain_car():
         pytest.skip("node is not installed: the JS client test needs Node >= 18")
     with ServerThread(ServeConfig(port=0)) as st:
         env = dict(os.environ, NAVBOT_PORT=str(st.port), NAVBOT_SEED="0")
-        p = subprocess.run(
-            [node, "--test", "test/"],
-            cwd=ROOT / "clients" / "js",
-            capture_output=True,
-            text=True,
-            env=env,
-            timeout=300,
-        )
-    assert p.returncode == 0, p.stdout + p.stderr
-    assert "# pass 2" in p.stdout and "# fail 0" in p.stdout, p.stdout
-    assert "navbot-js: seed 0" in p.stdout
+        out = _node_test(node, ["test/"], env, passed=2, timeout=300)
+    assert "navbot-js: seed 0" in out
 
 
 def test_js_client_over_websocket():
@@ -98,13 +89,21 @@ def test_js_client_over_websocket():
     flags = ["--experimental-websocket"] if major < 22 else []
     with ServerThread(ServeConfig(port=0, websocket_port=0)) as st:
         env = dict(os.environ, NAVBOT_WS_URL=f"ws://127.0.0.1:{st.server.websocket_port}")
-        p = subprocess.run(
-            [node, *flags, "--test", "test/websocket.test.js"],
-            cwd=ROOT / "clients" / "js",
-            capture_output=True,
-            text=True,
-            env=env,
-            timeout=120,
-        )
+        _node_test(node, [*flags, "test/websocket.test.js"], env, passed=1, timeout=120)
+
+
+def _node_test(node: str, args: list, env: dict, passed: int, timeout: float) -> str:
+    """Run ``node --test`` in clients/js; all of its ``passed`` tests must pass."""
+    flags = [a for a in args if a.startswith("--")]
+    files = [a for a in args if not a.startswith("--")]
+    p = subprocess.run(
+        [node, *flags, "--test", *files],
+        cwd=ROOT / "clients" / "js",
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=timeout,
+    )
     assert p.returncode == 0, p.stdout + p.stderr
-    assert "# pass 1" in p.stdout and "# fail 0" in p.stdout, p.stdout
+    assert f"# pass {passed}" in p.stdout and "# fail 0" in p.stdout, p.stdout
+    return p.stdout

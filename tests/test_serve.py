@@ -55,6 +55,27 @@ def _same(a: dict, b: dict) -> bool:
     )
 
 
+def _same_ticks(act, reward, local, ticks: int, episode: int, seed: int, between=None):
+    """Tick a served brain beside the in-process ``local`` on Mountain-Car: ``act(obs)``
+    and ``reward(r, terminal, truncated, final_obs)`` take lists; every action must match."""
+    world = MountainCar(max_episode_steps=episode)
+    obs, _ = world.reset(seed=seed)
+    for t in range(ticks):
+        if between is not None:
+            between(t)
+        a = act(obs.tolist())
+        assert a == local.act(obs)
+        obs2, r, term, trunc, _ = world.step(a)
+        fo = obs2.tolist() if trunc else None
+        reward(r, term, trunc, fo)
+        local.reward(r, terminal=term, truncated=trunc, final_obs=fo)
+        obs = world.reset()[0] if term or trunc else obs2
+
+
+def _client_reward(c):
+    return lambda r, term, trunc, fo: c.reward(r, terminal=term, truncated=trunc, final_obs=fo)
+
+
 def test_hello_first_and_version_refusal(served):
     s = socket.create_connection(("127.0.0.1", served.port), timeout=10)
     f = s.makefile("rwb")
@@ -79,16 +100,7 @@ def test_served_brain_matches_in_process_brain(served):
     cfg = {"learner_config": {"tau_s": 0.1, "delta_s": 0.03}}
     assert c.create("mc", OBS_SPACE, ACT_SPACE, config=cfg, seed=3)["source"] == "new"
     local = NavBrain(OBS_SPACE, ACT_SPACE, config=cfg, seed=3)
-    world = MountainCar(max_episode_steps=100)
-    obs, _ = world.reset(seed=0)
-    for _ in range(400):
-        a = c.act(obs.tolist())
-        assert a == local.act(obs)
-        obs2, r, term, trunc, _ = world.step(a)
-        fo = obs2.tolist() if trunc else None
-        c.reward(r, terminal=term, truncated=trunc, final_obs=fo)
-        local.reward(r, terminal=term, truncated=trunc, final_obs=fo)
-        obs = world.reset()[0] if term or trunc else obs2
+    _same_ticks(c.act, _client_reward(c), local, 400, episode=100, seed=0)
     rng = np.random.default_rng(1)
     X = rng.uniform([-1.2, -0.07], [0.5, 0.07], size=(8, 2))
     A = c.act_batch(X.tolist(), agents=[f"b{i}" for i in range(8)])
@@ -147,18 +159,12 @@ def test_busy_poll_server_and_client_act_as_blocking_ones():
         c = _client(st, busy_poll=0.0005)
         c.create("bp", OBS_SPACE, ACT_SPACE, seed=5)
         local = NavBrain(OBS_SPACE, ACT_SPACE, seed=5)
-        world = MountainCar(max_episode_steps=50)
-        obs, _ = world.reset(seed=1)
-        for t in range(60):
+
+        def pause(t):
             if t % 30 == 29:
                 time.sleep(0.005)  # past both windows: both sides block, then wake
-            a = c.act(obs.tolist())
-            assert a == local.act(obs)
-            obs2, r, term, trunc, _ = world.step(a)
-            fo = obs2.tolist() if trunc else None
-            c.reward(r, terminal=term, truncated=trunc, final_obs=fo)
-            local.reward(r, terminal=term, truncated=trunc, final_obs=fo)
-            obs = world.reset()[0] if term or trunc else obs2
+
+        _same_ticks(c.act, _client_reward(c), local, 60, episode=50, seed=1, between=pause)
         assert c.stats()["brain"]["transitions"] == local.stats()["transitions"]
         c.close()
     for bad in (-1.0, 0.5, float("nan")):
@@ -204,18 +210,15 @@ def test_websocket_transport_speaks_the_same_protocol():
             create |= {"observation_space": OBS_SPACE, "action_space": ACT_SPACE}
             assert call(create)["source"] == "new"
             local = NavBrain(OBS_SPACE, ACT_SPACE, seed=2)
-            world = MountainCar(max_episode_steps=40)
-            obs, _ = world.reset(seed=0)
-            for _ in range(60):
-                a = call({"op": "act", "obs": obs.tolist()})["action"]
-                assert a == local.act(obs)
-                obs2, r, term, trunc, _ = world.step(a)
+
+            def reward(r, term, trunc, fo):
                 msg = {"op": "reward", "r": r, "terminal": term, "truncated": trunc}
-                if trunc:
-                    msg["final_obs"] = obs2.tolist()
+                if fo is not None:
+                    msg["final_obs"] = fo
                 assert call(msg)["ok"]
-                local.reward(r, terminal=term, truncated=trunc, final_obs=obs2 if trunc else None)
-                obs = world.reset()[0] if term or trunc else obs2
+
+            act = lambda o: call({"op": "act", "obs": o})["action"]  # noqa: E731
+            _same_ticks(act, reward, local, 60, episode=40, seed=0)
             assert call("{not json")["error"] == "malformed"
             assert call({"op": "act", "obs": [1.0, "x"]})["error"] == "bad_request"
             ws.send('{"op":"stats","id":1}\n{"op":"stats","id":2}')  # two lines, two replies

@@ -141,28 +141,13 @@ class Client:
         return self.request(msg)["action"]
 
     def reward(self, r, agent=0, terminal=False, truncated=False, final_obs=None) -> None:
-        msg = {"op": "reward", "r": r, "agent": agent}
-        if terminal:
-            msg["terminal"] = True
-        if truncated:
-            msg["truncated"] = True
-        if final_obs is not None:
-            msg["final_obs"] = final_obs
-        self.request(msg)
+        self.request(_rewarded({"op": "reward", "agent": agent}, r, terminal, truncated, final_obs))
 
     def reward_act(self, r, obs, agent=0, terminal=False, truncated=False, final_obs=None):
         """reward ``r`` for the agent's last action, then act on ``obs``: one round trip and
         one message a tick. ``r=None``: act only (the agent's first tick)."""
         msg = {"op": "reward_act", "obs": obs, "agent": agent}
-        if r is not None:
-            msg["r"] = r
-        if terminal:
-            msg["terminal"] = True
-        if truncated:
-            msg["truncated"] = True
-        if final_obs is not None:
-            msg["final_obs"] = final_obs
-        return self.request(msg)["action"]
+        return self.request(_rewarded(msg, r, terminal, truncated, final_obs))["action"]
 
     def act_batch(self, obs, agents=None, explore=True, learn=None) -> list:
         msg = {"op": "act_batch", "obs": obs, "explore": explore}
@@ -220,3 +205,16 @@ def _space(desc) -> dict:
 
     d = as_space(desc).to_dict()
     return d
+
+
+def _rewarded(msg: dict, r, terminal: bool, truncated: bool, final_obs) -> dict:
+    """``msg`` with a reward's fields (``r`` None: none of them)."""
+    if r is not None:
+        msg["r"] = r
+    if terminal:
+        msg["terminal"] = True
+    if truncated:
+        msg["truncated"] = True
+    if final_obs is not None:
+        msg["final_obs"] = final_obs
+    return msg
