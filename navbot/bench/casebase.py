@@ -39,6 +39,7 @@ def add_arguments(p) -> None:
     p.add_argument("--queries", type=int, default=5000, help="states per batch greedy call")
     p.add_argument("--ticks", type=int, default=5000, help="act+learn ticks per round")
     p.add_argument("--rounds", type=int, default=5, help="round-robin rounds")
+    p.add_argument("--train", type=int, default=20000, help="learning steps before the ticks")
     p.add_argument("--tau0", type=float, default=0.1, help="tau_s at 1000 cases")
     p.add_argument("--seed", type=int, default=0)
 
@@ -144,16 +145,17 @@ def _retrieval_configs(args, sizes: list[int], rng) -> dict:
 
 
 def _trajectory(args, world) -> tuple[object, list]:
-    """A case-based learner trained 20k Mountain-Car steps, and the next --ticks transitions."""
+    """A case-based learner trained --train Mountain-Car steps, and the next --ticks
+    transitions."""
     from navbot.learners import make_learner
 
     L = make_learner("case-based", world.observation_space, world.action_space, {}, seed=0)
     obs, _ = world.reset(seed=args.seed)
     transitions = []
-    for t in range(20000 + args.ticks):
+    for t in range(args.train + args.ticks):
         a = L.act(obs)
         nxt, r, te, tr, _ = world.step(a)
-        if t >= 20000:
+        if t >= args.train:
             transitions.append((obs, a, r, nxt, te))
         else:
             L.learn(obs, a, r, nxt, te)
@@ -185,10 +187,15 @@ def run(args) -> int:
     from navbot.spaces import Box
     from navbot.worlds import make_world
 
+    if args.train < 0 or args.ticks < 1 or args.rounds < 1:
+        raise ValueError(
+            f"--train must be >= 0, --ticks >= 1 and --rounds >= 1, got {args.train}, "
+            f"{args.ticks} and {args.rounds}"
+        )
     rng = np.random.default_rng(args.seed)
     sizes = [int(x) for x in args.sizes.split(",")]
     configs = _retrieval_configs(args, sizes, rng)
-    # ticks: a Mountain-Car trajectory, learner trained 20k steps first
+    # ticks: a Mountain-Car trajectory, learner trained --train steps first
     world = make_world("mountain-car")
     L, transitions = _trajectory(args, world)
     state = L.get_state()
