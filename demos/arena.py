@@ -22,7 +22,7 @@ import sys
 import numpy as np
 
 
-def main(argv=None) -> int:
+def _args(argv):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     layouts = ["open", "pillars", "rooms", "ice", "slopes", "currents", "rink"]
     ap.add_argument("--layout", default="pillars", choices=layouts)
@@ -36,111 +36,86 @@ def main(argv=None) -> int:
     ap.add_argument("--gif", default=None, help="save a GIF of the run (headless)")
     ap.add_argument("--brain", default=None, help="load/save the brain at this .npz path")
     args = ap.parse_args(argv)
-    if args.headless:
-        os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
     if args.bots < 1:
         ap.error("--bots must be >= 1")
+    if args.gif and args.seconds <= 0:
+        ap.error("--gif needs --seconds")
+    return args
 
+
+def _build(args):
+    """The arena and the brain, with the scenarios' settings (scenarios/arena-*.toml)."""
     from navbot.brain import NavBrain
-    from navbot.planning.steering import AStarSteering
-    from navbot.render.arena_view import ArenaView
     from navbot.worlds.arena import Arena
 
     terrain = args.layout in ("ice", "slopes", "currents", "rink") or args.body == "car"
     extra = {"slopes": ["slope", "ahead"], "currents": ["current"]}.get(args.layout, ["grip"])
-    world = Arena(
-        {"layout": args.layout, "n_bots": args.bots, "route_hint": args.hint or terrain,
-         "reward_collision": -4.0, "body": args.body, "extra_obs": extra if terrain else []},
-        seed=args.seed,
-    )  # fmt: skip
-    gamma = 0.95 if terrain else 0.9  # the scenarios' settings (scenarios/arena-*.toml)
-    learner = {"tau_s": 0.6, "delta_s": 0.3, "sigma_s": 0.3, "gamma": gamma, "action_bins": 5}
+    cfg = {
+        "layout": args.layout,
+        "n_bots": args.bots,
+        "route_hint": args.hint or terrain,
+        "reward_collision": -4.0,
+        "body": args.body,
+        "extra_obs": extra if terrain else [],
+    }
+    if terrain:  # the hierarchical controller: the taut route waypoint, speed rewarded
+        cfg |= {"hint_sight": 3.0, "time_cost": 0.5}
+    world = Arena(cfg, seed=args.seed)
+    learner = {"tau_s": 0.6, "delta_s": 0.3, "sigma_s": 0.3, "action_bins": 5, "index": "brute"}
+    learner["gamma"] = 0.95 if terrain else 0.9
     if args.brain and os.path.exists(args.brain):
-        brain = NavBrain.load(args.brain)
-    else:
-        brain = NavBrain(
-            world.observation_space,
-            world.action_space,
-            {"learner": "case-based", "learner_config": learner},
-            seed=args.seed,
-        )
-    mode = "rgb_array" if args.headless else "human"
-    view = ArenaView(world, render_mode=mode, fps=60, keep_frames=False)
-    toggles = [d["name"] for d in world.layout["doors"]] or [
-        c["name"] for c in world.layout["circles"]
-    ]
-    k_toggle = 0
-    planner = AStarSteering(world)
-    use_astar, explore = False, True
-    ids = list(range(args.bots))
-    obs = world.observe()
-    frames = []
-    steps = int(args.seconds / world.control_dt) if args.seconds > 0 else None
-    if args.gif and steps is None:
-        ap.error("--gif needs --seconds")
-    if args.gif:  # clips from the start, middle and end, at the simulation's own speed
-        from navbot.render.view import gif_clips
+        return world, NavBrain.load(args.brain)
+    spec = {"learner": "case-based", "learner_config": learner}
+    return world, NavBrain(world.observation_space, world.action_space, spec, seed=args.seed)
 
-        keep_gif, gif_fps = gif_clips(steps, world.control_dt)
-    t = 0
-    while steps is None or t < steps:
-        if not args.headless:
-            import pygame
 
-            for ev in pygame.event.get():
-                if ev.type == pygame.QUIT or (
-                    ev.type == pygame.KEYDOWN and ev.key == pygame.K_ESCAPE
-                ):
-                    view.view.closed = True
-                elif ev.type == pygame.MOUSEBUTTONDOWN:
-                    p = view.to_world(ev.pos)
-                    i = int(np.argmin(np.hypot(*(world.positions() - p).T)))
-                    try:
-                        world.set_goal(i, p)
-                        view.status = f"new goal for bot {i}"
-                    except ValueError as exc:
-                        view.status = str(exc)[:60]
-                elif ev.type == pygame.KEYDOWN and ev.key == pygame.K_o and toggles:
-                    name = toggles[k_toggle % len(toggles)]
-                    k_toggle += 1
-                    world.toggle(name)
-                    view.status = f"toggled {name}"
-                elif ev.type == pygame.KEYDOWN and ev.key == pygame.K_a:
-                    use_astar = not use_astar
-                    view.status = "A*+steering" if use_astar else "learned policy"
-                elif ev.type == pygame.KEYDOWN and ev.key == pygame.K_g:
-                    explore = not explore
-                    view.status = "exploring" if explore else "greedy"
-                elif ev.type == pygame.KEYDOWN and ev.key == pygame.K_i:
-                    t0 = world.layout.get("terrain") or {}
-                    ice = t0.get("surface") == "ice"
-                    world.set_surface("ground" if ice else "ice")
-                    view.status = "ground" if ice else "ice!"
-                elif ev.type == pygame.KEYDOWN and ev.key == pygame.K_e:
-                    world.set_engine(1.0 if world.terrain.engine < 1.0 else 0.6)
-                    view.status = f"engine {world.terrain.engine:.0%}"
-                elif ev.type == pygame.KEYDOWN and ev.key == pygame.K_c:
-                    for cz in world.terrain.spec["currents"]:
-                        world.set_current(cz["name"])
-                    view.status = "currents reversed"
-            if view.closed:
-                break
-        if use_astar:
-            acts = planner.actions()
-        else:
-            acts = brain.act_batch(obs, agent_ids=ids, explore=explore)
-        obs, r, term, trunc, info = world.step(acts)
-        if not use_astar:
-            brain.reward_batch(
-                r, terminal=term, truncated=trunc & ~term, agent_ids=ids,
-                final_obs=info["final_obs"],
-            )  # fmt: skip
-        view.track()
-        if not args.headless:
-            view.render()
-        elif args.gif and keep_gif(t):
-            frames.append(view.render())
-        t += 1
+def _on_key(key, world, view, state: dict) -> None:
+    """o: toggle a door/pillar, a: A* or learner, g: greedy, i: ice, e: engine, c: currents."""
+    import pygame
+
+    if key == pygame.K_o and state["toggles"]:
+        name = state["toggles"][state["k_toggle"] % len(state["toggles"])]
+        state["k_toggle"] += 1
+        world.toggle(name)
+        view.status = f"toggled {name}"
+    elif key == pygame.K_a:
+        state["astar"] = not state["astar"]
+        view.status = "A*+steering" if state["astar"] else "learned policy"
+    elif key == pygame.K_g:
+        state["explore"] = not state["explore"]
+        view.status = "exploring" if state["explore"] else "greedy"
+    elif key == pygame.K_i:
+        ice = (world.layout.get("terrain") or {}).get("surface") == "ice"
+        world.set_surface("ground" if ice else "ice")
+        view.status = "ground" if ice else "ice!"
+    elif key == pygame.K_e:
+        world.set_engine(1.0 if world.terrain.engine < 1.0 else 0.6)
+        view.status = f"engine {world.terrain.engine:.0%}"
+    elif key == pygame.K_c:
+        for cz in world.terrain.spec["currents"]:
+            world.set_current(cz["name"])
+        view.status = "currents reversed"
+
+
+def _events(world, view, state: dict) -> None:
+    import pygame
+
+    for ev in pygame.event.get():
+        if ev.type == pygame.QUIT or (ev.type == pygame.KEYDOWN and ev.key == pygame.K_ESCAPE):
+            view.view.closed = True
+        elif ev.type == pygame.MOUSEBUTTONDOWN:
+            p = view.to_world(ev.pos)
+            i = int(np.argmin(np.hypot(*(world.positions() - p).T)))
+            try:
+                world.set_goal(i, p)
+                view.status = f"new goal for bot {i}"
+            except ValueError as exc:
+                view.status = str(exc)[:60]
+        elif ev.type == pygame.KEYDOWN:
+            _on_key(ev.key, world, view, state)
+
+
+def _finish(args, world, view, brain, frames, gif_fps) -> None:
     if args.png:
         view.save_png(args.png)
         print(f"wrote {args.png}")
@@ -151,13 +126,60 @@ def main(argv=None) -> int:
         print(f"wrote {args.gif} ({len(frames)} frames)")
     if args.brain:
         brain.save(args.brain)
-    done = world.records
-    reached = sum(r["reached"] for r in done)
+    reached = sum(r["reached"] for r in world.records)
     print(
-        f"{world.time:.1f} simulated s, {args.bots} bots: {reached}/{len(done)} goals reached, "
-        f"{brain.stats().get('cases')} cases"
+        f"{world.time:.1f} simulated s, {args.bots} bots: {reached}/{len(world.records)} goals "
+        f"reached, {brain.stats().get('cases')} cases"
     )
     view.close()
+
+
+def main(argv=None) -> int:
+    args = _args(argv)
+    if args.headless:
+        os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+    from navbot.planning.steering import AStarSteering
+    from navbot.render.arena_view import ArenaView
+
+    world, brain = _build(args)
+    mode = "rgb_array" if args.headless else "human"
+    view = ArenaView(world, render_mode=mode, fps=60, keep_frames=False)
+    toggles = [d["name"] for d in world.layout["doors"]] or [
+        c["name"] for c in world.layout["circles"]
+    ]
+    state = {"toggles": toggles, "k_toggle": 0, "astar": False, "explore": True}
+    planner = AStarSteering(world)
+    ids = list(range(args.bots))
+    obs = world.observe()
+    frames: list = []
+    steps = int(args.seconds / world.control_dt) if args.seconds > 0 else None
+    keep_gif, gif_fps = (lambda t: False), 0
+    if args.gif:  # clips from the start, middle and end, at the simulation's own speed
+        from navbot.render.view import gif_clips
+
+        keep_gif, gif_fps = gif_clips(steps, world.control_dt)
+    t = 0
+    while steps is None or t < steps:
+        if not args.headless:
+            _events(world, view, state)
+            if view.closed:
+                break
+        if state["astar"]:
+            obs, *_ = world.step(planner.actions())
+        else:
+            acts = brain.act_batch(obs, agent_ids=ids, explore=state["explore"])
+            obs, r, term, trunc, info = world.step(acts)
+            brain.reward_batch(
+                r, terminal=term, truncated=trunc & ~term, agent_ids=ids,
+                final_obs=info["final_obs"],
+            )  # fmt: skip
+        view.track()
+        if not args.headless:
+            view.render()
+        elif args.gif and keep_gif(t):
+            frames.append(view.render())
+        t += 1
+    _finish(args, world, view, brain, frames, gif_fps)
     return 0
 
 
