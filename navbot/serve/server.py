@@ -3,7 +3,8 @@
 One event-loop thread owns every brain, and every request is handled to the end before
 the next one, so a brain never sees two calls at once (NavBrain is not thread-safe) and
 replies leave in request order (clients may pipeline). Each connection's agent ids are
-namespaced: agent ``3`` of connection 7 is the brain's agent ``"7/i3"``, so two game
+namespaced: agent ``3`` of connection 7 is the brain's agent ``7 * 2**32 + 3`` (and
+``"bob"`` is ``"7/sbob"``; navbot.serve.tick._brain_id), so two game
 instances never share a pending transition. When a connection drops (or sends
 ``close``), its agents' pending transitions are dropped as truncations without
 ``final_obs`` (NavBrain counts them in ``dropped``) and counted in ``abandoned``.

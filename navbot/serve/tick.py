@@ -25,12 +25,26 @@ _REWARD_BATCH = frozenset(
 )
 
 
+def _brain_id(cid: int, agent):
+    """Connection ``cid``'s agent as the brain sees it: ``cid * 2**32 + agent`` for an int in
+    [0, 2**32) (NavBrain's fast path: no id check), else ``"cid/iAGENT"`` / ``"cid/sAGENT"``."""
+    if agent.__class__ is int:
+        if 0 <= agent < _SPAN and cid < _MAX_CID:
+            return (cid << 32) | agent
+        return f"{cid}/i{agent}"
+    return f"{cid}/s{agent}"
+
+
+_SPAN = 1 << 32
+_MAX_CID = 1 << 30  # (cid << 32) | agent stays below 2**62
+
+
 class TickOps:
     """act, reward, reward_act, act_batch and reward_batch of ``Server``."""
 
     def _key(self, conn, hosted, agent, learn: bool):
         """The namespaced brain agent id; refuses a new agent beyond max_agents."""
-        key = f"{conn.cid}/i{agent}" if agent.__class__ is int else f"{conn.cid}/s{agent}"
+        key = _brain_id(conn.cid, agent)
         if learn and len(conn.keys[hosted.name]) >= self.config.max_agents:
             if key not in conn.keys[hosted.name]:
                 raise ProtocolError(
@@ -143,7 +157,7 @@ class TickOps:
 
     def _keys(self, conn, hosted, ids: list, learn: bool) -> list:
         cid = conn.cid
-        keys = [f"{cid}/i{a}" if a.__class__ is int else f"{cid}/s{a}" for a in ids]
+        keys = [_brain_id(cid, a) for a in ids]
         if learn:
             known = conn.keys[hosted.name]
             new = sum(1 for k in keys if k not in known)
