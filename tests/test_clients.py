@@ -66,6 +66,8 @@ def test_godot_scene_learns_mountain_car(tmp_path):
     assert res["sent"] == res["ticks"] == res["frames"] * res["cars"]
     assert res["transitions"] + res["dropped"] + res["pending"] == res["sent"]
     assert res["trained"] <= res["untrained"] - GODOT_MARGIN, res
+    # reward_act: 1 act + 20 reward_acts, then a terminal reward; each reward a transition
+    assert res["probe_ticks"] == 21 and res["probe_transitions"] == 21, res
 
 
 def test_js_client_learns_mountain_car():

@@ -4,7 +4,7 @@ extends Node
 # after FRAMES ticks the greedy policy drives the cars from STARTS fixed uniform starts
 # (at most 200 steps each); the scene prints one line "NAVBOT_RESULT {json}" and quits.
 # Environment: NAVBOT_PORT, NAVBOT_TOKEN, NAVBOT_SEED, NAVBOT_FRAMES, NAVBOT_CARS,
-# NAVBOT_TIMEOUT_MSEC.
+# NAVBOT_TIMEOUT_MSEC. At the end, one more car checks reward_act (probe_reward_act).
 # Run headless without a frame clock: godot3-server --fixed-fps 60 --path clients/godot
 
 const X_MIN = -1.2
@@ -12,6 +12,7 @@ const X_MAX = 0.5
 const V_MAX = 0.07
 const STARTS = 50
 const MAX_STEPS = 200
+const PROBE = 20
 
 onready var bot = $NavBot
 var cars := 16
@@ -128,7 +129,13 @@ func _physics_process(_delta):
 		var trained = greedy_steps(starts)
 		var st = bot.stats()
 		var b = st["brain"] if st != null else {}
+		var probe = probe_reward_act(b)
+		if probe.empty():
+			_finish({"error": bot.last_error, "message": bot.last_message}, 3)
+			return
 		_finish({
+			"probe_ticks": probe["ticks"],
+			"probe_transitions": probe["transitions"],
 			"untrained": untrained,
 			"trained": trained,
 			"frames": frames,
@@ -141,6 +148,28 @@ func _physics_process(_delta):
 			"cases": b.get("cases", -1),
 			"msec": OS.get_ticks_msec() - t0,
 		}, 0)
+
+
+# One more car, agent "probe", for PROBE ticks of reward_act (one message a tick) and a
+# terminal reward: how many ticks and transitions the brain counted meanwhile.
+func probe_reward_act(before: Dictionary) -> Dictionary:
+	var s = [-0.5, 0.0]
+	var a = bot.reward_act(null, s, "probe")
+	for t in range(PROBE):
+		if a == null:
+			return {}
+		var r = step(s, a)
+		s = [-0.5, 0.0] if r[1] else r[0]
+		a = bot.reward_act(-1.0, s, "probe", r[1])
+	if a == null or not bot.reward(-1.0, "probe", true):
+		return {}
+	var st = bot.stats()
+	if st == null:
+		return {}
+	return {
+		"ticks": st["brain"]["ticks"] - before.get("ticks", 0),
+		"transitions": st["brain"]["transitions"] - before.get("transitions", 0),
+	}
 
 
 func _finish(result: Dictionary, code: int):

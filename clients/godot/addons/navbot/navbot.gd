@@ -1,6 +1,6 @@
 extends Node
 # NavBot: a node that connects to `navbot serve`, creates (or joins) a named brain and
-# serves act/reward calls from _physics_process. Protocol 1.0: one JSON object per line,
+# serves act/reward calls from _physics_process. Protocol 1.1: one JSON object per line,
 # one reply per request, in order (docs/readme/serve.md). Godot 3.x; see README.md for 4.x.
 #
 # Calls block until the reply arrives (a loopback round trip is about 0.1 ms), so an
@@ -9,7 +9,7 @@ extends Node
 
 signal failed(code, message)
 
-const PROTOCOL_VERSION = "1.0"
+const PROTOCOL_VERSION = "1.1"
 
 export var host := "127.0.0.1"
 export var port := 7878
@@ -102,6 +102,24 @@ func reward(r: float, agent = 0, terminal := false, truncated := false, final_ob
 	if final_obs != null:
 		msg["final_obs"] = final_obs
 	return request(msg) != null
+
+
+# Report `r` for this agent's last action, then act on `obs`: one message and one reply a
+# tick (protocol 1.1). `r` null: act only (the agent's first tick). The action, or null.
+func reward_act(r, obs: Array, agent = 0, terminal := false, truncated := false, final_obs = null):
+	var msg = {"op": "reward_act", "obs": obs, "agent": agent}
+	if r != null:
+		msg["r"] = r
+	if terminal:
+		msg["terminal"] = true
+	if truncated:
+		msg["truncated"] = true
+	if final_obs != null:
+		msg["final_obs"] = final_obs
+	var reply = request(msg)
+	if reply == null:
+		return null
+	return _action(reply["action"])
 
 
 # Actions for many bots in one message; `obs` is an Array of observations.
