@@ -175,7 +175,8 @@ def test_a_reversed_engine_shifts_the_memory_and_swaps_the_values():
     # learned after the swap (the last visits)
     moved = np.abs(L.cases.Q[:n, 0] - q[:, 2]).mean()
     assert moved < 0.5 * np.abs(q[:, 0] - q[:, 2]).mean()
-    # the remembered transitions of the older visits now say what the new engine does
+    # what is remembered of both actions says what the new engine does (their entries from
+    # before the change were dropped at the swap)
     mem = L.memory
     f = mem.filled[: mem.counters()["nf"]]
     acts = (f // mem.memory) % 3

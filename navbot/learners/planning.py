@@ -204,8 +204,9 @@ class TransitionMemory:
         # the actions' old effects (N, N, d), the clock of each action's value snapshot
         # and (last) of the change they belong to; the snapshot itself is qsnap
         self.effects = np.zeros((self.n_actions, self.n_actions, self.dim))
-        self.remap_t = np.full((self.n_actions + 1, 2), -(10**12), dtype=np.int64)
-        self.remap_t[:, 1] = -1  # [clock, partner action]: j waits for j' to swap
+        # [clock, partner action, change start]: j waits for j' to swap
+        self.remap_t = np.full((self.n_actions + 1, 3), -(10**12), dtype=np.int64)
+        self.remap_t[:, 1] = -1
         # per grid action: [compared transitions, surprising ones, (unused), sum and sum of
         # squares of the surprising mean mismatches (d each)]; they decay (SHIFT_KEEP)
         self.shift = np.zeros((self.n_actions, 3 + 2 * self.dim))
@@ -361,7 +362,7 @@ class TransitionMemory:
         self.spread[:] = 0.0
         self.shift[:] = 0.0
         self.effects[:] = 0.0
-        self.remap_t[:, 0] = -(10**12)
+        self.remap_t[:] = -(10**12)
         self.remap_t[:, 1] = -1
         self.sring[:] = 0
         if "spread" in state:  # absent in saves before the relative surprise

@@ -143,8 +143,10 @@ def _maybe_shift(ca, mem, pp, j):
     if now - mem.remap_t[N, 0] > REMAP_WINDOW:  # a new change: the actions' old effects
         _old_effects(ca, mem, pp, t0)
         mem.remap_t[N, 0] = now
-    if pp.remap:
-        _remap(ca, mem, pp, j, n, now)
+    if pp.remap and _remap(ca, mem, pp, j, n, now, t0):
+        mem.spread[2] += 1.0
+        _decay_shift(st, 0.0)
+        return
     for q in range(mem.meta[0].nf):
         e = mem.filled[q]
         if (e // m) % N != j or mem.TT[e] or mem.stamp[e] >= t0 or mem.slot_t[e // m] >= t0:
@@ -213,9 +215,12 @@ def _old_effects(ca, mem, pp, t0):  # noqa: C901 numba kernel
 
 
 @njit(cache=True)
-def _remap(ca, mem, pp, j, n, now):
+def _remap(ca, mem, pp, j, n, now, t0):
     """If action j's consistent mismatch is what another action j' used to do differently
-    (j now acts as j' did: inverted or swapped controls), j takes j''s former values."""
+    (j now acts as j' did) and j' shifted just before the other way, the two swapped
+    (inverted controls): they swap the values they had at j''s shift, and their entries
+    from before the change are dropped (the swapped values carry what they taught; kept,
+    they would replay the old policy's actions). Returns True when they swapped."""
     st = mem.shift[j]
     N = ca.Q.shape[1]
     d = ca.factor.size
@@ -232,7 +237,7 @@ def _remap(ca, mem, pp, j, n, now):
             bd = dd
             best = jj
     if best < 0:
-        return
+        return False
     Q = ca.Q
     nc = ca.meta[0].n
     rt = mem.remap_t
@@ -243,14 +248,25 @@ def _remap(ca, mem, pp, j, n, now):
             Q[c, j] = mem.qsnap[c, best]
             Q[c, best] = mem.qsnap[c, j]
         rt[best, 1] = -1
-    else:  # wait for j' (it may still do what it did): keep both columns as they are now
-        for c in range(nc):
-            mem.qsnap[c, j] = Q[c, j]
-            mem.qsnap[c, best] = Q[c, best]
-        rt[j, 0] = now
-        rt[j, 1] = best
-        return
-    mem.spread[3] += 1.0
+        m = pp.memory
+        q = 0
+        while q < mem.meta[0].nf:
+            e = mem.filled[q]
+            a = (e // m) % N
+            if (a == j and mem.stamp[e] < t0) or (a == best and mem.stamp[e] < rt[best, 2]):
+                _drop(mem, e)  # swap-removes: the filled list's last entry comes to q
+            else:
+                q += 1
+        mem.spread[3] += 1.0
+        return True
+    # wait for j' (it may still do what it did): keep both columns as they are now
+    for c in range(nc):
+        mem.qsnap[c, j] = Q[c, j]
+        mem.qsnap[c, best] = Q[c, best]
+    rt[j, 0] = now
+    rt[j, 1] = best
+    rt[j, 2] = t0
+    return False
 
 
 @njit(cache=True)
