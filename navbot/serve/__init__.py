@@ -1,9 +1,12 @@
-"""``navbot serve``: NavBrain over a local JSON-lines TCP protocol, for any game engine.
+"""``navbot serve``: NavBrain over a local JSON-lines protocol (TCP, and WebSocket for
+browser games), for any game engine.
 
-``Server`` hosts named brains for many connections; ``Client`` is a small blocking Python
-client; ``protocol`` holds the version, the error codes and the field checks;
-``run`` serves until SIGTERM/SIGINT, autosaving. Clients for Godot and JavaScript live in
-``clients/`` of the repository. The protocol is documented in docs/readme/serve.md.
+``Server`` hosts named brains for many connections (``config``: ServeConfig;
+``connection``: line framing and limits; ``tick``: the tick ops; ``websocket``: the
+WebSocket transport; ``busy_poll``: the busy-polling event loop); ``Client`` is a small
+blocking Python client; ``protocol`` holds the version, the error codes and the field
+checks; ``run`` serves until SIGTERM/SIGINT, autosaving. Clients for Godot and JavaScript
+live in ``clients/`` of the repository. The protocol is docs/protocol.md.
 """
 
 from __future__ import annotations

@@ -55,7 +55,9 @@ class ServerThread:
     """A Server on its own event loop in a daemon thread (tests, embedding in a Python app).
 
     ``with ServerThread(ServeConfig(port=0)) as st: Client(port=st.port)``; leaving the block
-    stops it like SIGTERM does (changed brains are saved).
+    stops it like SIGTERM does (changed brains are saved). It busy-polls only when
+    ``config.busy_poll`` says so (default 0): its polling would compete with the game's
+    threads for the GIL.
     """
 
     def __init__(self, config: ServeConfig):
