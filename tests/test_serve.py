@@ -16,7 +16,7 @@ import pytest
 
 from navbot.brain import NavBrain
 from navbot.serve import PROTOCOL_VERSION, Client, ServeConfig, ServeError, ServerThread
-from navbot.serve.fuzz import ACT_SPACE, OBS_SPACE, run_fuzz
+from navbot.serve.fuzz import ACT_SPACE, OBS_SPACE, malformed_lines, run_fuzz
 from navbot.worlds import MountainCar
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -226,6 +226,15 @@ def test_websocket_transport_speaks_the_same_protocol():
             assert [x["id"] for x in replies] == [1, 2]
             assert replies[0]["brain"]["transitions"] == local.stats()["transitions"]
             assert call({"op": "act", "obs": [-0.5, 0.0]})["ok"]  # left pending
+            before = _state(st, "w")
+            codes = set()
+            for line in malformed_lines(300, seed=3, name="w"):  # as binary messages
+                ws.send(line[:-1])
+                reply = json.loads(ws.recv(timeout=30))
+                assert not reply["ok"] and reply["error"] != "internal", reply
+                codes.add(reply["error"])
+            assert {"malformed", "bad_request"} <= codes
+            assert _same(before, _state(st, "w"))
         tcp = _client(st)
         tcp.load("w")
         for _ in range(100):
