@@ -276,3 +276,21 @@ def test_replay_cache_is_validated():
         CaseBasedConfig(preset="planning", replay_cache=-1)
     with pytest.raises(ValueError, match="replay_cache"):
         CaseBasedConfig(preset="planning", replay_cache=1.5)
+
+
+def test_shaped_rewards_shorten_the_horizon_once_and_it_is_saved():
+    _, L = car_learner({"preset": "planning"})
+    assert L.config.shaped_gamma == 0.9 and L.gamma == L.config.gamma == 0.99
+    s = np.array([-0.5, 0.0])
+    for r in (-1.0, -1.0, 5.0):  # a terminal reward of the other sign does not count
+        L.learn(s, 1, r, s + [0.001, 0.001], r > 0)
+    assert L.gamma == 0.99 and L.learn_params.gamma == 0.99
+    L.learn(s, 1, 0.3, s + [0.001, 0.001], False)  # both signs: a shaped reward
+    assert L.gamma == L.learn_params.gamma == 0.9
+    _, B = car_learner({"preset": "planning"})
+    B.set_state(L.get_state())
+    assert B.gamma == B.learn_params.gamma == 0.9
+    _, M = car_learner({"preset": "planning", "shaped_gamma": 0.0})
+    for r in (-1.0, 1.0):
+        M.learn(s, 1, r, s + [0.001, 0.001], False)
+    assert M.gamma == M.learn_params.gamma == 0.99

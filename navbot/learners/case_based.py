@@ -47,7 +47,6 @@ learner's seeded generator.
 from __future__ import annotations
 
 import math
-import warnings
 
 import numpy as np
 
@@ -72,6 +71,7 @@ from navbot.learners.case_based_kernels import (
     action_bundle,
     action_grid,
 )
+from navbot.learners.case_based_watch import CapWatch, raise_nonfinite
 from navbot.learners.casebase import CaseBase
 from navbot.learners.density import DensityController, density_for
 from navbot.learners.planning import PlanParams, TransitionMemory, check_budget, spend_budget
@@ -117,9 +117,9 @@ class CaseBasedLearner(Learner):
         # a cap below the natural size: the Delta_s-cells that insertions touched, which
         # estimate the cases an uncapped base would hold (about one per cell; 756 cases in
         # 737 cells on Mountain-Car); warned after max_cases evictions, then 4x, 16x, ...
-        self._cap_cells: set | None = set() if c.max_cases else None
-        self._cap_inserted = 0
-        self._cap_warn_at = c.max_cases  # after one full turnover
+        self._cap = CapWatch(c.max_cases) if c.max_cases else None
+        self.gamma = float(c.gamma)  # the discount in use (shaped_gamma may lower it)
+        self._signs = 0  # shaped_gamma: bit 1 a positive, bit 2 a negative reward seen
         self.discrete = isinstance(action_space, Discrete)
         self.grid, self.spacing, self.U = action_grid(action_space, c.action_bins, c.sigma_a)
         self.n_actions = N = len(self.grid)
@@ -311,6 +311,8 @@ class CaseBasedLearner(Learner):
 
     def learn(self, state, action, reward, next_state, terminal) -> float:
         s, an, reward, s2 = self._transition(state, action, reward, next_state)
+        if self._signs != 3 and not terminal and self.config.shaped_gamma:
+            self._see_sign(reward)
         cb = self.cases
         if self.memory is not None:
             delta, code, _b = _plan_tick_fast(
@@ -348,12 +350,12 @@ class CaseBasedLearner(Learner):
         """The bookkeeping after one learning kernel call; True when the density adapted
         (the case geometry changed, so a greedy action computed before it is stale)."""
         if code:
-            self._raise_nonfinite(code, s, s2)
+            raise_nonfinite(code, s, s2)
         self._bound_in -= 1
         if self._bound_in == 0:
             self._clip_values()
-        if self._cap_cells is not None:
-            self._watch_cap(s)
+        if self._cap is not None:
+            self._cap(self.cases, s)
         if self.density is not None and self.cases.meta[0]["updates"] >= self._next_adapt:
             self._adapt()
             return True
@@ -389,35 +391,23 @@ class CaseBasedLearner(Learner):
                 self.memory.arrays, self.plan_params, 0)  # fmt: skip
         return spend_budget(lambda n: int(_replay_fast(*args, n)), max_updates, max_seconds)
 
-    def _watch_cap(self, s: np.ndarray) -> None:
-        m = self.cases.meta[0]
-        inserted = int(m["inserted"])
-        if inserted == self._cap_inserted:
-            return
-        self._cap_inserted = inserted
-        cb = self.cases
-        if len(self._cap_cells) < 100 * cb.max_cases:
-            z = (s - cb.low) * cb.factor
-            self._cap_cells.add(tuple(np.floor(z / cb.delta_s).astype(np.int64).tolist()))
-        evicted = int(m["evicted"])
-        if evicted >= self._cap_warn_at:
-            self._cap_warn_at *= 4
-            need = len(self._cap_cells)
-            warnings.warn(
-                f"case base is full at max_cases={cb.max_cases} and evicting ({evicted} "
-                f"evictions in {int(m['updates'])} updates); the states visited so far touch "
-                f"{need} Delta_s-cells, and an uncapped base holds about one case per such "
-                f"cell: raise max_cases to about {need}, or expect a worse policy",
-                RuntimeWarning,
-                stacklevel=3,
-            )
+    def _see_sign(self, reward: float) -> None:
+        """shaped_gamma: non-terminal rewards of both signs (a shaped, progress-like
+        reward) switch the discount to shaped_gamma, once."""
+        self._signs |= 1 if reward > 0 else (2 if reward < 0 else 0)
+        if self._signs == 3:
+            self.gamma = float(self.config.shaped_gamma)
+            self.learn_params = self.learn_params._replace(gamma=self.gamma)
+            for r in (self._r_lo, self._r_hi):
+                if math.isfinite(r):
+                    self._widen(r)
 
     def _widen(self, reward: float) -> None:
         """A reward outside the range seen so far: widen it and the value bound."""
         self._r_lo, self._r_hi = min(self._r_lo, reward), max(self._r_hi, reward)
         c = self.config
-        if c.gamma < 1:
-            span = 1.0 / (1.0 - c.gamma)
+        if self.gamma < 1:
+            span = 1.0 / (1.0 - self.gamma)
             lo = min(0.0, self._r_lo * span, c.q_init, c.q_default)
             hi = max(0.0, self._r_hi * span, c.q_init, c.q_default)
             # case values are interpolation coefficients, not returns: the fit may put
@@ -449,12 +439,6 @@ class CaseBasedLearner(Learner):
         ctl.record(t, cb)
         self._next_adapt = (t // ctl.adapt_every + 1) * ctl.adapt_every
 
-    @staticmethod
-    def _raise_nonfinite(code: int, s, s2):
-        if code == 1:
-            raise ValueError(f"state must be finite, got {s.tolist()}")
-        raise ValueError(f"next_state must be finite, got {s2.tolist()}")
-
     def learn_act(self, state, action, reward, next_state, explore: bool = True):
         """``learn(state, action, reward, next_state, False)`` then ``act(next_state,
         explore)`` in one case-base query at ``next_state`` (the fused tick).
@@ -462,6 +446,8 @@ class CaseBasedLearner(Learner):
         Same result, same random draws as the two calls; returns the next action.
         """
         s, an, reward, s2 = self._transition(state, action, reward, next_state)
+        if self._signs != 3 and self.config.shaped_gamma:
+            self._see_sign(reward)
         cb = self.cases
         if self.memory is not None:
             _delta, code, b = _plan_tick_fast(
@@ -556,6 +542,7 @@ class CaseBasedLearner(Learner):
             mem = self.memory.get_state(self.cases.n)
             st.update({f"memory_{k}": v for k, v in mem.items()})
         st["value_bound"] = np.array([self._r_lo, self._r_hi, float(self._bound_in)])
+        st["reward_signs"] = np.array([self._signs], dtype=np.int64)
         return st
 
     def set_state(self, state) -> None:
@@ -577,6 +564,14 @@ class CaseBasedLearner(Learner):
                 self.memory.set_state(mem, self.cases.n, self.cases.capacity)
             except KeyError as exc:
                 raise ValueError(f"saved planning memory lacks {exc}") from exc
+        signs = int(np.asarray(state.get("reward_signs", [0])).reshape(-1)[0])
+        if not 0 <= signs <= 3:
+            raise ValueError(f"saved reward_signs must be 0..3, got {signs}")
+        self._signs, self.gamma = 0, float(self.config.gamma)
+        for r, bit in ((1.0, 1), (-1.0, 2)):  # the discount in use when saved
+            if signs & bit and self.config.shaped_gamma:
+                self._see_sign(r)
+        self.learn_params = self.learn_params._replace(gamma=self.gamma)
         if "value_bound" in state:
             vb = np.asarray(state["value_bound"], dtype=np.float64)
             on = self._bound_in > 0

@@ -45,7 +45,7 @@ PRESETS: dict[str, dict] = {
     "planning": {"update": "direct", "normalize": "nlms", "alpha": 0.1, "case_density": 2.25,
                  "init": "interpolate", "epsilon": 0.1, "epsilon_decay": 5000,
                  "epsilon_when": "pessimistic", "replay": 30, "replay_recent": 0,
-                 "memory": 4, "surprise": 3.0, "shift_min": 40, "remap": True},
+                 "memory": 4, "surprise": 3.0, "shift_min": 40, "remap": True, "shaped_gamma": 0.9},
 }  # fmt: skip
 #: what NavBrain uses when neither the brain nor the learner config names a preset
 DEFAULT_PRESET = "planning"
@@ -159,6 +159,9 @@ class CaseBasedConfig:
     remap: bool = True
     """planning: when two shifted actions now do what the other did (swapped controls),
     they swap their values"""
+    shaped_gamma: float = setting(0.0, lo=0.0, hi=1.0)
+    """once the non-terminal rewards have had both signs (a shaped, progress-like reward,
+    where a long horizon drowns the action gaps), gamma becomes this (0: keep gamma)"""
 
     def __post_init__(self) -> None:
         if self.preset != "" and self.preset not in PRESETS:
