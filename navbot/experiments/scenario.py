@@ -136,16 +136,6 @@ class Ctx:
                 show_got=False,
             )
 
-    def str(self, d: dict, key: str, where: str, default=None, choices=None):
-        if key not in d:
-            if default is None:
-                self.fail(_j(where, key), "a string (missing)", show_got=False)
-            return default
-        v = d[key]
-        if not isinstance(v, str) or (choices is not None and v not in choices):
-            self.fail(_j(where, key), f"one of {sorted(choices)}" if choices else "a string", v)
-        return v
-
 
 def _j(where: str, key: str) -> str:
     return f"{where}.{key}" if where else key
@@ -233,6 +223,32 @@ COMMON_KEYS = {"name", "description", "kind", "quick", "expect", "claims", "swee
 CLAIM_KEYS = {"text", "figure", "paper", "value", "holds_if"}
 
 
+@dataclass(frozen=True)
+class Head:
+    """A scenario file's own keys besides its kind's (and its tables)."""
+
+    kind: str = setting("curve", choices=tuple(sorted(KINDS)))
+    """the experiment kind, a name of ``navbot.experiments.kinds.KINDS``"""
+    name: str | None = None
+    """the run's name (None: the file's stem)"""
+    description: str = ""
+    """what the scenario shows"""
+
+
+@dataclass(frozen=True)
+class ClaimText:
+    """A ``[[claims]]`` table's strings (``holds_if`` is parsed as checks)."""
+
+    text: str
+    """the claim, as the README states it"""
+    figure: str = ""
+    """the figure it belongs to"""
+    paper: str = ""
+    """what the paper reports"""
+    value: str | None = None
+    """the "<label>.<metric>" the claims table shows (None: the first check's)"""
+
+
 @dataclass
 class Scenario:
     """A validated scenario in one mode (full or quick)."""
@@ -283,11 +299,14 @@ def _parse_mode(raw: dict, path: str, quick: bool) -> Scenario:
         body = _merge(body, {k: v for k, v in quick_table.items() if k != "expect"})
     if "sweep" in raw:  # navbot sweep's table: checked with the file, not when a sweep starts
         Ctx(path).read(SweepSettings, raw["sweep"], "sweep")
-    kind_name = Ctx(path).str(raw, "kind", "", default="curve", choices=set(KINDS))
+    head = Ctx(path).read(
+        Head, {k: raw[k] for k in ("kind", "name", "description") if k in raw}, ""
+    )
+    kind_name = head.kind
     kind = get_kind(kind_name)
     spec, labels = kind.parse(body, ctx)
-    name = Ctx(path).str(raw, "name", "", default=Path(path).stem)
-    description = Ctx(path).str(raw, "description", "", default="")
+    name = Path(path).stem if head.name is None else head.name
+    description = head.description
     metrics = set(kind.metrics)
     exp_raw = quick_table.get("expect", {}) if quick else raw.get("expect", {})
     expect = parse_checks(
@@ -302,21 +321,23 @@ def _parse_mode(raw: dict, path: str, quick: bool) -> Scenario:
         if not isinstance(c, dict):
             Ctx(path).fail(w, "a table", c)
         Ctx(path).only(c, w, CLAIM_KEYS)
-        text = Ctx(path).str(c, "text", w)
+        strings = Ctx(path).read(ClaimText, {k: v for k, v in c.items() if k != "holds_if"}, w)
         checks = parse_checks(
             Ctx(path), c.get("holds_if", {}), f"{w}.holds_if", set(labels), metrics, True
         )
         if not checks:
             Ctx(path).fail(f"{w}.holds_if", "at least one bound", show_got=False)
-        value = Ctx(path).str(c, "value", w, default=f"{checks[0].label}.{checks[0].metric}")
+        value = strings.value
+        if value is None:
+            value = f"{checks[0].label}.{checks[0].metric}"
         lab, _, met = value.rpartition(".")
         if lab not in labels or met not in metrics:
             Ctx(path).fail(f"{w}.value", '"<label>.<metric>" of this scenario', value)
         claims.append(
             {
-                "text": text,
-                "figure": Ctx(path).str(c, "figure", w, default=""),
-                "paper": Ctx(path).str(c, "paper", w, default=""),
+                "text": strings.text,
+                "figure": strings.figure,
+                "paper": strings.paper,
                 "value": value,
                 "checks": checks,
             }
