@@ -431,12 +431,19 @@ def _latency_part(args, res: dict, port: int, busy_port: int | None, busy_row: s
         bots[busy_row + ", reward_act"] = _Remote(
             busy_port, "lat1rb", args.seed, "reward_act", busy_poll=spin
         )
+        # a client that blocks in recv, as the Godot and JS clients do: only the server polls
+        bots[busy_row + ", server only"] = _Remote(busy_port, "lat1s", args.seed, "sequential")
+        bots[busy_row + ", server only, reward_act"] = _Remote(
+            busy_port, "lat1rs", args.seed, "reward_act"
+        )
     one, one_cpu = _round_robin(bots, args.ticks, args.rounds)
     print(f"  one bot, act+reward, {len(one['in-process'])} ticks (us, wall):")
     _report_latencies(res, "one", one, ratio_digits=1)
     _print_cpu(res, "one", one_cpu)
     rows = {"served": "", "served, reward_act": "_reward_act", busy_row: "_busy_poll"}
     rows[busy_row + ", reward_act"] = "_busy_poll_reward_act"
+    rows[busy_row + ", server only"] = "_busy_poll_server_only"
+    rows[busy_row + ", server only, reward_act"] = "_busy_poll_server_only_reward_act"
     for row, suffix in rows.items():
         if row not in one:
             continue
