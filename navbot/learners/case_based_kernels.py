@@ -311,15 +311,22 @@ def _tick(ca, cp, ag, ap, lp, s, an, r, s2):
     delta, code, _k, k2 = _learn_step(ca, cp, ag, ap, lp, s, an, r, s2, False, False)
     if code != 0:
         return delta, code, 0
+    return delta, 0, _greedy_at(ca.Q, ca.ids2, ca.w2, k2, ag, ap, lp)
+
+
+@njit(cache=True)
+def _greedy_at(Q, ids, w, k, ag, ap, lp):
+    """The greedy grid index from the k active cases ``ids`` with weights ``w`` (Q's
+    default when none is active); leaves its action and the grid's Q in the buffers."""
     buf = ag.buf
     qb = buf[2]
-    if k2 > 0:
-        _qbar(ca.Q, ca.ids2, ca.w2, k2, qb)
+    if k > 0:
+        _qbar(Q, ids, w, k, qb)
     else:
         for j in range(qb.size):
             qb[j] = lp.q_default
     b, _v = _best_action(qb, ag, ap, buf[3], buf[1], buf[_BEST], buf[6])
-    return delta, 0, b
+    return b
 
 
 @njit(cache=True)
@@ -428,16 +435,9 @@ def _plan_tick(ca, cp, ag, ap, lp, mem, pp, s, an, r, s2, terminal, want):
     _replay(ca, cp, ag, ap, lp, mem, pp, pp.recent, pp.replay - pp.recent)
     b = 0
     if want:  # the greedy action at s', whose active set the online update left in pids
-        buf = ag.buf
-        qb = buf[2]
         k2 = ca.pmeta[0]
-        if k2 > 0:
-            _weights(ca.pd2, k2, cp.inv2s2, ca.w2)
-            _qbar(ca.Q, ca.pids, ca.w2, k2, qb)
-        else:
-            for j in range(qb.size):
-                qb[j] = lp.q_default
-        b, _v = _best_action(qb, ag, ap, buf[3], buf[1], buf[_BEST], buf[6])
+        _weights(ca.pd2, k2, cp.inv2s2, ca.w2)  # k2 == 0: returns at once
+        b = _greedy_at(ca.Q, ca.pids, ca.w2, k2, ag, ap, lp)
     return delta, 0, b
 
 
@@ -448,25 +448,16 @@ def _greedy_batch(ca, cp, ag, ap, lp, states, out_idx, out_an, out_q):
     Returns the index of the first non-finite state, or -1.
     """
     buf = ag.buf
-    qb = buf[2]
     qg = buf[3]
-    u = buf[1]
     an = buf[_BEST]
-    trial = buf[6]
     z = ca.z
     N = ca.Q.shape[1]
     for r in range(states.shape[0]):
         if not _to_z(states[r], ca.low, ca.factor, z):
             return r
         k = _query(ca, cp, z, ca.ids, ca.d2)
-        if k > 0:
-            _weights(ca.d2, k, cp.inv2s2, ca.w)
-            _qbar(ca.Q, ca.ids, ca.w, k, qb)
-        else:
-            for j in range(N):
-                qb[j] = lp.q_default
-        b, _v = _best_action(qb, ag, ap, qg, u, an, trial)
-        out_idx[r] = b
+        _weights(ca.d2, k, cp.inv2s2, ca.w)  # k == 0: returns at once
+        out_idx[r] = _greedy_at(ca.Q, ca.ids, ca.w, k, ag, ap, lp)
         for t in range(ag.grid.shape[1]):
             out_an[r, t] = an[t]
         for j in range(N):

@@ -140,6 +140,21 @@ def _query(ca, cp, z, ids, d2s):  # noqa: C901 (numba kernel: one fused scan)
 
 
 @njit(cache=True)
+def _normalized_exp(d2, k, m, inv2, out):
+    """``out_p = exp(-(d2_p - m) inv2)`` normalized to sum 1 (``out`` may be ``d2``); returns
+    sum out^2. ``m`` is the smallest of ``d2``, so the largest term is exp(0)."""
+    tot = 0.0
+    for p in range(k):
+        out[p] = math.exp(-(d2[p] - m) * inv2)
+        tot += out[p]
+    ss = 0.0
+    for p in range(k):
+        out[p] /= tot
+        ss += out[p] * out[p]
+    return ss
+
+
+@njit(cache=True)
 def _weights(d2s, k, inv2s2, w):
     """Normalized state-kernel weights of the k active cases into ``w``; returns sum w^2."""
     if k == 0:
@@ -148,15 +163,7 @@ def _weights(d2s, k, inv2s2, w):
     for p in range(1, k):
         if d2s[p] < m:
             m = d2s[p]
-    tot = 0.0
-    for p in range(k):
-        w[p] = math.exp(-(d2s[p] - m) * inv2s2)
-        tot += w[p]
-    ss = 0.0
-    for p in range(k):
-        w[p] /= tot
-        ss += w[p] * w[p]
-    return ss
+    return _normalized_exp(d2s, k, m, inv2s2, w)
 
 
 @njit(cache=True)
@@ -185,15 +192,7 @@ def _action_weights(an, grid, inv2a2, u):
         u[j] = dd
         if dd < best:
             best = dd
-    tot = 0.0
-    for j in range(N):
-        u[j] = math.exp(-(u[j] - best) * inv2a2)
-        tot += u[j]
-    ss = 0.0
-    for j in range(N):
-        u[j] /= tot
-        ss += u[j] * u[j]
-    return ss
+    return _normalized_exp(u, N, best, inv2a2, u)
 
 
 @njit(cache=True)
