@@ -75,6 +75,7 @@ from navbot.learners.case_based_watch import CapWatch, raise_nonfinite
 from navbot.learners.casebase import CaseBase
 from navbot.learners.density import DensityController, density_for
 from navbot.learners.planning import PlanParams, TransitionMemory, check_budget, spend_budget
+from navbot.learners.value_average import ValueAverage
 from navbot.spaces import Box, Discrete, check_array
 
 __all__ = [
@@ -190,6 +191,8 @@ class CaseBasedLearner(Learner):
                 shift_min=int(c.shift_min),
                 remap=bool(c.remap),
             )
+        # the greedy policy's values: a Polyak average of Q (navbot.learners.value_average)
+        self.average = ValueAverage(self.cases, c.value_average) if c.value_average else None
         self._rows = list(self.grid)  # the grid actions' rows, without a view per call
         self._an = np.zeros(self.grid.shape[1])
         self._dshape = (d,)
@@ -242,9 +245,10 @@ class CaseBasedLearner(Learner):
         return self.a_low + np.clip(an, 0.0, 1.0) * self.a_span
 
     # -- greedy retrieval -------------------------------------------------------------
-    def _greedy(self, states: np.ndarray, out=None):
+    def _greedy(self, states: np.ndarray, out=None, average: bool = False):
         m = states.shape[0]
         cb = self.cases
+        arrays = self.average.arrays(cb) if average and self.average else cb.arrays
         if out is None:
             out = (
                 np.zeros(m, dtype=np.int64),
@@ -252,7 +256,7 @@ class CaseBasedLearner(Learner):
                 np.zeros((m, self.n_actions)),
             )
         bad = _greedy_fast(
-            cb.arrays, cb.params, self.actions, self.action_params, self.learn_params,
+            arrays, cb.params, self.actions, self.action_params, self.learn_params,
             states, out[0], out[1], out[2],
         )  # fmt: skip
         if bad >= 0:
@@ -284,7 +288,7 @@ class CaseBasedLearner(Learner):
             if self.discrete:
                 return int(self.rng.integers(self.n_actions))
             return self.a_low + self.rng.random(self.grid.shape[1]) * self.a_span
-        idx, an, _ = self._greedy(s[None], self._out1)
+        idx, an, _ = self._greedy(s[None], self._out1, not explore)
         if self.discrete:
             return int(idx[0])
         a = an[0]
@@ -295,7 +299,7 @@ class CaseBasedLearner(Learner):
     def act_batch(self, states, explore: bool = True) -> np.ndarray:
         """Actions for many bots at once: (n,) int64 or (n, k) float64."""
         states = self._batch(states)
-        idx, an, _ = self._greedy(states)
+        idx, an, _ = self._greedy(states, None, not explore)
         if explore:
             self._explore(idx, an)
         if self.discrete:
@@ -306,8 +310,9 @@ class CaseBasedLearner(Learner):
         return self.act_batch(states, explore=False)
 
     def q_values(self, states) -> np.ndarray:
-        """Interpolated Q at every grid action, shape (n, N)."""
-        return self._greedy(self._batch(states))[2]
+        """Interpolated Q at every grid action, shape (n, N) (the greedy policy's values:
+        the averaged copy with ``value_average``)."""
+        return self._greedy(self._batch(states), None, True)[2]
 
     def learn(self, state, action, reward, next_state, terminal) -> float:
         s, an, reward, s2 = self._transition(state, action, reward, next_state)
@@ -356,6 +361,9 @@ class CaseBasedLearner(Learner):
             self._clip_values()
         if self._cap is not None:
             self._cap(self.cases, s)
+        if self.average is not None:
+            mem = self.memory
+            self.average.tick(self.cases, mem.spread[2] + mem.spread[3] if mem else 0.0)
         if self.density is not None and self.cases.meta[0]["updates"] >= self._next_adapt:
             self._adapt()
             return True
@@ -459,9 +467,10 @@ class CaseBasedLearner(Learner):
                 cb.arrays, cb.params, self.actions, self.action_params, self.learn_params,
                 s, an, reward, s2,
             )  # fmt: skip
-        if self._after_learn(code, s, s2):
-            # as learn() then act(): the greedy action at s' under the adapted geometry
-            idx, an, _ = self._greedy(s2[None], self._out1)
+        if self._after_learn(code, s, s2) or (not explore and self.average is not None):
+            # as learn() then act(): the greedy action at s' under the adapted geometry,
+            # or from the averaged values
+            idx, an, _ = self._greedy(s2[None], self._out1, not explore)
             return self._finish_act(int(idx[0]), an[0], explore)
         return self._finish_act(b, self.buf[_BEST], explore)
 
@@ -490,7 +499,8 @@ class CaseBasedLearner(Learner):
         """
         s = self._vec("state", state)
         ids, w = self.cases.activation(s)
-        idx, an, q = self._greedy(s[None])
+        idx, an, q = self._greedy(s[None], None, True)
+        values = self.cases.Q if self.average is None else self.average.arrays(self.cases).Q
         grid = self.grid if self.discrete else self.a_low + self.grid * self.a_span
         if self.discrete and self.action_space.values:
             grid = np.asarray(self.action_space.values, dtype=np.float64)[:, None]
@@ -499,7 +509,7 @@ class CaseBasedLearner(Learner):
             "centres": self.cases.S[ids].copy(),
             "weights": w,
             "action_grid": np.array(grid, dtype=np.float64),
-            "q_cases": self.cases.Q[ids].copy(),
+            "q_cases": values[ids].copy(),
             "q": q[0],
             "best_action": self._to_action(int(idx[0]), an[0]),
             **self._geometry(),
@@ -543,6 +553,8 @@ class CaseBasedLearner(Learner):
             st.update({f"memory_{k}": v for k, v in mem.items()})
         st["value_bound"] = np.array([self._r_lo, self._r_hi, float(self._bound_in)])
         st["reward_signs"] = np.array([self._signs], dtype=np.int64)
+        if self.average is not None:
+            st.update({f"average_{k}": v for k, v in self.average.get_state().items()})
         return st
 
     def set_state(self, state) -> None:
@@ -590,6 +602,9 @@ class CaseBasedLearner(Learner):
             if math.isfinite(r):
                 self._widen(r)
         self.rng = rng_from_state_array(state["rng"])
+        if self.average is not None:  # saved without one: restart from the raw values
+            avg = {k[8:]: v for k, v in state.items() if k.startswith("average_")}
+            self.average.set_state(avg, self.cases)
         if self.density is not None:
             every = self.density.adapt_every
             self._next_adapt = (self.cases.counters()["updates"] // every + 1) * every

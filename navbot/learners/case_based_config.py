@@ -159,6 +159,11 @@ class CaseBasedConfig:
     remap: bool = True
     """planning: when two shifted actions now do what the other did (swapped controls),
     they swap their values"""
+    value_average: float = setting(0.0, lo=0.0, hi=1e9)
+    """time constant (learning steps) of a Polyak average of the case values that the greedy
+    policy acts on (act/act_batch with explore=False, greedy_actions, q_values, explain);
+    learning and exploring use the raw values; a detected change restarts it (0: off, the
+    raw values; see navbot.learners.value_average)"""
     shaped_gamma: float = setting(0.0, lo=0.0, hi=1.0)
     """once the non-terminal rewards have had both signs (a shaped, progress-like reward,
     where a long horizon drowns the action gaps), gamma becomes this (0: keep gamma)"""

@@ -1,0 +1,161 @@
+"""The greedy policy's values: a slowly averaged (Polyak) copy of the case values.
+
+A constant-step TD learner's values keep moving around their fixed point, and with them
+the greedy policy: it is learned, then comes and goes. ``CaseBasedConfig.value_average``
+(a time constant ``T`` in learning steps; 0: off) keeps ``Qbar``, an exponential moving
+average of the case values ``Q``, as target networks and iterate averaging do:
+
+- learning (TD updates, replays) and the exploring behaviour work on the raw ``Q``;
+- the greedy policy reads ``Qbar``: ``act(state, explore=False)``,
+  ``act_batch(..., explore=False)``, ``greedy_actions``, ``q_values`` and ``explain`` (the
+  evaluation protocol's policy is the learner's own greedy policy, now this one).
+
+Every ``EVERY`` learning steps ``Qbar += (1 - (1 - 1/h)^EVERY) (Q - Qbar)``, about a
+``1/h`` share per step, with ``h = min(T, AGE_FRACTION * age)`` and ``age`` the learning
+steps since the average (re)started: a tail average over the last part of the run, as in
+Polyak-Ruppert averaging, so the early, fast-improving values are not held back by a
+long fixed horizon. A case stored since the last step enters with its raw values; a
+slot that LRU eviction gave to a new case restarts there; a change the planner's change
+tracking detected (an action's shift or a remap, ``navbot.learners.planning_change``)
+restarts the whole average from ``Q``, so a reversed engine is not hidden behind ``T``
+steps of the old values. Between two steps the greedy policy never changes the average
+(a query stays a pure query). Saved with the learner (``average_*`` arrays).
+"""
+
+from __future__ import annotations
+
+import types
+
+import numpy as np
+
+from navbot.learners.casebase import CASE_ARRAYS, CaseArrays, make_bundle
+
+__all__ = ["AGE_FRACTION", "EVERY", "ValueAverage"]
+
+EVERY = 32  # learning steps between two averaging steps (cost O(cases x actions))
+AGE_FRACTION = 0.5  # the horizon grows as this share of the steps since the (re)start
+
+
+class ValueAverage:
+    """``Qbar`` over a ``CaseBase``'s rows, with time constant ``horizon`` learning steps."""
+
+    def __init__(self, cases, horizon: float, fraction: float = AGE_FRACTION):
+        if not horizon >= 1.0:
+            raise ValueError(
+                f"value_average must be 0 (off) or >= 1 (learning steps), got {horizon!r}"
+            )
+        self.horizon = float(horizon)
+        self.fraction = float(fraction)
+        self.age = 0  # learning steps since the average (re)started
+        self.Q = np.zeros((0, cases.n_actions))
+        self.S = np.zeros((0, cases.dim))
+        self.m = 0  # rows averaged so far; rows m..n-1 are newer cases (raw values)
+        self.countdown = EVERY
+        self.evicted = 0  # the case base's eviction count at the last step
+        self.changes = 0.0  # the planner's shift + remap count at the last step
+        self._src = None  # the case base's bundle the greedy bundle was built beside
+        self._bundle = None
+
+    # -- the averaging step -----------------------------------------------------------
+    def tick(self, cases, changes: float) -> None:
+        """One learning step: every EVERY steps, average (``changes``: the planner's
+        shift + remap count; a new one restarts the average)."""
+        self.countdown -= 1
+        if self.countdown > 0:
+            return
+        self.countdown = EVERY
+        n = cases.n
+        self._fit(cases)
+        if changes != self.changes:
+            self.changes = changes
+            self.m = self.age = 0  # a detected change in the world: restart from Q
+        self._fresh(cases, n)
+        self.age += EVERY
+        h = max(1.0, min(self.horizon, self.fraction * self.age))
+        q = self.Q[: self.m]
+        q += (1.0 - (1.0 - 1.0 / h) ** EVERY) * (cases.Q[: self.m] - q)
+
+    def _fit(self, cases) -> None:
+        cap = cases.capacity
+        if self.Q.shape[0] != cap:
+            m = min(self.m, cap)
+            Q, S = np.zeros((cap, cases.n_actions)), np.zeros((cap, cases.dim))
+            Q[:m], S[:m] = self.Q[:m], self.S[:m]
+            self.Q, self.S, self.m = Q, S, m
+            self._bundle = None
+
+    def _fresh(self, cases, n: int) -> None:
+        """Rows the average has not seen (new cases, reused slots) take the raw values;
+        afterwards rows ``0..n-1`` are all averaged."""
+        m = min(self.m, n)
+        ev = int(cases.meta[0]["evicted"])
+        if ev != self.evicted and m:
+            self.evicted = ev
+            moved = np.any(self.S[:m] != cases.S[:m], axis=1)
+            self.Q[:m][moved] = cases.Q[:m][moved]
+            self.S[:m][moved] = cases.S[:m][moved]
+        self.Q[m:n] = cases.Q[m:n]
+        self.S[m:n] = cases.S[m:n]
+        self.m = n
+
+    # -- the greedy policy's view -----------------------------------------------------
+    def arrays(self, cases):
+        """The case base's kernel bundle with ``Q`` replaced by the averaged values (rows
+        newer than the last step show their raw values; the average itself is unchanged)."""
+        self._fit(cases)
+        n = cases.n
+        m = min(self.m, n)
+        self.Q[m:n] = cases.Q[m:n]  # not averaged yet: the raw values (m stays)
+        if int(cases.meta[0]["evicted"]) != self.evicted and m:
+            moved = np.any(self.S[:m] != cases.S[:m], axis=1)
+            if moved.any():  # a reused slot: the raw values until the next step
+                self.Q[:m][moved] = cases.Q[:m][moved]
+        if self._bundle is None or self._src is not cases.arrays:
+            src = types.SimpleNamespace(**{k: getattr(cases, k) for k in CASE_ARRAYS})
+            src.Q = self.Q
+            self._bundle = make_bundle(CaseArrays, CASE_ARRAYS, src)
+            self._src = cases.arrays
+        return self._bundle
+
+    # -- persistence ------------------------------------------------------------------
+    def get_state(self) -> dict[str, np.ndarray]:
+        m = self.m
+        meta = [m, self.countdown, self.evicted, self.age]
+        return {
+            "q": self.Q[:m].copy(),
+            "s": self.S[:m].copy(),
+            "meta": np.array(meta, dtype=np.int64),
+            "changes": np.array([self.changes]),
+        }
+
+    def set_state(self, state: dict, cases) -> None:
+        """Restore a saved average (``state`` without one: restart from the raw values)."""
+        self._fit(cases)
+        if not state:
+            self.m, self.countdown, self.age = 0, EVERY, 0
+            self.evicted = int(cases.meta[0]["evicted"])
+            return
+        try:
+            q = np.asarray(state["q"], dtype=np.float64)
+            s = np.asarray(state["s"], dtype=np.float64)
+            meta = np.asarray(state["meta"], dtype=np.int64).reshape(-1)
+            changes = float(np.asarray(state["changes"], dtype=np.float64).reshape(-1)[0])
+        except KeyError as exc:
+            raise ValueError(f"saved value average lacks {exc}") from exc
+        m = int(meta[0]) if meta.size == 4 else -1
+        if (
+            not 0 <= m <= cases.n
+            or q.shape != (m, cases.n_actions)
+            or s.shape != (m, cases.dim)
+            or not 1 <= meta[1] <= EVERY
+            or meta[3] < 0
+            or not (np.all(np.isfinite(q)) and np.all(np.isfinite(s)))
+        ):
+            raise ValueError(
+                f"saved value average is malformed: q {q.shape}, s {s.shape}, meta "
+                f"{meta.tolist()} (expected m <= {cases.n} rows of {cases.n_actions} values)"
+            )
+        self.Q[:m], self.S[:m] = q, s
+        self.m, self.countdown, self.evicted, self.age = m, int(meta[1]), int(meta[2]), int(meta[3])
+        self.changes = changes
+        self._bundle = None
