@@ -32,6 +32,24 @@ def test_grid_index_finds_exactly_the_cases_within_tau(d, cell):
     assert total > 100  # the test saw real neighbourhoods
 
 
+@pytest.mark.parametrize("index", ["grid", "brute"])
+def test_max_active_keeps_the_nearest_cases_sorted_by_id(index):
+    rng = np.random.default_rng(7)
+    pts = rng.random((4000, 3))
+    cb = make(3, index, tau_s=0.2, delta_s=0.05, max_active=16)
+    cb.add_cases(pts, np.zeros((4000, 3)))
+    sizes = set()
+    for q in rng.random((40, 3)):
+        ids, dist = cb.neighbours(q)
+        true = np.sqrt(np.sum((pts - q) ** 2, axis=1))
+        within = np.flatnonzero(true < 0.2)
+        expected = np.sort(within[np.argsort(true[within], kind="stable")[:16]])
+        np.testing.assert_array_equal(ids, expected)
+        np.testing.assert_allclose(dist, true[expected], rtol=1e-12)
+        sizes.add(len(within) > 16)
+    assert sizes == {True}  # every query had more than 16 within tau_s
+
+
 def test_brute_and_grid_agree_and_weights_are_normalized():
     rng = np.random.default_rng(1)
     pts = rng.random((500, 2))
@@ -107,6 +125,7 @@ def test_state_round_trip():
         (dict(index="kd"), "index"),
         (dict(eviction="fifo"), "eviction"),
         (dict(max_cases=-1), "max_cases"),
+        (dict(max_active=-2), "max_active"),
     ],
 )
 def test_bad_parameters_name_the_value(kw, word):

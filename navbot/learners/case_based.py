@@ -158,6 +158,7 @@ class CaseBasedLearner(Learner):
             index_cell=c.index_cell,
             max_cases=c.max_cases,
             eviction=c.eviction,
+            max_active=c.max_active,
         )
         self.learn_params = LearnParams(
             alpha=float(c.alpha),

@@ -124,6 +124,9 @@ class CaseBasedConfig:
     """hash-grid cell side in units of tau_s (0: 1 up to 3-D, 2 above)"""
     max_cases: int = setting(0, lo=0, hi=MAX_CASES)
     """cap on stored cases (0: no cap)"""
+    max_active: int = setting(0, lo=0, hi=MAX_CASES)
+    """at most this many active cases per state, the nearest (0: every case within tau_s);
+    bounds a tick's work where many cases lie within tau_s (4 or more inputs)"""
     eviction: str = setting("lru", choices=EVICTIONS)
     """what a new case does when the cap is reached: "lru" replaces the least recently
     activated case, "none" is not stored"""

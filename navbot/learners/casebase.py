@@ -77,6 +77,8 @@ class CaseParams(NamedTuple):
     """cap on stored cases (0: none)"""
     lru: bool
     """when full, replace the least recently activated case (else refuse)"""
+    max_active: int = 0
+    """keep at most this many of a query's active cases, the nearest (0: all)"""
 
 
 #: the case base's counters, one record: cases stored, ticks, updates, insertions, evictions
@@ -154,6 +156,7 @@ class CaseBase:
         max_cases: int = 0,
         eviction: str = "lru",
         capacity: int = 1024,
+        max_active: int = 0,
     ):
         low = check_array("case base low", low)
         high = check_array("case base high", high, low.shape)
@@ -177,6 +180,8 @@ class CaseBase:
             raise ValueError(f"index_cell must be >= 0 (0 = automatic), got {index_cell!r}")
         if not isinstance(max_cases, int) or max_cases < 0:
             raise ValueError(f"max_cases must be an integer >= 0 (0 = no cap), got {max_cases!r}")
+        if not isinstance(max_active, int) or max_active < 0:
+            raise ValueError(f"max_active must be an integer >= 0 (0 = all), got {max_active!r}")
         if eviction not in EVICTIONS:
             raise ValueError(f"eviction must be one of {EVICTIONS}, got {eviction!r}")
         self.dim = d
@@ -194,6 +199,7 @@ class CaseBase:
         factor = index_cell if index_cell > 0 else (1.0 if d <= 3 else 2.0)
         self.cell = float(factor * tau_s)
         self.max_cases = max_cases
+        self.max_active = max_active
         self.lru = eviction == "lru"
         self.eviction = eviction
         cap = max(16, int(capacity))
@@ -220,6 +226,7 @@ class CaseBase:
             brute=self.brute,
             max_cases=int(self.max_cases),
             lru=self.lru,
+            max_active=int(self.max_active),
         )
 
     def _bundle(self) -> None:

@@ -43,24 +43,105 @@ def _bucket_of(z, cell, cur, mask):
 
 
 @njit(cache=True)
-def _sort_by_id(ids, d2s, k):
-    if k > 48:
-        order = np.argsort(ids[:k])
-        a = ids[:k][order].copy()
-        b = d2s[:k][order].copy()
-        ids[:k] = a
-        d2s[:k] = b
-        return
-    for p in range(1, k):
+def _insertion_by_id(ids, d2s, lo, hi):
+    for p in range(lo + 1, hi + 1):
         i = ids[p]
         dd = d2s[p]
         q = p - 1
-        while q >= 0 and ids[q] > i:
+        while q >= lo and ids[q] > i:
             ids[q + 1] = ids[q]
             d2s[q + 1] = d2s[q]
             q -= 1
         ids[q + 1] = i
         d2s[q + 1] = dd
+
+
+@njit(cache=True)
+def _quick_by_id(ids, d2s, k):
+    # in place (ids are distinct, so the order is the unique sorted one); no recursion
+    # (numba's cache does not reload recursive kernels safely): an explicit stack, the
+    # larger side pushed, so it holds at most log2(k) ranges
+    stack = np.empty(128, dtype=np.int64)
+    top = 0
+    lo = 0
+    hi = k - 1
+    while True:
+        while hi - lo > 16:
+            a = ids[lo]
+            b = ids[(lo + hi) // 2]
+            c = ids[hi]
+            piv = max(min(a, b), min(max(a, b), c))  # median of three
+            i = lo
+            j = hi
+            while i <= j:
+                while ids[i] < piv:
+                    i += 1
+                while ids[j] > piv:
+                    j -= 1
+                if i <= j:
+                    ti = ids[i]
+                    ids[i] = ids[j]
+                    ids[j] = ti
+                    td = d2s[i]
+                    d2s[i] = d2s[j]
+                    d2s[j] = td
+                    i += 1
+                    j -= 1
+            if j - lo < hi - i:  # push the larger side, go on with the smaller one
+                stack[top] = i
+                stack[top + 1] = hi
+                hi = j
+            else:
+                stack[top] = lo
+                stack[top + 1] = j
+                lo = i
+            top += 2
+        _insertion_by_id(ids, d2s, lo, hi)
+        if top == 0:
+            return
+        top -= 2
+        lo = stack[top]
+        hi = stack[top + 1]
+
+
+@njit(cache=True)
+def _sort_by_id(ids, d2s, k):
+    if k > 24:
+        _quick_by_id(ids, d2s, k)
+    else:
+        _insertion_by_id(ids, d2s, 0, k - 1)
+
+
+@njit(cache=True)
+def _keep_nearest(ids, d2s, k, m):
+    """Reorder ``ids``/``d2s`` so their first ``m`` (< k) are the m nearest (quickselect on
+    d2; deterministic: a fixed pivot rule on a deterministic order)."""
+    lo = 0
+    hi = k - 1
+    while lo < hi:
+        piv = d2s[(lo + hi) // 2]
+        i = lo
+        j = hi
+        while i <= j:
+            while d2s[i] < piv:
+                i += 1
+            while d2s[j] > piv:
+                j -= 1
+            if i <= j:
+                ti = ids[i]
+                ids[i] = ids[j]
+                ids[j] = ti
+                td = d2s[i]
+                d2s[i] = d2s[j]
+                d2s[j] = td
+                i += 1
+                j -= 1
+        if m - 1 <= j:
+            hi = j
+        elif m - 1 >= i:
+            lo = i
+        else:
+            break
 
 
 @njit(cache=True)
@@ -82,6 +163,10 @@ def _query(ca, cp, z, ids, d2s):  # noqa: C901 (numba kernel: one fused scan)
                 ids[k] = i
                 d2s[k] = dd
                 k += 1
+        if cp.max_active > 0 and k > cp.max_active:
+            _keep_nearest(ids, d2s, k, cp.max_active)
+            k = cp.max_active
+            _sort_by_id(ids, d2s, k)
         return k
     tau = math.sqrt(tau2)
     ib = ca.ib
@@ -135,6 +220,9 @@ def _query(ca, cp, z, ids, d2s):  # noqa: C901 (numba kernel: one fused scan)
             t += 1
         if t == d:
             break
+    if cp.max_active > 0 and k > cp.max_active:
+        _keep_nearest(ids, d2s, k, cp.max_active)
+        k = cp.max_active
     _sort_by_id(ids, d2s, k)
     return k
 
