@@ -58,11 +58,14 @@ def _build(args):
         "body": args.body,
         "extra_obs": extra if terrain else [],
     }
-    if terrain:  # the hierarchical controller: the taut route waypoint, speed rewarded
-        cfg |= {"hint_sight": 3.0, "time_cost": 0.5}
-    world = Arena(cfg, seed=args.seed)
     learner = {"tau_s": 0.6, "delta_s": 0.3, "sigma_s": 0.3, "action_bins": 5, "index": "brute"}
-    learner["gamma"] = 0.95 if terrain else 0.9
+    learner["gamma"] = 0.9
+    if terrain:  # the hierarchical controller: the taut route waypoint, learned options
+        cfg |= {"hint_sight": 3.0, "control": "options", "reward_collision": -10.0}
+        if args.body == "car":
+            cfg["options"] = ["chase", "corner", "ease"]
+        learner |= {"gamma": 0.95, "sigma_a": 0.05}
+    world = Arena(cfg, seed=args.seed)
     if args.brain and os.path.exists(args.brain):
         return world, NavBrain.load(args.brain)
     spec = {"learner": "case-based", "learner_config": learner}

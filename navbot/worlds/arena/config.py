@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from navbot.worlds.arena.options import OPTIONS
+
 __all__ = ["ArenaConfig", "EXTRA_CHANNELS"]
 
 EXTRA_CHANNELS = {"grip": 1, "slope": 2, "ahead": 1, "current": 2, "turn": 1}
@@ -72,6 +74,15 @@ class ArenaConfig:
     """bot start positions [[x, y], ...]; None samples free positions"""
     body: str = "disc"
     """disc: holonomic, action = desired velocity; car: heading, action = (throttle, steer)"""
+    control: str = "direct"
+    """direct: the action is the body's command; options: a Discrete choice among the
+    hand-written local options of ``options.OPTIONS`` (option 0 chases the waypoint)"""
+    options: list = field(default_factory=lambda: list(OPTIONS))
+    """options: the ones the learner chooses among (names of ``options.OPTIONS``), the
+    first the default an unseen state takes"""
+    option_cost: float = 0.0
+    """options: reward subtracted for each decision that picks an option other than 0 (a
+    deliberation cost: deviate from chasing only where the learned gain pays for it)"""
     extra_obs: list = field(default_factory=list)
     """extra inputs: grip, slope (2: ground push), ahead (rise 1 m ahead), current (2), turn"""
     car_engine: float = 6.0
@@ -90,6 +101,21 @@ class ArenaConfig:
     def __post_init__(self) -> None:
         if self.body not in ("disc", "car"):
             raise ValueError(f"arena body must be 'disc' or 'car', got {self.body!r}")
+        if self.control not in ("direct", "options"):
+            raise ValueError(f"arena control must be 'direct' or 'options', got {self.control!r}")
+        if self.control == "options" and not self.route_hint:
+            raise ValueError("arena control 'options' needs route_hint = true (its waypoint)")
+        if (
+            not isinstance(self.options, list | tuple)
+            or not self.options
+            or not all(o in OPTIONS for o in self.options)
+            or len(set(self.options)) != len(self.options)
+        ):
+            raise ValueError(
+                f"arena options must be a list of distinct names of {list(OPTIONS)}, "
+                f"got {self.options!r}"
+            )
+        self.options = list(self.options)
         if not isinstance(self.extra_obs, list | tuple) or not all(
             ch in EXTRA_CHANNELS for ch in self.extra_obs
         ):
@@ -139,7 +165,8 @@ class ArenaConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not (0 < v < math.inf):
                 raise ValueError(f"arena {name} must be a finite number > 0, got {v!r}")
-        for name in ("goal_min_dist", "plan_margin", "time_cost", "ray_spread_deg", "hint_sight"):
+        nonneg = ("goal_min_dist", "plan_margin", "time_cost", "ray_spread_deg", "hint_sight")
+        for name in (*nonneg, "option_cost"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not (0 <= v < math.inf):
                 raise ValueError(f"arena {name} must be a finite number >= 0, got {v!r}")

@@ -38,7 +38,7 @@ from dataclasses import asdict
 import numpy as np
 import pymunk
 
-from navbot.spaces import Box, check_array
+from navbot.spaces import Box, Discrete, check_array
 from navbot.worlds.arena.bodies import (
     BOT_TYPE,
     CAT_BOT,
@@ -54,6 +54,7 @@ from navbot.worlds.arena.bodies import (
 from navbot.worlds.arena.changes import LayoutChanges
 from navbot.worlds.arena.config import ArenaConfig
 from navbot.worlds.arena.navgrid import NavGrid
+from navbot.worlds.arena.options import option_actions
 from navbot.worlds.arena.sensors import (
     basis,
     cast_rays,
@@ -86,7 +87,10 @@ class Arena(LayoutChanges):
         names, low = observation_names(c)
         self.observation_space = Box(low, np.ones(len(low)), names)
         act_names = ("throttle", "steer") if c.body == "car" else ("v_x", "v_y")
-        self.action_space = Box(-np.ones(2), np.ones(2), act_names)
+        self.body_action_space = Box(-np.ones(2), np.ones(2), act_names)
+        self.action_space: Box | Discrete = (
+            Discrete(len(c.options)) if c.control == "options" else self.body_action_space
+        )
         self.ray_angles = ray_angles(c.n_rays, c.ray_spread_deg)
         self.dt = 1.0 / c.physics_hz
         self.control_dt = c.control_every * self.dt
@@ -449,7 +453,8 @@ class Arena(LayoutChanges):
     def step(self, actions):
         """One control step for every bot.
 
-        ``actions``: shape ``(n_bots, 2)`` in the action box (clipped). Returns
+        ``actions``: shape ``(n_bots, 2)`` in the body's action box (clipped), or with
+        ``control = "options"`` also ``(n_bots,)`` option indices. Returns
         ``(obs, rewards, terminated, truncated, info)``; ``terminated[i]``: bot ``i`` reached
         its goal (a new one is in ``obs[i]``); ``truncated[i]``: its goal timed out and moved,
         or the layout change made it unreachable. ``info["events"]`` lists finished goals;
@@ -457,9 +462,7 @@ class Arena(LayoutChanges):
         """
         c = self.config
         n = len(self.bots)
-        acts = check_array("actions", actions)
-        if acts.shape != (n, 2):
-            raise ValueError(f"actions must have shape ({n}, 2), got {acts.shape}")
+        acts, chosen = self._body_actions(actions)
         prev = self.positions()
         acts = np.clip(acts, -1.0, 1.0)
         cmd = self._velocities_for(prev, acts) if c.body == "disc" else acts
@@ -517,8 +520,31 @@ class Arena(LayoutChanges):
                 events.append(self._record(i, False, elapsed))
                 self._new_goal(i)
             rewards[i] = r
+        if chosen is not None and c.option_cost > 0:  # not for idle bots
+            rewards -= c.option_cost * ((chosen != 0) & ~np.array([b.idle for b in self.bots]))
         info = {"events": events, "final_obs": final_obs}
         return self.observe(), rewards, terminated, truncated, info
+
+    def _body_actions(self, actions) -> tuple[np.ndarray, np.ndarray | None]:
+        """(the body actions, the chosen options or None) of a step's ``actions``."""
+        n = len(self.bots)
+        chosen = None
+        if self.config.control == "options" and np.ndim(actions) == 1:
+            chosen = self._check_options(actions)
+            actions = option_actions(self, chosen)
+        acts = check_array("actions", actions)
+        if acts.shape != (n, 2):
+            raise ValueError(f"actions must have shape ({n}, 2), got {acts.shape}")
+        return acts, chosen
+
+    def _check_options(self, actions) -> np.ndarray:
+        a = np.asarray(actions)
+        n, k = len(self.bots), len(self.config.options)
+        if a.shape != (n,) or not np.issubdtype(a.dtype, np.integer) or a.min() < 0 or a.max() >= k:
+            raise ValueError(
+                f"option actions must be {n} integers in [0, {k}), got {np.asarray(actions)!r}"
+            )
+        return a
 
     def _record(self, i: int, reached: bool, elapsed: float) -> dict:
         b = self.bots[i]

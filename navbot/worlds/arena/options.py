@@ -1,0 +1,126 @@
+"""Hand-written local options the learner chooses among (``control = "options"``).
+
+The hierarchical controller's learned part: the grid route gives the waypoint (``route_hint``,
+the taut ``hint_sight`` waypoint), and at every decision NavBrain picks one of these options
+(a ``Discrete`` action). Each option is a plain rule that turns the waypoint into the body's
+command; nothing here learns. Option 0 is waypoint chasing, the fastest policy there is on
+open ground, so the learner starts at its speed (an unseen state's values are all equal and
+the greedy choice is the first one) and only has to learn where chasing crashes or overshoots.
+
+Disc options, in the waypoint frame (x at the waypoint), as the action ``(a_x, a_y)``:
+
+- ``chase``: full speed at the waypoint, ``(1, 0)``;
+- ``ease``: half speed at it;
+- ``hold``: keep the current speed along x and kill the sideways drift (all the grip goes
+  into turning the velocity, none into speeding up: ice corners);
+- ``brake``: a zero command (all the grip stops the bot);
+- ``avoid``: chase plus the A*+steering's push away from walls along the rays;
+- ``corner``: at the waypoint, slow enough for the turn to the next one: the speed of a
+  turn of angle ``a``, ``(1 - a / pi)`` of the top speed, plus what braking at
+  ``b`` sheds over the distance ``d`` left, ``sqrt(v_c^2 + 2 b d)``, where ``b`` is
+  ``CORNER_BRAKE`` of the grip under the bot (``max_accel`` times the surface's grip).
+
+Car options, as ``(throttle, steer)`` from ``car_controls`` aimed at the waypoint: ``chase``
+(full throttle, pure pursuit), ``corner`` (as above), ``ease`` (half the top speed),
+``hold`` (coast: zero throttle), ``brake`` (full brake), ``avoid`` (the wall push as above).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["OPTIONS", "option_actions"]
+
+OPTIONS = ("chase", "corner", "ease", "hold", "brake", "avoid")
+
+CORNER_BRAKE = 0.8  # the corner option plans its braking at this fraction of the grip under it
+AVOID_RANGE = 1.0  # m: walls nearer than this along a ray push the avoid option away
+AVOID_GAIN = 1.0  # push at zero clearance, in units of the top speed
+
+
+def _push(world, ray_row: np.ndarray, ex: np.ndarray) -> np.ndarray:
+    """The steering baseline's wall push (units of the top speed) from one bot's rays."""
+    clear = ray_row * world.config.ray_range
+    push = np.zeros(2)
+    for ang, d in zip(world.ray_angles, clear):
+        if d < AVOID_RANGE:
+            ca, sa = math.cos(ang), math.sin(ang)
+            ray = np.array([ex[0] * ca - ex[1] * sa, ex[0] * sa + ex[1] * ca])
+            push -= ray * AVOID_GAIN * (1.0 - d / AVOID_RANGE)
+    return push
+
+
+def option_actions(world, options: np.ndarray) -> np.ndarray:
+    """The body actions, shape ``(n_bots, 2)``, of one index into ``config.options`` per bot."""
+    from navbot.planning.steering import car_controls
+
+    n = len(world.bots)
+    out = np.zeros((n, 2))
+    pos = world.positions()
+    tgt = world._targets(range(n))
+    d = tgt - pos
+    norm = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)
+    ex = d / norm[:, None]
+    car = world.config.body == "car"
+    names = world.config.options
+    need_rays = np.isin(options, [k for k, o in enumerate(names) if o == "avoid"])
+    rays = world._rays_batch(pos, ex) if need_rays.any() else None
+    vmax = world.config.max_speed
+    _, top = world.terrain.surface_at(pos)
+    top = top * world.terrain.engine
+    if not car:
+        vel = world.velocities()
+    for i, o in enumerate(options.tolist()):
+        name = names[o]
+        e = ex[i]
+        if name == "corner":
+            frac = _corner_speed(world, i, pos[i], tgt[i], float(norm[i])) / (vmax * top[i])
+        if car:
+            if name in ("chase", "avoid"):
+                v = e * vmax * 2  # car_controls caps the asked speed at twice the top
+                if name == "avoid":
+                    v = e * vmax + _push(world, rays[i], e) * vmax
+                out[i] = car_controls(world, i, v, 2.0)
+            elif name == "corner":
+                out[i] = car_controls(world, i, e * vmax * top[i] * frac, 2.0)
+            elif name == "ease":
+                out[i] = car_controls(world, i, e * vmax * 0.5, 2.0)
+            else:
+                steer = car_controls(world, i, e * vmax, 2.0)[1]
+                out[i] = (0.0 if name == "hold" else -1.0, steer)
+            continue
+        if name == "chase":
+            out[i] = (1.0, 0.0)
+        elif name == "ease":
+            out[i] = (0.5, 0.0)
+        elif name == "corner":
+            out[i] = (frac, 0.0)
+        elif name == "hold":
+            out[i] = (max(float(vel[i] @ e) / (vmax * float(top[i])), 0.0), 0.0)
+        elif name == "brake":
+            out[i] = (0.0, 0.0)
+        else:  # avoid
+            p = _push(world, rays[i], e)
+            out[i] = (1.0 + float(p @ e), float(p[0] * -e[1] + p[1] * e[0]))
+    return np.clip(out, -1.0, 1.0)
+
+
+def _corner_speed(world, i: int, pos: np.ndarray, way: np.ndarray, dist: float) -> float:
+    """The corner option's speed (m/s) for bot ``i`` at ``pos`` heading for ``way``."""
+    b = world.bots[i]
+    grip, top = (float(x[0]) for x in world.terrain.surface_at(pos[None]))
+    eng = world.terrain.engine
+    vtop = world.config.max_speed * top * eng
+    brake = CORNER_BRAKE * world.config.max_accel * grip * eng
+    if float(np.hypot(*(b.goal - way))) < 1e-9:
+        return vtop  # the goal is the waypoint: only touched, never turned at
+    nxt = world.nav.hint_point(b.goal, way) - way
+    n = float(np.hypot(*nxt))
+    if n < 1e-9 or dist < 1e-9:
+        return vtop
+    cos = float((way - pos) @ nxt) / (dist * n)
+    turn = math.acos(max(-1.0, min(1.0, cos)))
+    v_c = vtop * (1.0 - turn / math.pi)
+    return min(vtop, math.sqrt(v_c * v_c + 2.0 * brake * dist))

@@ -1,0 +1,104 @@
+"""The hierarchical controller's options: control = "options" (navbot.worlds.arena.options)."""
+
+import numpy as np
+import pytest
+
+from navbot.spaces import Discrete
+from navbot.worlds.arena import Arena
+
+OPEN = {"name": "t", "size": [12, 8], "boxes": [], "circles": [], "doors": []}
+PILLAR = {**OPEN, "circles": [{"name": "p", "center": [6.0, 4.0], "radius": 0.6}]}
+
+
+def world(layout=OPEN, goal=(11.0, 4.0), **kw):
+    cfg = {"layout": layout, "n_bots": 1, "spawn": [[1.0, 4.0]], "route_hint": True,
+           "hint_sight": 3.0, "control": "options", **kw}  # fmt: skip
+    w = Arena(cfg)
+    w.set_goal(0, list(goal))
+    return w
+
+
+def drive(w, option, steps):
+    for _ in range(steps):
+        w.step(np.array([option]))
+
+
+def test_options_are_a_discrete_choice_and_option_0_chases_the_waypoint():
+    w = world()
+    assert w.action_space == Discrete(6)
+    a = world()
+    drive(w, 0, 20)
+    for _ in range(20):  # the chaser's own action through the body's action box
+        a.step(np.array([[1.0, 0.0]]))
+    assert np.array_equal(w.positions(), a.positions())
+    assert w.velocities()[0, 0] == pytest.approx(3.0, abs=0.05)
+
+
+def test_ease_is_half_speed_and_brake_stops():
+    w = world(options=["ease", "brake"])
+    drive(w, 0, 30)
+    assert w.velocities()[0, 0] == pytest.approx(1.5, abs=0.05)
+    drive(w, 1, 10)
+    assert np.hypot(*w.velocities()[0]) < 0.05
+
+
+def test_corner_slows_on_ice_before_a_turn_but_not_on_ground():
+    from navbot.worlds.arena.options import option_actions
+
+    wall = {"name": "b", "rect": [3.5, 0.0, 12.0, 5.5]}  # the route turns east above it
+    out = {}
+    for surface in ("ground", "ice"):
+        layout = {**OPEN, "boxes": [wall], "terrain": {"surface": surface}}
+        w = world(layout, (10.0, 7.0), options=["chase", "corner"], spawn=[[3.0, 5.0]])
+        out[surface] = option_actions(w, np.array([1]))[0]
+    assert out["ground"].tolist() == [1.0, 0.0]
+    assert 0.5 < out["ice"][0] < 0.95 and out["ice"][1] == 0.0
+
+
+def test_avoid_pushes_away_from_a_wall_the_chaser_hits():
+    from navbot.worlds.arena.options import option_actions
+
+    w = world(PILLAR, (8.0, 4.5), options=["chase", "avoid"], spawn=[[5.0, 4.5]])
+    ex, ey = w.frame_basis(0)
+    away = w.positions()[0] - np.array([6.0, 4.0])
+    chase = option_actions(w, np.array([0]))[0]
+    avoid = option_actions(w, np.array([1]))[0]
+    v = [a[0] * ex + a[1] * ey for a in (chase, avoid)]
+    assert not np.allclose(chase, avoid)
+    assert v[1] @ away > v[0] @ away
+
+
+def test_option_cost_is_charged_for_anything_but_option_0():
+    base = world(options=["chase", "ease"])
+    cost = world(options=["chase", "ease"], option_cost=0.25)
+    for w0, w1, o in ((base, cost, 0), (base, cost, 1)):
+        r0 = w0.step(np.array([o]))[1][0]
+        r1 = w1.step(np.array([o]))[1][0]
+        assert r1 == pytest.approx(r0 - (0.25 if o else 0.0))
+
+
+def test_a_car_chooses_among_options_too():
+    w = world(body="car", options=["chase", "corner", "ease"])
+    assert w.action_space == Discrete(3)
+    for b in w.bots:
+        b.body.angle = b.control.angle = 0.0
+    drive(w, 0, 40)
+    assert w.positions()[0, 0] > 3.0
+
+
+def test_bad_options_raise_clear_errors():
+    with pytest.raises(ValueError, match="control"):
+        world(control="learned")
+    with pytest.raises(ValueError, match="route_hint"):
+        Arena({"layout": OPEN, "control": "options"})
+    with pytest.raises(ValueError, match="options must be a list"):
+        world(options=["chase", "fly"])
+    with pytest.raises(ValueError, match="options must be a list"):
+        world(options=["chase", "chase"])
+    with pytest.raises(ValueError, match="option_cost"):
+        world(option_cost=-1.0)
+    w = world(options=["chase", "ease"])
+    with pytest.raises(ValueError, match="option actions"):
+        w.step(np.array([2]))
+    with pytest.raises(ValueError, match="option actions"):
+        w.step(np.array([0.5]))
