@@ -34,77 +34,88 @@ import numpy as np
 __all__ = ["OPTIONS", "option_actions"]
 
 OPTIONS = ("chase", "corner", "ease", "hold", "brake", "avoid")
+CHASE, CORNER, EASE, HOLD, BRAKE, AVOID = range(len(OPTIONS))
 
 CORNER_BRAKE = 0.8  # the corner option plans its braking at this fraction of the grip under it
 AVOID_RANGE = 1.0  # m: walls nearer than this along a ray push the avoid option away
 AVOID_GAIN = 1.0  # push at zero clearance, in units of the top speed
 
 
-def _push(world, ray_row: np.ndarray, ex: np.ndarray) -> np.ndarray:
-    """The steering baseline's wall push (units of the top speed) from one bot's rays."""
-    clear = ray_row * world.config.ray_range
-    push = np.zeros(2)
-    for ang, d in zip(world.ray_angles, clear):
-        if d < AVOID_RANGE:
-            ca, sa = math.cos(ang), math.sin(ang)
-            ray = np.array([ex[0] * ca - ex[1] * sa, ex[0] * sa + ex[1] * ca])
-            push -= ray * AVOID_GAIN * (1.0 - d / AVOID_RANGE)
-    return push
-
-
 def option_actions(world, options: np.ndarray) -> np.ndarray:
     """The body actions, shape ``(n_bots, 2)``, of one index into ``config.options`` per bot."""
-    from navbot.planning.steering import car_controls
-
     n = len(world.bots)
-    out = np.zeros((n, 2))
     pos = world.positions()
     tgt = world._targets(range(n))
     d = tgt - pos
     norm = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)
     ex = d / norm[:, None]
-    car = world.config.body == "car"
-    names = world.config.options
-    need_rays = np.isin(options, [k for k, o in enumerate(names) if o == "avoid"])
-    rays = world._rays_batch(pos, ex) if need_rays.any() else None
-    vmax = world.config.max_speed
     _, top = world.terrain.surface_at(pos)
     top = top * world.terrain.engine
-    if not car:
-        vel = world.velocities()
-    for i, o in enumerate(options.tolist()):
-        name = names[o]
-        e = ex[i]
-        if name == "corner":
-            frac = _corner_speed(world, i, pos[i], tgt[i], float(norm[i])) / (vmax * top[i])
-        if car:
-            if name in ("chase", "avoid"):
-                v = e * vmax * 2  # car_controls caps the asked speed at twice the top
-                if name == "avoid":
-                    v = e * vmax + _push(world, rays[i], e) * vmax
-                out[i] = car_controls(world, i, v, 2.0)
-            elif name == "corner":
-                out[i] = car_controls(world, i, e * vmax * top[i] * frac, 2.0)
-            elif name == "ease":
-                out[i] = car_controls(world, i, e * vmax * 0.5, 2.0)
-            else:
-                steer = car_controls(world, i, e * vmax, 2.0)[1]
-                out[i] = (0.0 if name == "hold" else -1.0, steer)
-            continue
-        if name == "chase":
-            out[i] = (1.0, 0.0)
-        elif name == "ease":
-            out[i] = (0.5, 0.0)
-        elif name == "corner":
-            out[i] = (frac, 0.0)
-        elif name == "hold":
-            out[i] = (max(float(vel[i] @ e) / (vmax * float(top[i])), 0.0), 0.0)
-        elif name == "brake":
-            out[i] = (0.0, 0.0)
-        else:  # avoid
-            p = _push(world, rays[i], e)
-            out[i] = (1.0 + float(p @ e), float(p[0] * -e[1] + p[1] * e[0]))
+    code = np.array([OPTIONS.index(o) for o in world.config.options])[options]
+    if world.config.body == "car":
+        out = _car_actions(world, code, pos, tgt, ex, norm, top)
+    else:
+        out = _disc_actions(world, code, pos, tgt, ex, norm, top)
     return np.clip(out, -1.0, 1.0)
+
+
+def _disc_actions(world, code, pos, tgt, ex, norm, top) -> np.ndarray:
+    """Disc options as actions in the waypoint frame, vectorized except ``corner``."""
+    vmax = world.config.max_speed
+    out = np.zeros((len(code), 2))
+    out[code == CHASE, 0] = 1.0
+    out[code == EASE, 0] = 0.5
+    hold = np.flatnonzero(code == HOLD).tolist()
+    vel = world.velocities() if hold else None
+    for i in hold:
+        out[i, 0] = max(float(vel[i] @ ex[i]) / (vmax * float(top[i])), 0.0)
+    for i in np.flatnonzero(code == CORNER).tolist():
+        out[i, 0] = _corner_speed(world, i, pos[i], tgt[i], float(norm[i])) / (vmax * top[i])
+    avoid = np.flatnonzero(code == AVOID)
+    if avoid.size:
+        e = ex[avoid]
+        p = _pushes(world, world._rays_batch(pos[avoid], e), e)
+        out[avoid, 0] = [1.0 + float(pk @ ek) for pk, ek in zip(p, e)]
+        out[avoid, 1] = p[:, 0] * -e[:, 1] + p[:, 1] * e[:, 0]
+    return out
+
+
+def _car_actions(world, code, pos, tgt, ex, norm, top) -> np.ndarray:
+    """Car options as (throttle, steer) from ``car_controls``, one bot at a time."""
+    from navbot.planning.steering import car_controls
+
+    vmax = world.config.max_speed
+    out = np.zeros((len(code), 2))
+    avoid = np.flatnonzero(code == AVOID)
+    pushes = _pushes(world, world._rays_batch(pos[avoid], ex[avoid]), ex[avoid])
+    for i, k in enumerate(code.tolist()):
+        e = ex[i]
+        if k == CHASE:
+            out[i] = car_controls(world, i, e * vmax * 2, 2.0)  # capped at twice the top
+        elif k == AVOID:
+            push = pushes[int(np.searchsorted(avoid, i))]
+            out[i] = car_controls(world, i, e * vmax + push * vmax, 2.0)
+        elif k == CORNER:
+            v = _corner_speed(world, i, pos[i], tgt[i], float(norm[i]))
+            out[i] = car_controls(world, i, e * v, 2.0)
+        elif k == EASE:
+            out[i] = car_controls(world, i, e * vmax * 0.5, 2.0)
+        else:
+            steer = car_controls(world, i, e * vmax, 2.0)[1]
+            out[i] = (0.0 if k == HOLD else -1.0, steer)
+    return out
+
+
+def _pushes(world, rays: np.ndarray, ex: np.ndarray) -> np.ndarray:
+    """The steering baseline's wall push (units of the top speed) from each row of rays."""
+    push = np.zeros((len(rays), 2))
+    clear = rays * world.config.ray_range
+    for k, ang in enumerate(world.ray_angles.tolist()):
+        ca, sa = math.cos(ang), math.sin(ang)
+        w = np.where(clear[:, k] < AVOID_RANGE, AVOID_GAIN * (1.0 - clear[:, k] / AVOID_RANGE), 0)
+        push[:, 0] -= (ex[:, 0] * ca - ex[:, 1] * sa) * w
+        push[:, 1] -= (ex[:, 0] * sa + ex[:, 1] * ca) * w
+    return push
 
 
 def _corner_speed(world, i: int, pos: np.ndarray, way: np.ndarray, dist: float) -> float:
