@@ -102,3 +102,17 @@ def test_bad_options_raise_clear_errors():
         w.step(np.array([2]))
     with pytest.raises(ValueError, match="option actions"):
         w.step(np.array([0.5]))
+
+
+def test_cached_targets_follow_a_new_goal_and_a_layout_change():
+    layout = {**OPEN, "doors": [{"name": "d", "rect": [5.8, 0.0, 6.2, 8.0], "open": True}]}
+    w = world(layout, (10.0, 4.0), control="direct", spawn=[[2.0, 4.0]])
+    w.observe()  # fills the cache
+    w.set_goal(0, [3.0, 7.0])
+    assert np.array_equal(w.target_point(0), w.nav.hint_point(np.array([3.0, 7.0]), [2.0, 4.0]))
+    w.set_goal(0, [10.0, 4.0])
+    before = w.target_point(0)
+    w.set_door("d", False)  # the goal is cut off; the waypoint is no longer the open route
+    after = w.target_point(0)
+    assert np.array_equal(after, w.nav.hint_point(w.bots[0].goal, w.positions()[0]))
+    assert not np.array_equal(before, after)

@@ -29,6 +29,11 @@ DEFAULT_LEARNER = {
 }
 
 
+#: the recommended hierarchical controller (scenarios/arena-pillars-route.toml)
+OPTIONS_WORLD = {"route_hint": True, "hint_sight": 3.0, "control": "options"}
+OPTIONS_LEARNER = {**DEFAULT_LEARNER, "gamma": 0.95, "sigma_a": 0.05}
+
+
 def add_arguments(p) -> None:
     p.add_argument("--bots", type=int, default=100, help="bots ticking one brain")
     p.add_argument("--seconds", type=float, default=20.0, help="simulated seconds per mode")
@@ -37,6 +42,13 @@ def add_arguments(p) -> None:
     p.add_argument("--warmup", type=float, default=20.0, help="simulated seconds before timing")
     p.add_argument(
         "--index", default="brute", choices=["brute", "grid"], help="the case base's index"
+    )
+    p.add_argument(
+        "--control",
+        default="direct",
+        choices=["direct", "options"],
+        help="direct: the learner's action is the velocity command; options: the "
+        "hierarchical controller (taut route waypoint, the learner picks an option)",
     )
 
 
@@ -58,13 +70,17 @@ def run(args) -> int:
     if args.bots < 1 or args.seconds <= 0 or args.control_every < 1:
         raise ValueError("--bots and --control-every must be >= 1, --seconds > 0")
     cfg = {"layout": args.layout, "n_bots": args.bots, "control_every": args.control_every}
+    learner = DEFAULT_LEARNER
+    if args.control == "options":
+        cfg, learner = {**cfg, **OPTIONS_WORLD}, OPTIONS_LEARNER
     world = Arena(cfg, seed=0)
     brain = NavBrain(
         world.observation_space,
         world.action_space,
-        {"learner": "case-based", "learner_config": {**DEFAULT_LEARNER, "index": args.index}},
+        {"learner": "case-based", "learner_config": {**learner, "index": args.index}},
         seed=0,
     )
+    chase = np.zeros(args.bots, dtype=np.int64) if args.control == "options" else None
     ids = list(range(args.bots))
     state = {"obs": world.observe()}
 
@@ -79,8 +95,8 @@ def run(args) -> int:
     def greedy() -> None:
         state["obs"] = world.step(brain.act_batch(state["obs"], explore=False))[0]
 
-    def straight() -> None:
-        world.step(np.tile([1.0, 0.0], (args.bots, 1)))
+    def straight() -> None:  # options: option 0 for every bot, the chaser
+        world.step(np.tile([1.0, 0.0], (args.bots, 1)) if chase is None else chase)
 
     _run(world, args.warmup, learning)  # numba compilation, case base grows
     rtf_world = _run(world, args.seconds, straight)
@@ -92,7 +108,7 @@ def run(args) -> int:
         f"arena {args.layout}: {args.bots} bots, physics {hz} Hz, control every "
         f"{args.control_every} frames ({hz / args.control_every:g} decisions/s per bot), "
         f"{args.seconds:g} simulated s per mode, cases {brain.stats().get('cases')}, "
-        f"index {args.index}"
+        f"index {args.index}, control {args.control}"
     )
     print("  real-time factor = simulated s / wall s (and / CPU s of this process, which")
     print("  does not count time lost to other processes on a shared machine)")

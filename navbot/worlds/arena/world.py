@@ -334,6 +334,7 @@ class Arena(LayoutChanges):
             nxt = self.goal_provider(i, self)
             if nxt is None:
                 b.idle = True
+                self._target_cache = None
                 b.control.velocity = (0.0, 0.0)
                 return
             start, goal = nxt
@@ -425,14 +426,20 @@ class Arena(LayoutChanges):
         v = np.asarray(v_world, dtype=np.float64) / self.config.max_speed
         return np.clip(np.array([v @ ex, v @ ey]), -1.0, 1.0)
 
-    def _targets(self, idx: list[int]) -> np.ndarray:
+    def _targets(self, idx) -> np.ndarray:
+        """What bots ``idx`` steer for. With the route hint all bots' targets are cached
+        until the next physics frame, goal or layout change (a step reads them up to three
+        times: options, command and observation); bodies moved by hand bypass it."""
         hint = self.config.route_hint
-        return np.array(
-            [
-                self.bots[i].goal if (not hint or self.bots[i].idle) else self.hint_point(i)
-                for i in idx
-            ]
-        ).reshape(-1, 2)
+        if not hint:
+            return np.array([self.bots[i].goal for i in idx]).reshape(-1, 2)
+        key = (self.frame, self.goal_count, len(self.changes))
+        cache = getattr(self, "_target_cache", None)
+        if cache is None or cache[0] != key:
+            bots = self.bots
+            pts = [b.goal if b.idle else self.hint_point(i) for i, b in enumerate(bots)]
+            cache = self._target_cache = (key, np.array(pts).reshape(-1, 2))
+        return cache[1][list(idx)].reshape(-1, 2)
 
     def observe(self, idx: list[int] | None = None) -> np.ndarray:
         """Observations of all bots (or of bots ``idx``), shape ``(n, observation dim)``."""
