@@ -294,3 +294,20 @@ def test_shaped_rewards_shorten_the_horizon_once_and_it_is_saved():
     for r in (-1.0, 1.0):
         M.learn(s, 1, r, s + [0.001, 0.001], False)
     assert M.gamma == M.learn_params.gamma == 0.99
+
+
+def test_replay_work_bounds_the_tick_and_a_loose_bound_changes_nothing():
+    def run(work):
+        w, L = car_learner({**PLAN, "replay_work": work})
+        drive(w, L, 600)
+        return L
+
+    free, loose, tight = run(0), run(10**9), run(60)
+    assert free.stats()["replays"] == loose.stats()["replays"]
+    np.testing.assert_array_equal(free.cases.Q, loose.cases.Q)
+    # 60 case rows a tick: about one replay (a Mountain-Car active set holds ~30 cases)
+    assert 0 < tight.stats()["replays"] < free.stats()["replays"] / 3
+    again = run(60)
+    np.testing.assert_array_equal(tight.cases.Q, again.cases.Q)
+    # idle-time planning is bounded by its own max_updates, not by the tick's budget
+    assert tight.plan(max_updates=40) == 40

@@ -191,6 +191,7 @@ class CaseBasedLearner(Learner):
                 surprise_case=c.surprise_scope == "case",
                 shift_min=int(c.shift_min),
                 remap=bool(c.remap),
+                work=int(c.replay_work),
             )
         # the greedy policy's values: a Polyak average of Q (navbot.learners.value_average)
         self.average = ValueAverage(self.cases, c.value_average) if c.value_average else None
@@ -279,7 +280,10 @@ class CaseBasedLearner(Learner):
             an[:] = np.where(rand[:, None], uni, np.clip(an + noise, 0.0, 1.0))
 
     def _epsilon(self) -> float:
-        return self.config.epsilon_at(int(self.cases.meta[0]["updates"]), self._r_hi)
+        c = self.config
+        if c.epsilon_decay == 0.0 and c.epsilon_when == "always":
+            return c.epsilon  # what epsilon_at gives, without reading the counters
+        return c.epsilon_at(int(self.cases.meta_i[2]), self._r_hi)
 
     # -- the Learner interface --------------------------------------------------------
     def act(self, state, explore: bool = True):
@@ -398,7 +402,8 @@ class CaseBasedLearner(Learner):
         cb = self.cases
         args = (cb.arrays, cb.params, self.actions, self.action_params, self.learn_params,
                 self.memory.arrays, self.plan_params, 0)  # fmt: skip
-        return spend_budget(lambda n: int(_replay_fast(*args, n)), max_updates, max_seconds)
+        # idle-time replays: max_updates bounds them, not the tick's replay_work
+        return spend_budget(lambda n: int(_replay_fast(*args, n, 0)), max_updates, max_seconds)
 
     def _see_sign(self, reward: float) -> None:
         """shaped_gamma: non-terminal rewards of both signs (a shaped, progress-like
@@ -458,13 +463,14 @@ class CaseBasedLearner(Learner):
         if self._signs != 3 and self.config.shaped_gamma:
             self._see_sign(reward)
         cb = self.cases
+        # the compiled entry point itself once known (EntryPoint's own call costs ~0.2 us)
         if self.memory is not None:
-            _delta, code, b = _plan_tick_fast(
+            _delta, code, b = (_plan_tick_fast.entry or _plan_tick_fast)(
                 cb.arrays, cb.params, self.actions, self.action_params, self.learn_params,
                 self.memory.arrays, self.plan_params, s, an, reward, s2, False, True,
             )  # fmt: skip
         else:
-            _delta, code, b = _tick_fast(
+            _delta, code, b = (_tick_fast.entry or _tick_fast)(
                 cb.arrays, cb.params, self.actions, self.action_params, self.learn_params,
                 s, an, reward, s2,
             )  # fmt: skip

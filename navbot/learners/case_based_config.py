@@ -133,6 +133,11 @@ class CaseBasedConfig:
     replay: int = setting(0, lo=0)
     """planning: remembered real transitions replayed per tick, the tick's planning budget
     (0: model-free, no memory; see navbot.learners.planning)"""
+    replay_work: int = setting(0, lo=0)
+    """planning: the tick's replays also stop once they have read this many case rows
+    (both active sets of each replay, plus the cases its queries scan on an active-set
+    cache miss): bounds a tick's cost where active sets are large (many inputs); 0: only
+    `replay` bounds them"""
     replay_recent: int = setting(0, lo=0)
     """planning: of those, the trajectory's previous transitions, newest first"""
     memory: int = setting(4, lo=1)

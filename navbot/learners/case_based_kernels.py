@@ -334,13 +334,14 @@ def _replay_entry(ca, cp, ag, ap, lp, mem, e):
     """Replay remembered transition ``e``: the online update without a new case, with its
     active sets at s and s' from the cache while no case was stored or evicted within
     tau_s of either since they were cached (the case base's change clock). The cached ids
-    and weights are the ones a query would give, so the result is the same bit for bit."""
+    and weights are the ones a query would give, so the result is the same bit for bit.
+    Returns the case rows the update read (the sizes of both active sets)."""
     terminal = mem.TT[e]
     A = mem.AI.size
     if A == 0:
-        _learn_step(ca, cp, ag, ap, lp, mem.TS[e], mem.TA[e], mem.TR[e], mem.TS2[e],
-                    terminal, True)  # fmt: skip
-        return
+        _d, _c, k, k2 = _learn_step(ca, cp, ag, ap, lp, mem.TS[e], mem.TA[e], mem.TR[e],
+                                    mem.TS2[e], terminal, True)  # fmt: skip
+        return k + k2
     uu = _action_weights(mem.TA[e], ag.grid, ap.inv2a2, ag.buf[0])
     ct = mem.CT[e]
     off = mem.COFF[e]
@@ -356,9 +357,9 @@ def _replay_entry(ca, cp, ag, ap, lp, mem, e):
         _apply(ca, ag, ap, lp, mem.AI[pos : pos + k], mem.AW[pos : pos + k], k, mem.CW[e, 0],
                mem.AI[pos + k : pos + k + k2], mem.AW[pos + k : pos + k + k2], k2, mem.CW[e, 1],
                uu, mem.TR[e], terminal, True)  # fmt: skip
-        return
+        return k + k2
     if not _to_z(mem.TS[e], ca.low, ca.factor, ca.z):
-        return
+        return 0
     k = _query(ca, cp, ca.z, ca.ids, ca.d2)
     ww = _weights(ca.d2, k, cp.inv2s2, ca.w)
     k2 = 0
@@ -393,29 +394,35 @@ def _replay_entry(ca, cp, ag, ap, lp, mem, e):
         mem.CW[e, 1] = ww2
     _apply(ca, ag, ap, lp, ca.ids, ca.w, k, ww, ca.ids2, ca.w2, k2, ww2, uu, mem.TR[e],
            terminal, True)  # fmt: skip
+    return k + k2
 
 
 @njit(cache=True)
-def _replay(ca, cp, ag, ap, lp, mem, pp, n_recent, n_random):
+def _replay(ca, cp, ag, ap, lp, mem, pp, n_recent, n_random, work):
     """Replay remembered transitions: the trajectory's previous ``n_recent`` newest first
-    (the current one, just learned online, is skipped), then ``n_random`` uniform draws.
-    Returns the number of updates done."""
+    (the current one, just learned online, is skipped), then ``n_random`` uniform draws,
+    stopping early once ``work`` case rows have been read (the active sets' sizes plus the
+    cases the queries of cache misses scanned; 0: no bound). Returns the updates done."""
     mm = mem.meta[0]
     done = 0
     L = mem.recent.size
     avail = min(mm.rcur, L)
+    q0 = ca.qwork[0]
+    rows = 0
     for i in range(1, min(n_recent + 1, avail)):
+        if work > 0 and rows + ca.qwork[0] - q0 >= work:
+            break
         q = (mm.rcur - 1 - i) % L
         e = mem.recent[q]
         if mem.stamp[e] != mem.recent_stamp[q]:
             continue  # overwritten or dropped since
-        _replay_entry(ca, cp, ag, ap, lp, mem, e)
+        rows += _replay_entry(ca, cp, ag, ap, lp, mem, e)
         done += 1
     for _ in range(n_random):
-        if mm.nf == 0:
+        if mm.nf == 0 or (work > 0 and rows + ca.qwork[0] - q0 >= work):
             break
         e = mem.filled[_rand_below(mem.rng, mm.nf)]
-        _replay_entry(ca, cp, ag, ap, lp, mem, e)
+        rows += _replay_entry(ca, cp, ag, ap, lp, mem, e)
         done += 1
     mm.replays += done
     return done
@@ -432,7 +439,7 @@ def _plan_tick(ca, cp, ag, ap, lp, mem, pp, s, an, r, s2, terminal, want):
         owner = _nearest(ca.ids, ca.d2, k)
         j = _argmax(ag.buf[0])  # the grid action nearest to a (u is largest there)
         _remember(ca, mem, pp, owner, j, s, an, r, s2, terminal)
-    _replay(ca, cp, ag, ap, lp, mem, pp, pp.recent, pp.replay - pp.recent)
+    _replay(ca, cp, ag, ap, lp, mem, pp, pp.recent, pp.replay - pp.recent, pp.work)
     b = 0
     if want:  # the greedy action at s', whose active set the online update left in pids
         k2 = ca.pmeta[0]

@@ -91,7 +91,7 @@ META_DTYPE = np.dtype(
 CASE_ARRAYS = (
     "Z", "S", "Q", "last", "nxt", "head", "bmark", "stamp", "meta", "ib", "low", "factor",
     "ids", "d2", "w", "ids2", "d22", "w2", "z", "z2", "btime", "clock", "pids", "pd2", "pz",
-    "pmeta",
+    "pmeta", "qwork",
 )  # fmt: skip
 
 
@@ -115,6 +115,7 @@ class CaseArrays(structref.StructRefProxy):
     (hash-table size,) the time of the last case stored or evicted within tau_s of each
     bucket's cells. The last real transition's active set at s' (the next tick's s):
     ``pids``/``pd2`` (cap,), ``pz`` (d,) its z, ``pmeta`` (2,) [size (-1: none), clock].
+    ``qwork`` (1,) the cases queries have scanned so far (a cost counter; not saved).
     The struct shares memory with the ``CaseBase`` attributes of the
     same names; ``CaseBase`` rebuilds it whenever it reallocates one of them.
     """
@@ -213,6 +214,7 @@ class CaseBase:
         self.clock = np.zeros(2, dtype=np.int64)  # never reallocated: it only moves on
         self.pz = np.zeros(d)
         self.pmeta = np.array([-1, -1], dtype=np.int64)
+        self.qwork = np.zeros(1, dtype=np.int64)
         self.params = self._params()
         self._alloc(cap)
         self._rehash()

@@ -154,6 +154,7 @@ def _query(ca, cp, z, ids, d2s):  # noqa: C901 (numba kernel: one fused scan)
     d = z.size
     k = 0
     if cp.brute:
+        ca.qwork[0] += n
         for i in range(n):
             dd = 0.0
             for t in range(d):
@@ -186,6 +187,7 @@ def _query(ca, cp, z, ids, d2s):  # noqa: C901 (numba kernel: one fused scan)
     mask = np.int64(head.size - 1)
     stamp[0] += 1
     st = stamp[0]
+    scanned = 0
     while True:
         g = 0.0
         for t in range(d):
@@ -202,6 +204,7 @@ def _query(ca, cp, z, ids, d2s):  # noqa: C901 (numba kernel: one fused scan)
                 bmark[b] = st
                 i = head[b]
                 while i >= 0:
+                    scanned += 1
                     dd = 0.0
                     for t in range(d):
                         diff = Z[i, t] - z[t]
@@ -220,6 +223,7 @@ def _query(ca, cp, z, ids, d2s):  # noqa: C901 (numba kernel: one fused scan)
             t += 1
         if t == d:
             break
+    ca.qwork[0] += scanned
     if cp.max_active > 0 and k > cp.max_active:
         _keep_nearest(ids, d2s, k, cp.max_active)
         k = cp.max_active

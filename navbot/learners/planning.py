@@ -79,6 +79,9 @@ class PlanParams(NamedTuple):
     comparisons and agree on one displacement, shift its older entries; 0: never"""
     remap: bool
     """a shifted action that now does what another one did takes that one's values"""
+    work: int = 0
+    """the tick's replays stop once they have read this many case rows (both active sets
+    of each replay, plus the cases a cache miss's queries scanned); 0: no bound"""
 
 
 #: the memory's counters: filled entries, recent-ring cursor, stored, replays, dropped, clock
