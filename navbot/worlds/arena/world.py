@@ -19,7 +19,8 @@ Goals (continuous episodes)
     A bot reaches its goal when its centre passes within ``goal_radius`` of it (checked on
     the segment travelled during the control step): ``terminated`` for that bot, and a new
     goal appears at once. A goal times out after ``timeout_factor`` times its lower bound
-    (``(shortest-path length - goal_radius) / max_speed``) and moves: ``truncated``. With
+    (``(shortest-path length - goal_radius) / max_speed``, times the engine factor's inverse
+    after ``set_engine``) and moves: ``truncated``. With
     ``goal_mode = "follow"`` every goal tracks the player body (no timeout, no bound).
     ``goal_provider`` can replace the random goal sampler (the evaluation uses fixed pairs).
 Changes mid-run
@@ -240,8 +241,11 @@ class Arena(LayoutChanges):
         return self.nav.shortest_path(start_xy, goal_xy)
 
     def lower_bound(self, start_xy, goal_xy) -> float:
-        """``(shortest-path length - goal_radius) / max_speed`` in seconds (inf: unreachable)."""
-        return self.nav.lower_bound(start_xy, goal_xy, self.config.max_speed)
+        """``(shortest-path length - goal_radius) / (max_speed * engine)`` in seconds (inf:
+        unreachable): the bot's top speed on plain ground now, so a weakened engine's level
+        can be regained; surfaces keep the nominal speed (ice's is reached only on straights)."""
+        top = self.config.max_speed * self.terrain.engine
+        return self.nav.lower_bound(start_xy, goal_xy, top)
 
     # -- goals -----------------------------------------------------------------------------
     def check_goal(self, goal_xy) -> np.ndarray:
