@@ -150,31 +150,29 @@ def test_the_surprise_threshold_follows_the_world_scale():
     assert drops[0] == drops[1] > 0
 
 
-def test_a_reversed_engine_shifts_the_memory_and_swaps_the_values():
-    # every case remembers what left (0) and right (2) do; then the engine reverses: left
-    # does what right did and vice versa, everywhere (a consistent displacement)
+def _reversal_learner():
+    """Every case remembers what left (0) and right (2) do; ``visit(push, actions)`` then
+    visits every case with those actions under engine ``push`` (-1: reversed, left now does
+    what right did and vice versa, everywhere: a consistent displacement)."""
     _, L = car_learner({**PLAN, "surprise": 3.0})
     rng = np.random.default_rng(0)
     states = np.column_stack([rng.uniform(-1.1, 0.3, 120), rng.uniform(-0.05, 0.05, 120)])
 
-    def visit(push):
+    def visit(push, actions=(0, 2), pushes=None):
         for s in states:
-            for a in (0, 2):
+            for a in actions:
                 x = s + rng.normal(0.0, [0.003, 0.0003])  # around the case's centre
-                dv = (a - 1) * 0.001 * push - 0.0025 * np.cos(3 * x[0])
+                p = push if pushes is None else pushes[a]
+                dv = (a - 1) * 0.001 * p - 0.0025 * np.cos(3 * x[0])
                 L.learn(x, a, -1.0, x + [x[1] + dv, dv], False)
 
     for _ in range(3):
         visit(1.0)
-    q = L.cases.Q[: L.cases.n].copy()
     assert L.memory.spread[2] == 0  # no shift while the world stays the same
-    visit(-1.0)
-    assert L.memory.spread[2] == 2 and L.memory.spread[3] == 1  # both shifted, one swap
-    n = q.shape[0]
-    # the swapped values are the old ones of the other action, moved on by what was
-    # learned after the swap (the last visits)
-    moved = np.abs(L.cases.Q[:n, 0] - q[:, 2]).mean()
-    assert moved < 0.5 * np.abs(q[:, 0] - q[:, 2]).mean()
+    return L, visit
+
+
+def _assert_remembers_the_new_engine(L):
     # what is remembered of both actions says what the new engine does (their entries from
     # before the change were dropped at the swap)
     mem = L.memory
@@ -183,6 +181,49 @@ def test_a_reversed_engine_shifts_the_memory_and_swaps_the_values():
     dv = mem.TS2[f, 1] - mem.TS[f, 1] + 0.0025 * np.cos(3 * mem.TS[f, 0])
     np.testing.assert_allclose(dv[acts == 0], 0.001, atol=3e-4)
     np.testing.assert_allclose(dv[acts == 2], -0.001, atol=3e-4)
+
+
+def test_a_reversed_engine_swaps_the_values_at_the_first_shift():
+    # both actions are taken after the reversal: when the first shifts, the other's
+    # surprises already agree with the mirrored change, so the two swap at once
+    L, visit = _reversal_learner()
+    q = L.cases.Q[: L.cases.n].copy()
+    visit(-1.0)
+    assert L.memory.spread[2] == 1 and L.memory.spread[3] == 1  # one shift, one swap
+    n = q.shape[0]
+    # the swapped values are the old ones of the other action, moved on by what was
+    # learned after the swap (the last visits)
+    moved = np.abs(L.cases.Q[:n, 0] - q[:, 2]).mean()
+    assert moved < 0.5 * np.abs(q[:, 0] - q[:, 2]).mean()
+    _assert_remembers_the_new_engine(L)
+
+
+def test_a_swap_waits_for_the_other_action_without_evidence():
+    # after the reversal only left is taken at first: it shifts (it does what right did),
+    # but right has said nothing yet; when right is taken and shifts the other way, the two
+    # swap the values they had at left's shift
+    L, visit = _reversal_learner()
+    q = L.cases.Q[: L.cases.n].copy()
+    visit(-1.0, actions=(0,))
+    assert L.memory.spread[2] == 1 and L.memory.spread[3] == 0  # shifted, no swap yet
+    visit(-1.0, actions=(2,))
+    assert L.memory.spread[2] == 2 and L.memory.spread[3] == 1  # both shifted, one swap
+    n = q.shape[0]
+    assert np.abs(L.cases.Q[:n, 2] - q[:, 0]).mean() < 0.5 * np.abs(q[:, 0] - q[:, 2]).mean()
+    visit(-1.0)
+    _assert_remembers_the_new_engine(L)
+
+
+def test_no_swap_when_only_one_action_changed():
+    # left now does what right did, right still does what it did: left's entries shift,
+    # nothing swaps (right's comparisons hold no surprise)
+    L, visit = _reversal_learner()
+    q = L.cases.Q[: L.cases.n].copy()
+    visit(None, pushes={0: -1.0, 2: 1.0})
+    assert L.memory.spread[2] == 1 and L.memory.spread[3] == 0
+    n = q.shape[0]
+    # right's values were not replaced by left's old ones
+    assert np.abs(L.cases.Q[:n, 2] - q[:, 2]).mean() < 0.5 * np.abs(q[:, 0] - q[:, 2]).mean()
 
 
 def test_planning_learns_sooner_than_model_free():

@@ -16,8 +16,11 @@ regions not yet revisited describes the new world at once.
 
 Remap: if the shift of action j equals what another action j' used to do differently
 (``effects``, measured from the memory before the change), j now does what j' did. When
-j' then shifts the other way, the two swapped (inverted controls): they swap the values
-they had when the first of them shifted.
+j''s own surprises, too few yet for a shift of their own, already point the other way
+(``SWAP_EVIDENCE``, ``SWAP_AGREE``), or when j' then shifts the other way, the two
+swapped (inverted controls): they swap their values (those they had when the first of
+them shifted, if j' shifts later). Waiting for j''s shift cost up to 30 episodes after an
+engine reversal: once j's values moved, the policy may stop taking j' at all.
 """
 
 from __future__ import annotations
@@ -35,6 +38,8 @@ SPREAD_WINDOW = 1000.0  # comparisons the running mean of that mismatch spans
 SHIFT_KEEP = 1.0 - 1.0 / 500.0  # per remembered transition: the shift statistics' memory
 SHIFT_SHARE = 0.25  # of the compared transitions of an action that must be surprises
 REMAP_WINDOW = 20000  # remembered transitions within which shifts belong to one change
+SWAP_EVIDENCE = 8.0  # surprises of j' (decaying count) that may confirm a swap with j
+SWAP_AGREE = 0.25  # their mean mismatch lies within sqrt(this) x j''s mirrored effect
 
 
 @njit(cache=True)
@@ -248,15 +253,20 @@ def _remap(ca, mem, pp, j, n, now, t0):
             Q[c, j] = mem.qsnap[c, best]
             Q[c, best] = mem.qsnap[c, j]
         rt[best, 1] = -1
-        m = pp.memory
-        q = 0
-        while q < mem.meta[0].nf:
-            e = mem.filled[q]
-            a = (e // m) % N
-            if (a == j and mem.stamp[e] < t0) or (a == best and mem.stamp[e] < rt[best, 2]):
-                _drop(mem, e)  # swap-removes: the filled list's last entry comes to q
-            else:
-                q += 1
+        _drop_old(mem, pp, N, j, best, t0, rt[best, 2])
+        mem.spread[3] += 1.0
+        return True
+    if _partner_agrees(mem, j, best, d):
+        # j' already shows the mirrored change (its surprises are too few for its own
+        # shift): the actions swapped, swap their values now
+        for c in range(nc):
+            v = Q[c, j]
+            Q[c, j] = Q[c, best]
+            Q[c, best] = v
+        _drop_old(mem, pp, N, j, best, min(t0, _change_start(mem.sring[best])), t0)
+        _decay_shift(mem.shift[best], 0.0)
+        rt[best, 1] = -1
+        rt[j, 1] = -1
         mem.spread[3] += 1.0
         return True
     # wait for j' (it may still do what it did): keep both columns as they are now
@@ -267,6 +277,38 @@ def _remap(ca, mem, pp, j, n, now, t0):
     rt[j, 1] = best
     rt[j, 2] = t0
     return False
+
+
+@njit(cache=True)
+def _partner_agrees(mem, j, jj, d):
+    """Do the surprises of jj (``SWAP_EVIDENCE`` of them at least) agree, on average, with
+    the mirror of j's change, i.e. does jj now do what j did (``effects[jj, j]``)?"""
+    sp = mem.shift[jj]
+    n = sp[1]
+    if n < SWAP_EVIDENCE:
+        return False
+    dd = 0.0
+    ee = 0.0
+    for i in range(d):
+        want = mem.effects[jj, j, i]
+        diff = sp[3 + i] / n - want
+        dd += diff * diff
+        ee += want * want
+    return ee > 0.0 and dd <= SWAP_AGREE * ee
+
+
+@njit(cache=True)
+def _drop_old(mem, pp, N, j, jj, t0, t0_jj):
+    """Drop the entries of j remembered before ``t0`` and of jj before ``t0_jj``."""
+    m = pp.memory
+    q = 0
+    while q < mem.meta[0].nf:
+        e = mem.filled[q]
+        a = (e // m) % N
+        if (a == j and mem.stamp[e] < t0) or (a == jj and mem.stamp[e] < t0_jj):
+            _drop(mem, e)  # swap-removes: the filled list's last entry comes to q
+        else:
+            q += 1
 
 
 @njit(cache=True)
