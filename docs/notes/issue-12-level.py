@@ -25,9 +25,7 @@ def main(run_dir: str) -> None:
     for rec in sorted(summary["runs"], key=lambda r: (r["label"], r["seed"])):
         at = rec["task_spec"]["arena"]["change"]["at_minutes"]
         with open(run / rec["csv"]) as fh:
-            rows = [
-                {k: float(v) if v else None for k, v in r.items()} for r in csv.DictReader(fh)
-            ]
+            rows = [{k: float(v) if v else None for k, v in r.items()} for r in csv.DictReader(fh)]
         rows = [r for r in rows if r["success"] is not None and r["efficiency"] is not None]
         ref = [r for r in rows if r["minutes"] <= at][-1]
         after = [r for r in rows if r["minutes"] > at]
@@ -54,9 +52,11 @@ def main(run_dir: str) -> None:
             print("  ", r)
         g = [r["goals_to_level"] for r in rows]
         within = sum(x is not None and x <= 10 for x in g)
-        print(f"   back within 10 goals: {within}/{len(g)}; median A* loss "
-              f"{statistics.median(r['astar_loss'] for r in rows):.3f}, time x"
-              f"{statistics.median(r['astar_time_x'] for r in rows):.2f}")
+        print(
+            f"   back within 10 goals: {within}/{len(g)}; median A* loss "
+            f"{statistics.median(r['astar_loss'] for r in rows):.3f}, time x"
+            f"{statistics.median(r['astar_time_x'] for r in rows):.2f}"
+        )
 
 
 if __name__ == "__main__":
