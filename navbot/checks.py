@@ -25,8 +25,8 @@ _ID_MIN, _ID_MAX = -(2**63), 2**63 - 1
 def _inside_check(low: np.ndarray, high: np.ndarray):
     """A fast ``x -> low <= x <= high`` (False on NaN) for one float64 vector.
 
-    Up to 3-D the test runs unrolled on Python floats, cheaper than numpy calls on tiny
-    arrays; it runs on every tick.
+    Up to 3-D the test runs unrolled on Python floats, up to 8-D as a loop over them:
+    cheaper than numpy calls on tiny arrays; it runs on every tick.
     """
     lo, hi = low.tolist(), high.tolist()
     if len(lo) == 1:
@@ -48,6 +48,16 @@ def _inside_check(low: np.ndarray, high: np.ndarray):
             return l0 <= x0 <= h0 and l1 <= x1 <= h1 and l2 <= x2 <= h2
 
         return inside3
+    if len(lo) <= 8:  # still cheaper on Python floats than two numpy reductions
+        bounds = tuple(zip(lo, hi))
+
+        def inside_n(x: np.ndarray) -> bool:
+            for v, (lo_t, hi_t) in zip(x.tolist(), bounds):
+                if not lo_t <= v <= hi_t:
+                    return False
+            return True
+
+        return inside_n
     return lambda x: bool(np.all(x >= low)) and bool(np.all(x <= high))
 
 

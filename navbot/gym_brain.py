@@ -44,6 +44,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from navbot.checks import _inside_check
 from navbot.spaces import Box, Discrete
 
 __all__ = [
@@ -265,6 +266,8 @@ class GymBrain:
         self._discrete = isinstance(action_space, spaces.Discrete)
         self._start = int(action_space.start) if self._discrete else 0
         self.brain = NavBrain(self.observation_box, self.navbot_action_space, config, seed)
+        box = self.observation_box
+        self._inside = _inside_check(box.low, box.high)
         self.clipped = 0
 
     @classmethod
@@ -287,6 +290,8 @@ class GymBrain:
         arr = np.asarray(obs, dtype=np.float64).reshape(-1)
         if arr.shape != box.shape:
             raise ValueError(f"observation must have shape {box.shape}, got {np.shape(obs)}")
+        if self._inside(arr):  # the tick's path (NaN is never inside)
+            return arr
         if not np.all(np.isfinite(arr)):
             raise ValueError(f"observation must be finite (no NaN or inf), got {arr.tolist()}")
         if np.any(arr < box.low) or np.any(arr > box.high):

@@ -41,6 +41,12 @@ def add_arguments(p) -> None:
         help="learning ticks of the tile-coding brain before timing (its tick depends on "
         "the episode length through its live traces; default 20000)",
     )
+    p.add_argument(
+        "--preset",
+        default="model-free",
+        help='case-based preset of the main rows (issue 11\'s floor: "model-free"; "" for the '
+        "config dataclass's field defaults)",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", default=None, help="also write the figures to this JSON file")
 
@@ -248,16 +254,16 @@ def _bots(args, sizes: list[int], rng) -> tuple[dict, dict, dict, object]:
     configs: dict[str, _Bot] = {}
     brains = {}
     for n in sizes:
-        brains[n] = _filled_brain(n, args, rng)[0]
+        brains[n] = _filled_brain(n, args, rng, args.preset)[0]
         configs[f"brain {n}"] = _Bot(brains[n], MountainCar(), args.seed, bare=False)
     n_big, n_small = max(sizes), min(sizes)
     for n in sorted({n_small, n_big}):
-        configs[f"scattered {n}"] = _Jumper(*_filled_brain(n, args, rng), args.seed)
+        configs[f"scattered {n}"] = _Jumper(*_filled_brain(n, args, rng, args.preset), args.seed)
     planning = {}
     for n in sizes:  # the planning preset's replay budget on the same case base
         planning[n] = _filled_brain(n, args, rng, preset="planning")[0]
         configs[f"planning {n}"] = _Bot(planning[n], MountainCar(), args.seed, bare=False)
-    bare = _filled_brain(n_big, args, rng)[0].learner
+    bare = _filled_brain(n_big, args, rng, args.preset)[0].learner
     configs[f"learner {n_big}"] = _Bot(bare, MountainCar(), args.seed, bare=True)
     tab = NavBrain(MountainCar.observation_space, {"n": 3}, {"learner": "tabular"}, args.seed)
     configs["tabular"] = _Bot(tab, MountainCar(), args.seed, bare=False)
@@ -316,7 +322,7 @@ def _report_peers(res: dict, med: dict, sizes: list[int], planning: dict, args) 
         res[f"planning_tick_us_{n}"] = t
         print(
             f"  planning preset ({planning[n].learner.config.replay} replays a tick) at {n} "
-            f"cases: {t:7.2f} us   ({t / med[f'brain {n}']:.2f}x the model-free tick)"
+            f"cases: {t:7.2f} us   ({t / med[f'brain {n}']:.2f}x the {args.preset or 'main'} tick)"
         )
     lo, hi = min(sizes), max(sizes)
     ratio = med[f"brain {hi}"] / med[f"brain {lo}"]
@@ -389,14 +395,20 @@ def run(args) -> int:
     if "case-based" not in LEARNERS:
         raise ValueError("the case-based learner is not registered; nothing to benchmark")
     sizes = _sizes(args)
+    from navbot.learners.case_based_config import PRESETS
+
+    if args.preset not in ("", *PRESETS):
+        raise ValueError(f"--preset must be one of {sorted(PRESETS)} or '', got {args.preset!r}")
     rng = np.random.default_rng(args.seed)
     configs, brains, planning, tab = _bots(args, sizes, rng)
     med, timer, ticks = _median_ticks_us(configs, args)
 
-    res: dict = {"ticks": ticks, "sizes": sizes, "fixed_radius": args.fixed_radius}
+    res: dict = {"ticks": ticks, "sizes": sizes, "fixed_radius": args.fixed_radius,
+                 "preset": args.preset}  # fmt: skip
     print(
         f"NavBrain act+reward tick, Mountain-Car, 3 actions, median of {ticks} "
-        f"ticks ({'fixed' if args.fixed_radius else 'density-scaled'} tau_s)"
+        f"ticks ({'fixed' if args.fixed_radius else 'density-scaled'} tau_s; case-based "
+        f"preset {args.preset or 'none (field defaults)'!r})"
     )
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     res["load_average"] = load

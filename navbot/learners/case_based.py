@@ -369,7 +369,7 @@ class CaseBasedLearner(Learner):
         if self.average is not None:
             mem = self.memory
             self.average.tick(self.cases, mem.spread[2] + mem.spread[3] if mem else 0.0)
-        if self.density is not None and self.cases.meta[0]["updates"] >= self._next_adapt:
+        if self.density is not None and self.cases.meta_i[2] >= self._next_adapt:
             self._adapt()
             return True
         return False

@@ -242,18 +242,19 @@ def _apply(ca, ag, ap, lp, ids, w, k, ww, ids2, w2, k2, ww2, uu, r, terminal, re
             qsa += u[j] * qb[j]
     boot = 0.0
     uu2 = 0.0
+    c = lp.phi * lp.gamma
+    if k2 == 0:
+        c = 0.0
     if not terminal:
         if k2 > 0:
             _qbar(Q, ids2, w2, k2, qb)
             _b, boot = _best_action(qb, ag, ap, qg, u2, an2, trial)
-            uu2 = _action_weights(an2, ag.grid, ap.inv2a2, u2)
+            if c != 0.0 or lp.normalize == 2:  # only the residual terms use u'
+                uu2 = _action_weights(an2, ag.grid, ap.inv2a2, u2)
         else:
             boot = lp.q_default
     gamma = lp.gamma
     delta = r + gamma * boot - qsa
-    c = lp.phi * gamma
-    if k2 == 0:
-        c = 0.0
     norm = 1.0
     gg = ww * uu
     if lp.normalize == 1:
