@@ -46,6 +46,11 @@ def add_arguments(p) -> None:
     p.add_argument("--eval-every", type=int, default=2500, help="env steps between evals")
     p.add_argument("--eval-episodes", type=int, default=20, help="episodes per evaluation")
     p.add_argument("--skip-navbot", action="store_true", help="only run DQN")
+    p.add_argument(
+        "--skip-dqn",
+        action="store_true",
+        help="only run NavBrain (DQN's CPU from an earlier --out file: pair them by hand)",
+    )
     p.add_argument("--out", default=None, help="write the curves and summary here (JSON)")
 
 
@@ -137,7 +142,9 @@ def run(args) -> int:
     steps = args.steps or ZOO[args.env]["n_timesteps"]
     threshold = gym.spec(args.env).reward_threshold
     results: dict[str, list[dict]] = {"navbot": [], "dqn": []}
-    learners = ("dqn",) if args.skip_navbot else ("navbot", "dqn")
+    if args.skip_navbot and args.skip_dqn:
+        raise ValueError("--skip-navbot and --skip-dqn leave nothing to run")
+    learners = ("dqn",) if args.skip_navbot else ("navbot",) if args.skip_dqn else ("navbot", "dqn")
     for seed in range(args.seeds):
         for name in learners:
             fn = train_navbot if name == "navbot" else train_dqn

@@ -65,11 +65,13 @@ from navbot.learners.case_based_kernels import (
     LearnParams,
     _greedy_fast,
     _learn_fast,
+    _plan_tick_b_fast,
     _plan_tick_fast,
     _replay_fast,
-    _tick_fast,
+    _tick_b_fast,
     action_bundle,
     action_grid,
+    tick_bundle,
 )
 from navbot.learners.case_based_watch import CapWatch, raise_nonfinite
 from navbot.learners.casebase import CaseBase
@@ -196,6 +198,8 @@ class CaseBasedLearner(Learner):
         # the greedy policy's values: a Polyak average of Q (navbot.learners.value_average)
         self.average = ValueAverage(self.cases, c.value_average) if c.value_average else None
         self._rows = list(self.grid)  # the grid actions' rows, without a view per call
+        self._tb_key: tuple = (None, None, None, None)  # learn_act's bundle struct, built lazily
+        self._tb = None
         self._an = np.zeros(self.grid.shape[1])
         self._dshape = (d,)
         self._out1 = (
@@ -214,14 +218,10 @@ class CaseBasedLearner(Learner):
     def _vec(self, name: str, x) -> np.ndarray:
         # fast path: finiteness is checked inside the kernels; the entry points need
         # writeable C-contiguous float64 arrays
-        if (
-            type(x) is np.ndarray
-            and x.dtype == np.float64
-            and x.shape == self._dshape
-            and x.flags.c_contiguous
-            and x.flags.writeable
-        ):
-            return x
+        if type(x) is np.ndarray and x.dtype == np.float64 and x.shape == self._dshape:
+            fl = x.flags  # a new flags object per access: read it once
+            if fl.c_contiguous and fl.writeable:
+                return x
         return np.array(check_array(name, x, self._dshape), dtype=np.float64, order="C")
 
     def _batch(self, states) -> np.ndarray:
@@ -463,23 +463,38 @@ class CaseBasedLearner(Learner):
         if self._signs != 3 and self.config.shaped_gamma:
             self._see_sign(reward)
         cb = self.cases
-        # the compiled entry point itself once known (EntryPoint's own call costs ~0.2 us)
-        if self.memory is not None:
-            _delta, code, b = (_plan_tick_fast.entry or _plan_tick_fast)(
-                cb.arrays, cb.params, self.actions, self.action_params, self.learn_params,
-                self.memory.arrays, self.plan_params, s, an, reward, s2, False, True,
-            )  # fmt: skip
+        # one struct of every bundle (rebuilt when one is replaced), called through the
+        # compiled entry point itself once known: ~1 us less argument handling a tick
+        mem = self.memory
+        key = self._tb_key
+        if (
+            key[0] is not cb.arrays
+            or key[1] is not cb.params
+            or key[2] is not self.learn_params
+            or (mem is not None and key[3] is not mem.arrays)
+        ):
+            self._tick_bundle()
+        if mem is not None:
+            f = getattr(_plan_tick_b_fast, "entry", None) or _plan_tick_b_fast
+            _delta, code, b = f(self._tb, s, an, reward, s2, False, True)
         else:
-            _delta, code, b = (_tick_fast.entry or _tick_fast)(
-                cb.arrays, cb.params, self.actions, self.action_params, self.learn_params,
-                s, an, reward, s2,
-            )  # fmt: skip
+            f = getattr(_tick_b_fast, "entry", None) or _tick_b_fast
+            _delta, code, b = f(self._tb, s, an, reward, s2)
         if self._after_learn(code, s, s2) or (not explore and self.average is not None):
             # as learn() then act(): the greedy action at s' under the adapted geometry,
             # or from the averaged values
             idx, an, _ = self._greedy(s2[None], self._out1, not explore)
             return self._finish_act(int(idx[0]), an[0], explore)
         return self._finish_act(b, self.buf[_BEST], explore)
+
+    def _tick_bundle(self) -> None:
+        """(Re)build the fused tick's struct of bundles (``learn_act``)."""
+        cb, mem = self.cases, self.memory
+        ma = None if mem is None else mem.arrays
+        self._tb_key = (cb.arrays, cb.params, self.learn_params, ma)
+        pp = None if mem is None else self.plan_params
+        self._tb = tick_bundle(cb.arrays, cb.params, self.actions, self.action_params,
+                               self.learn_params, ma, pp)  # fmt: skip
 
     def _finish_act(self, idx: int, an: np.ndarray, explore: bool):
         """The action ``act`` returns given the greedy (idx, an): the same draws, in order."""

@@ -34,7 +34,16 @@ from navbot.learners.entry_point import EntryPoint
 from navbot.learners.planning import _nearest, _rand_below, _remember
 from navbot.spaces import Discrete
 
-__all__ = ["ActionArrays", "ActionParams", "LearnParams", "action_bundle", "action_grid"]
+__all__ = [
+    "ActionArrays",
+    "ActionParams",
+    "LearnParams",
+    "PlanBundle",
+    "TickBundle",
+    "action_bundle",
+    "action_grid",
+    "tick_bundle",
+]
 
 
 # -- the kernels' argument bundles ----------------------------------------------------
@@ -116,6 +125,42 @@ def action_grid(action_space, action_bins: int, sigma_a: float):
     for a in range(N):
         _action_weights(grid[a], grid, inv2a2, U[a])
     return grid, spacing, U
+
+
+@structref.register
+class TickBundleType(types.StructRef):
+    def preprocess_fields(self, fields):
+        return tuple((name, types.unliteral(typ)) for name, typ in fields)
+
+
+class TickBundle(structref.StructRefProxy):
+    """The model-free tick's bundles in one struct: ``ca cp ag ap lp`` (the case base's
+    arrays and constants, the action grid's, the update rule's). One argument instead of
+    five: unboxing costs about 0.1-0.2 us per bundle and the tick is a few microseconds."""
+
+
+class PlanBundle(structref.StructRefProxy):
+    """The planning tick's bundles in one struct: TickBundle's and ``mem pp`` (the
+    transition memory's arrays and the planner's constants)."""
+
+
+@structref.register
+class PlanBundleType(types.StructRef):
+    def preprocess_fields(self, fields):
+        return tuple((name, types.unliteral(typ)) for name, typ in fields)
+
+
+TICK_BUNDLE = ("ca", "cp", "ag", "ap", "lp")
+PLAN_BUNDLE = (*TICK_BUNDLE, "mem", "pp")
+structref.define_proxy(TickBundle, TickBundleType, list(TICK_BUNDLE))
+structref.define_proxy(PlanBundle, PlanBundleType, list(PLAN_BUNDLE))
+
+
+def tick_bundle(ca, cp, ag, ap, lp, mem=None, pp=None):
+    """The TickBundle (``mem`` None) or PlanBundle of these bundles."""
+    if mem is None:
+        return TickBundle(ca, cp, ag, ap, lp)
+    return PlanBundle(ca, cp, ag, ap, lp, mem, pp)
 
 
 NORMALIZE_CODES = ("none", "nlms", "nlms-residual")
@@ -473,7 +518,22 @@ def _greedy_batch(ca, cp, ag, ap, lp, states, out_idx, out_an, out_q):
     return -1
 
 
+@njit(cache=True)
+def _tick_b(tb, s, an, r, s2):
+    """``_tick`` on a TickBundle."""
+    return _tick(tb.ca, tb.cp, tb.ag, tb.ap, tb.lp, s, an, r, s2)
+
+
+@njit(cache=True)
+def _plan_tick_b(pb, s, an, r, s2, terminal, want):
+    """``_plan_tick`` on a PlanBundle."""
+    return _plan_tick(pb.ca, pb.cp, pb.ag, pb.ap, pb.lp, pb.mem, pb.pp, s, an, r, s2, terminal,
+                      want)  # fmt: skip
+
+
 _learn_fast = EntryPoint(_learn_step)
+_tick_b_fast = EntryPoint(_tick_b)
+_plan_tick_b_fast = EntryPoint(_plan_tick_b)
 _tick_fast = EntryPoint(_tick)
 _plan_tick_fast = EntryPoint(_plan_tick)
 _replay_fast = EntryPoint(_replay)
