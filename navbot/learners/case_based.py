@@ -58,6 +58,7 @@ from navbot.learners.case_based_config import (
     CaseBasedConfig,
     with_default_preset,
 )
+from navbot.learners.case_based_inputs import CaseBasedInputs
 from navbot.learners.case_based_kernels import (
     _BEST,
     NORMALIZE_CODES,
@@ -71,7 +72,6 @@ from navbot.learners.case_based_kernels import (
     _tick_b_fast,
     action_bundle,
     action_grid,
-    tick_bundle,
 )
 from navbot.learners.case_based_watch import CapWatch, raise_nonfinite
 from navbot.learners.casebase import CaseBase
@@ -93,7 +93,7 @@ __all__ = [
 BOUND_EVERY = 256  # updates between two clips of the case values (value_bound)
 
 
-class CaseBasedLearner(Learner):
+class CaseBasedLearner(CaseBasedInputs, Learner):
     """The paper's case-based Q-learner; see the module docstring for the model."""
 
     name = "case-based"
@@ -213,38 +213,6 @@ class CaseBasedLearner(Learner):
         else:
             self.a_low = action_space.low
             self.a_span = action_space.span
-
-    # -- validation helpers -----------------------------------------------------------
-    def _vec(self, name: str, x) -> np.ndarray:
-        # fast path: finiteness is checked inside the kernels; the entry points need
-        # writeable C-contiguous float64 arrays
-        if type(x) is np.ndarray and x.dtype == np.float64 and x.shape == self._dshape:
-            fl = x.flags  # a new flags object per access: read it once
-            if fl.c_contiguous and fl.writeable:
-                return x
-        return np.array(check_array(name, x, self._dshape), dtype=np.float64, order="C")
-
-    def _batch(self, states) -> np.ndarray:
-        arr = check_array("states", states)
-        if arr.ndim != 2 or arr.shape[1] != self._dshape[0]:
-            raise ValueError(f"states must have shape (n, {self._dshape[0]}), got {arr.shape}")
-        if not (arr.flags.c_contiguous and arr.flags.writeable):
-            arr = np.array(arr, order="C")
-        return arr
-
-    def _norm_action(self, action) -> np.ndarray:
-        """The normalized kernel coordinates of an action."""
-        if self.discrete:
-            if type(action) is int and 0 <= action < self.n_actions:
-                return self._rows[action]
-            return self.grid[self.action_space.check("action", action)]
-        a = self.action_space.check("action", action)
-        return (a - self.a_low) / self.a_span
-
-    def _to_action(self, idx: int, an: np.ndarray):
-        if self.discrete:
-            return int(idx)
-        return self.a_low + np.clip(an, 0.0, 1.0) * self.a_span
 
     # -- greedy retrieval -------------------------------------------------------------
     def _greedy(self, states: np.ndarray, out=None, average: bool = False):
@@ -486,15 +454,6 @@ class CaseBasedLearner(Learner):
             idx, an, _ = self._greedy(s2[None], self._out1, not explore)
             return self._finish_act(int(idx[0]), an[0], explore)
         return self._finish_act(b, self.buf[_BEST], explore)
-
-    def _tick_bundle(self) -> None:
-        """(Re)build the fused tick's struct of bundles (``learn_act``)."""
-        cb, mem = self.cases, self.memory
-        ma = None if mem is None else mem.arrays
-        self._tb_key = (cb.arrays, cb.params, self.learn_params, ma)
-        pp = None if mem is None else self.plan_params
-        self._tb = tick_bundle(cb.arrays, cb.params, self.actions, self.action_params,
-                               self.learn_params, ma, pp)  # fmt: skip
 
     def _finish_act(self, idx: int, an: np.ndarray, explore: bool):
         """The action ``act`` returns given the greedy (idx, an): the same draws, in order."""
