@@ -12,9 +12,10 @@ average of the case values ``Q``, as target networks and iterate averaging do:
 
 Every ``EVERY`` learning steps ``Qbar += (1 - (1 - 1/h)^EVERY) (Q - Qbar)``, about a
 ``1/h`` share per step, with ``h = min(T, AGE_FRACTION * age)`` and ``age`` the learning
-steps since the average (re)started: a tail average over the last part of the run, as in
-Polyak-Ruppert averaging, so the early, fast-improving values are not held back by a
-long fixed horizon. A case stored since the last step enters with its raw values; a
+steps since the average (re)started: up to ``T`` steps it is about the uniform average of
+every value since the (re)start (Polyak-Ruppert), then an exponential average over about
+the last ``T``. Measured against shorter tails (``AGE_FRACTION`` 0.1-0.5) and a fixed
+horizon from the start (slow early): docs/notes/issue-11.md, session 4. A case stored since the last step enters with its raw values; a
 slot that LRU eviction gave to a new case restarts there; a change the planner's change
 tracking detected (an action's shift or a remap, ``navbot.learners.planning_change``)
 restarts the whole average from ``Q``, so a reversed engine is not hidden behind ``T``
@@ -33,7 +34,7 @@ from navbot.learners.casebase import CASE_ARRAYS, CaseArrays, make_bundle
 __all__ = ["AGE_FRACTION", "EVERY", "ValueAverage"]
 
 EVERY = 32  # learning steps between two averaging steps (cost O(cases x actions))
-AGE_FRACTION = 0.5  # the horizon grows as this share of the steps since the (re)start
+AGE_FRACTION = 1.0  # the horizon grows as this share of the steps since the (re)start
 
 
 class ValueAverage:
