@@ -45,7 +45,9 @@ PRESETS: dict[str, dict] = {
     "planning": {"update": "direct", "normalize": "nlms", "alpha": 0.1, "case_density": 2.25,
                  "init": "interpolate", "epsilon": 0.1, "epsilon_decay": 5000,
                  "epsilon_when": "pessimistic", "replay": 30, "replay_recent": 0,
-                 "memory": 4, "surprise": 3.0, "shift_min": 40, "remap": True, "shaped_gamma": 0.9},
+                 "memory": 4, "surprise": 3.0, "shift_min": 40, "remap": True, "shaped_gamma": 0.9,
+                 # the greedy policy acts on a Polyak average of the values (issue 11, session 4)
+                 "value_average": 10000.0},
 }  # fmt: skip
 #: what NavBrain uses when neither the brain nor the learner config names a preset
 DEFAULT_PRESET = "planning"
