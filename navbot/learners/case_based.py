@@ -50,7 +50,7 @@ import math
 
 import numpy as np
 
-from navbot.learners.base import Learner, rng_from_state_array, rng_state_array
+from navbot.learners.base import Learner
 from navbot.learners.case_based_config import (
     DEFAULT_PRESET,
     INITS,
@@ -73,6 +73,7 @@ from navbot.learners.case_based_kernels import (
     action_bundle,
     action_grid,
 )
+from navbot.learners.case_based_state import BOUND_EVERY, learner_state, restore_learner_state
 from navbot.learners.case_based_watch import CapWatch, raise_nonfinite
 from navbot.learners.casebase import CaseBase
 from navbot.learners.density import DensityController, density_for
@@ -89,8 +90,6 @@ __all__ = [
     "LearnParams",
     "with_default_preset",
 ]
-
-BOUND_EVERY = 256  # updates between two clips of the case values (value_bound)
 
 
 class CaseBasedLearner(CaseBasedInputs, Learner):
@@ -526,66 +525,7 @@ class CaseBasedLearner(CaseBasedInputs, Learner):
         return out
 
     def get_state(self) -> dict[str, np.ndarray]:
-        st = {f"cases_{k}": v for k, v in self.cases.get_state().items()}
-        st["rng"] = rng_state_array(self.rng)
-        st["action_grid"] = self.grid.copy()
-        if self.memory is not None:
-            mem = self.memory.get_state(self.cases.n)
-            st.update({f"memory_{k}": v for k, v in mem.items()})
-        st["value_bound"] = np.array([self._r_lo, self._r_hi, float(self._bound_in)])
-        st["reward_signs"] = np.array([self._signs], dtype=np.int64)
-        if self.average is not None:
-            st.update({f"average_{k}": v for k, v in self.average.get_state().items()})
-        return st
+        return learner_state(self)
 
     def set_state(self, state) -> None:
-        grid = np.asarray(state["action_grid"], dtype=np.float64)
-        if grid.shape != self.grid.shape or not np.array_equal(grid, self.grid):
-            raise ValueError(
-                f"saved action grid {grid.shape} does not match this learner's {self.grid.shape}"
-            )
-        has_memory = any(k.startswith("memory_") for k in state)
-        if has_memory != (self.memory is not None):
-            raise ValueError(
-                "saved learner " + ("has" if has_memory else "has no") + " planning memory, "
-                f"this one has replay = {self.config.replay}"
-            )
-        self.cases.set_state({k[6:]: v for k, v in state.items() if k.startswith("cases_")})
-        if self.memory is not None:
-            mem = {k[7:]: v for k, v in state.items() if k.startswith("memory_")}
-            try:
-                self.memory.set_state(mem, self.cases.n, self.cases.capacity)
-            except KeyError as exc:
-                raise ValueError(f"saved planning memory lacks {exc}") from exc
-        signs = int(np.asarray(state.get("reward_signs", [0])).reshape(-1)[0])
-        if not 0 <= signs <= 3:
-            raise ValueError(f"saved reward_signs must be 0..3, got {signs}")
-        self._signs, self.gamma = 0, float(self.config.gamma)
-        for r, bit in ((1.0, 1), (-1.0, 2)):  # the discount in use when saved
-            if signs & bit and self.config.shaped_gamma:
-                self._see_sign(r)
-        self.learn_params = self.learn_params._replace(gamma=self.gamma)
-        if "value_bound" in state:
-            vb = np.asarray(state["value_bound"], dtype=np.float64)
-            on = self._bound_in > 0
-            if vb.shape != (3,) or np.isnan(vb).any() or not (1 <= vb[2] <= BOUND_EVERY or not on):
-                raise ValueError(f"saved value_bound must be [r_lo, r_hi, countdown], got {vb}")
-            r_lo, r_hi = float(vb[0]), float(vb[1])
-            if any(math.isfinite(r) and abs(r) > 1e100 for r in (r_lo, r_hi)):
-                raise ValueError(f"saved value_bound reward range is out of range: {vb}")
-            self._bound_in = int(vb[2]) if on else -1
-        else:  # saved before the bound existed: take the values' own range as the bound
-            q = self.cases.Q[: self.cases.n]
-            span = 1.0 - self.config.gamma
-            r_lo, r_hi = (float(q.min()) * span, float(q.max()) * span) if q.size else (0, 0)
-        self._r_lo, self._r_hi = math.inf, -math.inf
-        for r in (r_lo, r_hi):
-            if math.isfinite(r):
-                self._widen(r)
-        self.rng = rng_from_state_array(state["rng"])
-        if self.average is not None:  # saved without one: restart from the raw values
-            avg = {k[8:]: v for k, v in state.items() if k.startswith("average_")}
-            self.average.set_state(avg, self.cases)
-        if self.density is not None:
-            every = self.density.adapt_every
-            self._next_adapt = (self.cases.counters()["updates"] // every + 1) * every
+        restore_learner_state(self, state)

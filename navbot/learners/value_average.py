@@ -15,8 +15,10 @@ Every ``EVERY`` learning steps ``Qbar += (1 - (1 - 1/h)^EVERY) (Q - Qbar)``, abo
 steps since the average (re)started: up to ``T`` steps it is about the uniform average of
 every value since the (re)start (Polyak-Ruppert), then an exponential average over about
 the last ``T``. Measured against shorter tails (``AGE_FRACTION`` 0.1-0.5) and a fixed
-horizon from the start (slow early): docs/notes/issue-11.md, session 4. A case stored since the last step enters with its raw values; a
-slot that LRU eviction gave to a new case restarts there; a change the planner's change
+horizon from the start (slow early): docs/notes/issue-11.md, session 4.
+
+A case stored since the last step enters with its raw values; a slot that LRU eviction
+gave to a new case restarts there; a change the planner's change
 tracking detected (an action's shift or a remap, ``navbot.learners.planning_change``)
 restarts the whole average from ``Q``, so a reversed engine is not hidden behind ``T``
 steps of the old values. Between two steps the greedy policy never changes the average

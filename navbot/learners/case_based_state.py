@@ -1,0 +1,84 @@
+"""Saving and restoring a ``CaseBasedLearner`` (its ``get_state`` / ``set_state``): the case
+base, the planning memory, the value average, the reward range and the generator, as plain
+arrays (saved as .npz by the brain, never pickled)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from navbot.learners.base import rng_from_state_array, rng_state_array
+
+__all__ = ["BOUND_EVERY", "learner_state", "restore_learner_state"]
+
+BOUND_EVERY = 256  # updates between two clips of the case values (value_bound)
+
+
+def learner_state(L) -> dict[str, np.ndarray]:
+    """The learner ``L``'s state as named arrays."""
+    st = {f"cases_{k}": v for k, v in L.cases.get_state().items()}
+    st["rng"] = rng_state_array(L.rng)
+    st["action_grid"] = L.grid.copy()
+    if L.memory is not None:
+        mem = L.memory.get_state(L.cases.n)
+        st.update({f"memory_{k}": v for k, v in mem.items()})
+    st["value_bound"] = np.array([L._r_lo, L._r_hi, float(L._bound_in)])
+    st["reward_signs"] = np.array([L._signs], dtype=np.int64)
+    if L.average is not None:
+        st.update({f"average_{k}": v for k, v in L.average.get_state().items()})
+    return st
+
+
+def restore_learner_state(L, state) -> None:
+    """Restore ``L`` from ``learner_state``'s arrays; a malformed state raises ValueError."""
+    grid = np.asarray(state["action_grid"], dtype=np.float64)
+    if grid.shape != L.grid.shape or not np.array_equal(grid, L.grid):
+        raise ValueError(
+            f"saved action grid {grid.shape} does not match this learner's {L.grid.shape}"
+        )
+    has_memory = any(k.startswith("memory_") for k in state)
+    if has_memory != (L.memory is not None):
+        raise ValueError(
+            "saved learner " + ("has" if has_memory else "has no") + " planning memory, "
+            f"this one has replay = {L.config.replay}"
+        )
+    L.cases.set_state({k[6:]: v for k, v in state.items() if k.startswith("cases_")})
+    if L.memory is not None:
+        mem = {k[7:]: v for k, v in state.items() if k.startswith("memory_")}
+        try:
+            L.memory.set_state(mem, L.cases.n, L.cases.capacity)
+        except KeyError as exc:
+            raise ValueError(f"saved planning memory lacks {exc}") from exc
+    signs = int(np.asarray(state.get("reward_signs", [0])).reshape(-1)[0])
+    if not 0 <= signs <= 3:
+        raise ValueError(f"saved reward_signs must be 0..3, got {signs}")
+    L._signs, L.gamma = 0, float(L.config.gamma)
+    for r, bit in ((1.0, 1), (-1.0, 2)):  # the discount in use when saved
+        if signs & bit and L.config.shaped_gamma:
+            L._see_sign(r)
+    L.learn_params = L.learn_params._replace(gamma=L.gamma)
+    if "value_bound" in state:
+        vb = np.asarray(state["value_bound"], dtype=np.float64)
+        on = L._bound_in > 0
+        if vb.shape != (3,) or np.isnan(vb).any() or not (1 <= vb[2] <= BOUND_EVERY or not on):
+            raise ValueError(f"saved value_bound must be [r_lo, r_hi, countdown], got {vb}")
+        r_lo, r_hi = float(vb[0]), float(vb[1])
+        if any(math.isfinite(r) and abs(r) > 1e100 for r in (r_lo, r_hi)):
+            raise ValueError(f"saved value_bound reward range is out of range: {vb}")
+        L._bound_in = int(vb[2]) if on else -1
+    else:  # saved before the bound existed: take the values' own range as the bound
+        q = L.cases.Q[: L.cases.n]
+        span = 1.0 - L.config.gamma
+        r_lo, r_hi = (float(q.min()) * span, float(q.max()) * span) if q.size else (0, 0)
+    L._r_lo, L._r_hi = math.inf, -math.inf
+    for r in (r_lo, r_hi):
+        if math.isfinite(r):
+            L._widen(r)
+    L.rng = rng_from_state_array(state["rng"])
+    if L.average is not None:  # saved without one: restart from the raw values
+        avg = {k[8:]: v for k, v in state.items() if k.startswith("average_")}
+        L.average.set_state(avg, L.cases)
+    if L.density is not None:
+        every = L.density.adapt_every
+        L._next_adapt = (L.cases.counters()["updates"] // every + 1) * every
