@@ -31,7 +31,9 @@ import math
 
 import numpy as np
 
-__all__ = ["OPTIONS", "option_actions"]
+from navbot.spaces import check_array
+
+__all__ = ["OPTIONS", "body_actions", "option_actions"]
 
 OPTIONS = ("chase", "corner", "ease", "hold", "brake", "avoid")
 CHASE, CORNER, EASE, HOLD, BRAKE, AVOID = range(len(OPTIONS))
@@ -39,6 +41,24 @@ CHASE, CORNER, EASE, HOLD, BRAKE, AVOID = range(len(OPTIONS))
 CORNER_BRAKE = 0.8  # the corner option plans its braking at this fraction of the grip under it
 AVOID_RANGE = 1.0  # m: walls nearer than this along a ray push the avoid option away
 AVOID_GAIN = 1.0  # push at zero clearance, in units of the top speed
+
+
+def body_actions(world, actions) -> tuple[np.ndarray, np.ndarray | None]:
+    """(the body actions, the chosen options or None) of a step's ``actions``: option
+    indices ``(n_bots,)`` with ``control = "options"``, else (or also) body actions."""
+    n = len(world.bots)
+    chosen = None
+    if world.config.control == "options" and np.ndim(actions) == 1:
+        a = np.asarray(actions)
+        k = len(world.config.options)
+        if not np.issubdtype(a.dtype, np.integer) or a.shape != (n,) or a.min() < 0 or a.max() >= k:
+            raise ValueError(f"option actions must be {n} integers in [0, {k}), got {a!r}")
+        chosen = a
+        actions = option_actions(world, chosen)
+    acts = check_array("actions", actions)
+    if acts.shape != (n, 2):
+        raise ValueError(f"actions must have shape ({n}, 2), got {acts.shape}")
+    return acts, chosen
 
 
 def option_actions(world, options: np.ndarray) -> np.ndarray:

@@ -55,7 +55,7 @@ from navbot.worlds.arena.bodies import (
 from navbot.worlds.arena.changes import LayoutChanges
 from navbot.worlds.arena.config import ArenaConfig
 from navbot.worlds.arena.navgrid import NavGrid
-from navbot.worlds.arena.options import option_actions
+from navbot.worlds.arena.options import body_actions
 from navbot.worlds.arena.sensors import (
     basis,
     cast_rays,
@@ -473,7 +473,7 @@ class Arena(LayoutChanges):
         """
         c = self.config
         n = len(self.bots)
-        acts, chosen = self._body_actions(actions)
+        acts, chosen = body_actions(self, actions)
         prev = self.positions()
         acts = np.clip(acts, -1.0, 1.0)
         cmd = self._velocities_for(prev, acts) if c.body == "disc" else acts
@@ -535,27 +535,6 @@ class Arena(LayoutChanges):
             rewards -= c.option_cost * ((chosen != 0) & ~np.array([b.idle for b in self.bots]))
         info = {"events": events, "final_obs": final_obs}
         return self.observe(), rewards, terminated, truncated, info
-
-    def _body_actions(self, actions) -> tuple[np.ndarray, np.ndarray | None]:
-        """(the body actions, the chosen options or None) of a step's ``actions``."""
-        n = len(self.bots)
-        chosen = None
-        if self.config.control == "options" and np.ndim(actions) == 1:
-            chosen = self._check_options(actions)
-            actions = option_actions(self, chosen)
-        acts = check_array("actions", actions)
-        if acts.shape != (n, 2):
-            raise ValueError(f"actions must have shape ({n}, 2), got {acts.shape}")
-        return acts, chosen
-
-    def _check_options(self, actions) -> np.ndarray:
-        a = np.asarray(actions)
-        n, k = len(self.bots), len(self.config.options)
-        if a.shape != (n,) or not np.issubdtype(a.dtype, np.integer) or a.min() < 0 or a.max() >= k:
-            raise ValueError(
-                f"option actions must be {n} integers in [0, {k}), got {np.asarray(actions)!r}"
-            )
-        return a
 
     def _record(self, i: int, reached: bool, elapsed: float) -> dict:
         b = self.bots[i]
