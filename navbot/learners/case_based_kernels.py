@@ -187,8 +187,9 @@ def _previous(ca, ids, d2):
 
 
 @njit(cache=True)
-def _keep_next(ca, k2):
-    """Keep the active set at s' (``ca.ids2``/``ca.d22``, ``ca.z2``) for ``_previous``."""
+def _keep_next(ca, k2, ww2):
+    """Keep the active set at s' (``ca.ids2``/``ca.d22``, its weights ``ca.w2`` and their
+    squared norm ``ww2``, ``ca.z2``) for ``_previous``."""
     pm = ca.pmeta
     pm[0] = k2
     pm[1] = ca.clock[0]
@@ -197,6 +198,17 @@ def _keep_next(ca, k2):
     for p in range(k2):
         ca.pids[p] = ca.ids2[p]
         ca.pd2[p] = ca.d22[p]
+        ca.pw[p] = ca.w2[p]
+    ca.pww[0] = ww2
+
+
+@njit(cache=True)
+def _kept_weights(ca, k, w):
+    """The kept set's weights into ``w`` (what ``_weights`` of its ``pd2`` gives: the
+    clock guarantees the geometry, so inv2s2, is the same); returns their squared norm."""
+    for p in range(k):
+        w[p] = ca.pw[p]
+    return ca.pww[0]
 
 
 @njit(cache=True)
@@ -241,6 +253,7 @@ def _learn_step(ca, cp, ag, ap, lp, s, an, r, s2, terminal, replay):
     if not replay:
         m.tick += 1
         k = _previous(ca, ids, ca.d2)
+    kept = k >= 0
     if k < 0:
         k = _query(ca, cp, ca.z, ids, ca.d2)
     dmin = 1e300
@@ -249,7 +262,11 @@ def _learn_step(ca, cp, ag, ap, lp, s, an, r, s2, terminal, replay):
             dmin = ca.d2[p]
     if not replay and (k == 0 or dmin >= cp.delta2):
         k = _new_case(ca, cp, ag, lp, s, r, k)
-    ww = _weights(ca.d2, k, cp.inv2s2, w)
+        kept = False
+    if kept:
+        ww = _kept_weights(ca, k, w)
+    else:
+        ww = _weights(ca.d2, k, cp.inv2s2, w)
     k2 = 0
     ww2 = 0.0
     if not terminal:
@@ -257,7 +274,7 @@ def _learn_step(ca, cp, ag, ap, lp, s, an, r, s2, terminal, replay):
         if k2 > 0:
             ww2 = _weights(ca.d22, k2, cp.inv2s2, ca.w2)
         if not replay:  # the next tick's s is most likely this s'
-            _keep_next(ca, k2)
+            _keep_next(ca, k2, ww2)
     delta = _apply(ca, ag, ap, lp, ids, w, k, ww, ca.ids2, ca.w2, k2, ww2, uu, r, terminal,
                    replay)  # fmt: skip
     return delta, 0, k, k2
@@ -489,7 +506,7 @@ def _plan_tick(ca, cp, ag, ap, lp, mem, pp, s, an, r, s2, terminal, want):
     b = 0
     if want:  # the greedy action at s', whose active set the online update left in pids
         k2 = ca.pmeta[0]
-        _weights(ca.pd2, k2, cp.inv2s2, ca.w2)  # k2 == 0: returns at once
+        _kept_weights(ca, k2, ca.w2)
         b = _greedy_at(ca.Q, ca.pids, ca.w2, k2, ag, ap, lp)
     return delta, 0, b
 

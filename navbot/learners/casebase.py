@@ -91,7 +91,7 @@ META_DTYPE = np.dtype(
 CASE_ARRAYS = (
     "Z", "S", "Q", "last", "nxt", "head", "bmark", "stamp", "meta", "ib", "low", "factor",
     "ids", "d2", "w", "ids2", "d22", "w2", "z", "z2", "btime", "clock", "pids", "pd2", "pz",
-    "pmeta", "qwork",
+    "pmeta", "qwork", "pw", "pww",
 )  # fmt: skip
 
 
@@ -116,6 +116,7 @@ class CaseArrays(structref.StructRefProxy):
     bucket's cells. The last real transition's active set at s' (the next tick's s):
     ``pids``/``pd2`` (cap,), ``pz`` (d,) its z, ``pmeta`` (2,) [size (-1: none), clock].
     ``qwork`` (1,) the cases queries have scanned so far (a cost counter; not saved).
+    ``pw`` (cap,) / ``pww`` (1,) that active set's kernel weights and their squared norm.
     The struct shares memory with the ``CaseBase`` attributes of the
     same names; ``CaseBase`` rebuilds it whenever it reallocates one of them.
     """
@@ -215,6 +216,7 @@ class CaseBase:
         self.pz = np.zeros(d)
         self.pmeta = np.array([-1, -1], dtype=np.int64)
         self.qwork = np.zeros(1, dtype=np.int64)
+        self.pww = np.zeros(1)
         self.params = self._params()
         self._alloc(cap)
         self._rehash()
@@ -252,6 +254,7 @@ class CaseBase:
         self.w2 = np.zeros(cap)
         self.pids = np.zeros(cap, dtype=np.int64)
         self.pd2 = np.zeros(cap)
+        self.pw = np.zeros(cap)
 
     @property
     def capacity(self) -> int:
@@ -368,7 +371,8 @@ class CaseBase:
 
     def nbytes(self) -> int:
         arrays = (self.Z, self.S, self.Q, self.last, self.nxt, self.head, self.bmark)
-        scratch = (self.ids, self.ids2, self.d2, self.d22, self.w, self.w2, self.pids, self.pd2)
+        scratch = (self.ids, self.ids2, self.d2, self.d22, self.w, self.w2, self.pids, self.pd2,
+                   self.pw)  # fmt: skip
         return int(sum(a.nbytes for a in arrays + scratch))
 
     def get_state(self) -> dict[str, np.ndarray]:
