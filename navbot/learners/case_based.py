@@ -452,6 +452,8 @@ class CaseBasedLearner(CaseBasedInputs, Learner):
             # or from the averaged values
             idx, an, _ = self._greedy(s2[None], self._out1, not explore)
             return self._finish_act(int(idx[0]), an[0], explore)
+        if self.discrete and not (explore and self.config.epsilon > 0):
+            return b  # what _finish_act returns then, without its call and buffer view
         return self._finish_act(b, self.buf[_BEST], explore)
 
     def _finish_act(self, idx: int, an: np.ndarray, explore: bool):
