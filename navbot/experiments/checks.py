@@ -45,6 +45,16 @@ def metric_value(results: dict, label: str, metric: str) -> float | None:
     return None if m is None else m.get("median")
 
 
+def _missing(results: dict, label: str, metric: str) -> str | None:
+    """Why a label's metric cannot be compared: a metric the run never computed must fail the
+    check, not rank as +inf like a step count that was never reached."""
+    metrics = results.get("metrics", {}).get(label, {})
+    if metric in metrics:
+        return None
+    known = ", ".join(sorted(metrics)) or "none"
+    return f"{label!r} has no metric {metric!r} in this run (its metrics: {known})"
+
+
 def evaluate_check(
     check: Check, results: dict, other: Callable[[str], dict | None] | None = None
 ) -> dict:
@@ -57,6 +67,15 @@ def evaluate_check(
             "bound": None,
             "ok": None,
             "why": f"no finished run of {check.label!r}",
+        }
+    missing = _missing(results, check.label, check.metric)
+    if missing:
+        return {
+            "check": check.describe(),
+            "value": None,
+            "bound": None,
+            "ok": False,
+            "why": missing,
         }
     if check.ref_label is None:
         rhs = check.bound
@@ -81,6 +100,15 @@ def evaluate_check(
                 "bound": None,
                 "ok": None,
                 "why": f"no finished run of {check.ref_label!r}",
+            }
+        missing = _missing(src, check.ref_label, check.metric)
+        if missing:
+            return {
+                "check": check.describe(),
+                "value": lhs,
+                "bound": None,
+                "ok": False,
+                "why": missing,
             }
         ref = metric_value(src, check.ref_label, check.metric)
         rhs = None if ref is None else ref * check.factor
