@@ -59,24 +59,17 @@ def evaluate_check(
     check: Check, results: dict, other: Callable[[str], dict | None] | None = None
 ) -> dict:
     """Evaluate one bound on a run's results; None values rank as +inf (never reached)."""
+
+    def unjudged(value, ok, why: str) -> dict:
+        # ok None: a run is missing (not evaluated); ok False: the check itself cannot hold
+        return {"check": check.describe(), "value": value, "bound": None, "ok": ok, "why": why}
+
     lhs = metric_value(results, check.label, check.metric)
     if check.label not in results.get("metrics", {}):
-        return {
-            "check": check.describe(),
-            "value": None,
-            "bound": None,
-            "ok": None,
-            "why": f"no finished run of {check.label!r}",
-        }
+        return unjudged(None, None, f"no finished run of {check.label!r}")
     missing = _missing(results, check.label, check.metric)
     if missing:
-        return {
-            "check": check.describe(),
-            "value": None,
-            "bound": None,
-            "ok": False,
-            "why": missing,
-        }
+        return unjudged(None, False, missing)
     if check.ref_label is None:
         rhs = check.bound
     else:
@@ -86,30 +79,12 @@ def evaluate_check(
             else (other(check.ref_scenario) if other else None)
         )
         if src is None:
-            return {
-                "check": check.describe(),
-                "value": lhs,
-                "bound": None,
-                "ok": None,
-                "why": f"no run of scenario {check.ref_scenario!r} found",
-            }
+            return unjudged(lhs, None, f"no run of scenario {check.ref_scenario!r} found")
         if check.ref_label not in src.get("metrics", {}):
-            return {
-                "check": check.describe(),
-                "value": lhs,
-                "bound": None,
-                "ok": None,
-                "why": f"no finished run of {check.ref_label!r}",
-            }
+            return unjudged(lhs, None, f"no finished run of {check.ref_label!r}")
         missing = _missing(src, check.ref_label, check.metric)
         if missing:
-            return {
-                "check": check.describe(),
-                "value": lhs,
-                "bound": None,
-                "ok": False,
-                "why": missing,
-            }
+            return unjudged(lhs, False, missing)
         ref = metric_value(src, check.ref_label, check.metric)
         rhs = None if ref is None else ref * check.factor
     lv = math.inf if lhs is None else lhs

@@ -42,6 +42,16 @@ def _bucket_of(z, cell, cur, mask):
     return _cell_hash(cur, mask)
 
 
+@njit(cache=True, inline="always")
+def _swap(ids, d2s, i, j):
+    ti = ids[i]
+    ids[i] = ids[j]
+    ids[j] = ti
+    td = d2s[i]
+    d2s[i] = d2s[j]
+    d2s[j] = td
+
+
 @njit(cache=True)
 def _insertion_by_id(ids, d2s, lo, hi):
     for p in range(lo + 1, hi + 1):
@@ -79,12 +89,7 @@ def _quick_by_id(ids, d2s, k):
                 while ids[j] > piv:
                     j -= 1
                 if i <= j:
-                    ti = ids[i]
-                    ids[i] = ids[j]
-                    ids[j] = ti
-                    td = d2s[i]
-                    d2s[i] = d2s[j]
-                    d2s[j] = td
+                    _swap(ids, d2s, i, j)
                     i += 1
                     j -= 1
             if j - lo < hi - i:  # push the larger side, go on with the smaller one
@@ -128,12 +133,7 @@ def _keep_nearest(ids, d2s, k, m):
             while d2s[j] > piv:
                 j -= 1
             if i <= j:
-                ti = ids[i]
-                ids[i] = ids[j]
-                ids[j] = ti
-                td = d2s[i]
-                d2s[i] = d2s[j]
-                d2s[j] = td
+                _swap(ids, d2s, i, j)
                 i += 1
                 j -= 1
         if m - 1 <= j:
