@@ -116,3 +116,19 @@ def test_cached_targets_follow_a_new_goal_and_a_layout_change():
     after = w.target_point(0)
     assert np.array_equal(after, w.nav.hint_point(w.bots[0].goal, w.positions()[0]))
     assert not np.array_equal(before, after)
+
+
+@pytest.mark.parametrize("preset", ["planning", "model-free", "paper"])
+def test_an_unseen_state_takes_option_0(preset):
+    # the design rests on ties going to the first option (casebase_kernels._argmax)
+    from navbot.learners import make_learner
+
+    w = world()
+    obs = w.observe()
+    L = make_learner("case-based", w.observation_space, w.action_space, {"preset": preset}, 0)
+    assert int(L.act(obs[0], explore=False)) == 0
+    lo, hi = w.observation_space.low, w.observation_space.high
+    far = np.where(obs[0] > (lo + hi) / 2, lo, hi)  # the opposite corner of the box
+    L.learn(obs[0], 3, 1.0, obs[0], False)  # option 3 is now better where it was taken
+    assert int(L.act(obs[0], explore=False)) == 3
+    assert int(L.act(far, explore=False)) == 0
