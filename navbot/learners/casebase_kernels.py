@@ -43,13 +43,26 @@ def _bucket_of(z, cell, cur, mask):
 
 
 @njit(cache=True, inline="always")
-def _swap(ids, d2s, i, j):
-    ti = ids[i]
-    ids[i] = ids[j]
-    ids[j] = ti
-    td = d2s[i]
-    d2s[i] = d2s[j]
-    d2s[j] = td
+def _partition(key, ids, d2s, lo, hi, piv):
+    """Hoare partition of ids[lo..hi] and d2s[lo..hi] together around ``piv`` of ``key``
+    (one of the two): returns (i, j), everything left of i is <= piv, right of j >= piv."""
+    i = lo
+    j = hi
+    while i <= j:
+        while key[i] < piv:
+            i += 1
+        while key[j] > piv:
+            j -= 1
+        if i <= j:
+            ti = ids[i]
+            ids[i] = ids[j]
+            ids[j] = ti
+            td = d2s[i]
+            d2s[i] = d2s[j]
+            d2s[j] = td
+            i += 1
+            j -= 1
+    return i, j
 
 
 @njit(cache=True)
@@ -81,17 +94,7 @@ def _quick_by_id(ids, d2s, k):
             b = ids[(lo + hi) // 2]
             c = ids[hi]
             piv = max(min(a, b), min(max(a, b), c))  # median of three
-            i = lo
-            j = hi
-            while i <= j:
-                while ids[i] < piv:
-                    i += 1
-                while ids[j] > piv:
-                    j -= 1
-                if i <= j:
-                    _swap(ids, d2s, i, j)
-                    i += 1
-                    j -= 1
+            i, j = _partition(ids, ids, d2s, lo, hi, piv)
             if j - lo < hi - i:  # push the larger side, go on with the smaller one
                 stack[top] = i
                 stack[top + 1] = hi
@@ -125,17 +128,7 @@ def _keep_nearest(ids, d2s, k, m):
     hi = k - 1
     while lo < hi:
         piv = d2s[(lo + hi) // 2]
-        i = lo
-        j = hi
-        while i <= j:
-            while d2s[i] < piv:
-                i += 1
-            while d2s[j] > piv:
-                j -= 1
-            if i <= j:
-                _swap(ids, d2s, i, j)
-                i += 1
-                j -= 1
+        i, j = _partition(d2s, ids, d2s, lo, hi, piv)
         if m - 1 <= j:
             hi = j
         elif m - 1 >= i:
