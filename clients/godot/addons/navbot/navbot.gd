@@ -86,21 +86,13 @@ func act(obs: Array, agent = 0, explore := true, learn = null):
 		msg["explore"] = false
 	if learn != null:
 		msg["learn"] = learn
-	var reply = request(msg)
-	if reply == null:
-		return null
-	return _action(reply["action"])
+	return _act_reply(msg)
 
 
 # Report the reward of this agent's last action; true when accepted.
 func reward(r: float, agent = 0, terminal := false, truncated := false, final_obs = null) -> bool:
 	var msg = {"op": "reward", "r": r, "agent": agent}
-	if terminal:
-		msg["terminal"] = true
-	if truncated:
-		msg["truncated"] = true
-	if final_obs != null:
-		msg["final_obs"] = final_obs
+	_episode_end(msg, terminal, truncated, final_obs)
 	return request(msg) != null
 
 
@@ -110,16 +102,8 @@ func reward_act(r, obs: Array, agent = 0, terminal := false, truncated := false,
 	var msg = {"op": "reward_act", "obs": obs, "agent": agent}
 	if r != null:
 		msg["r"] = r
-	if terminal:
-		msg["terminal"] = true
-	if truncated:
-		msg["truncated"] = true
-	if final_obs != null:
-		msg["final_obs"] = final_obs
-	var reply = request(msg)
-	if reply == null:
-		return null
-	return _action(reply["action"])
+	_episode_end(msg, terminal, truncated, final_obs)
+	return _act_reply(msg)
 
 
 # Actions for many bots in one message; `obs` is an Array of observations.
@@ -219,6 +203,24 @@ func _fail(code: String, message: String):
 	emit_signal("failed", code, message)
 	push_warning("NavBot: %s: %s" % [code, message])
 	return null
+
+
+# How an episode ended, as reward and reward_act send it: only the flags that are set.
+static func _episode_end(msg: Dictionary, terminal: bool, truncated: bool, final_obs) -> void:
+	if terminal:
+		msg["terminal"] = true
+	if truncated:
+		msg["truncated"] = true
+	if final_obs != null:
+		msg["final_obs"] = final_obs
+
+
+# The reply's action to an act or reward_act message, or null on error.
+func _act_reply(msg: Dictionary):
+	var reply = request(msg)
+	if reply == null:
+		return null
+	return _action(reply["action"])
 
 
 static func _action(a):
