@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from drivers import car_learner, drive
 
 from navbot.brain import NavBrain
 from navbot.evaluation import evaluate_policy
@@ -12,31 +13,6 @@ from navbot.spaces import Box, Discrete
 from navbot.worlds import make_world
 
 PLAN = {"preset": "planning", "replay": 8, "replay_recent": 2}
-
-
-def car_learner(config, seed=0, world="mountain-car"):
-    w = make_world(world)
-    return w, make_learner("case-based", w.observation_space, w.action_space, config, seed)
-
-
-def drive(w, L, steps, seed=0, fused=True):
-    obs, _ = w.reset(seed=seed)
-    a = L.act(obs)
-    for _ in range(steps):
-        nxt, r, term, trunc, _ = w.step(a)
-        if term or trunc:
-            L.learn(obs, a, r, nxt, term)
-            L.end_episode()
-            obs, _ = w.reset()
-            a = L.act(obs)
-        elif fused:
-            a = L.learn_act(obs, a, r, nxt)
-            obs = nxt
-        else:
-            L.learn(obs, a, r, nxt, False)
-            obs = nxt
-            a = L.act(obs)
-    return obs, a
 
 
 def test_presets_fill_only_the_fields_not_given():

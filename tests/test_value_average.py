@@ -3,36 +3,12 @@ saved and restored, restarted by a detected change."""
 
 import numpy as np
 import pytest
+from drivers import car_learner, drive
 
-from navbot.learners import make_learner
 from navbot.learners.case_based import CaseBasedConfig
 from navbot.learners.value_average import EVERY
-from navbot.worlds import make_world
 
 PLAN = {"preset": "planning", "replay": 4}
-
-
-def car(config, seed=0):
-    w = make_world("mountain-car")
-    return w, make_learner("case-based", w.observation_space, w.action_space, config, seed)
-
-
-def drive(w, L, steps, probe=None):
-    obs, _ = w.reset(seed=3)
-    a = L.act(obs)
-    for t in range(steps):
-        nxt, r, term, trunc, _ = w.step(a)
-        if term or trunc:
-            L.learn(obs, a, r, nxt, term)
-            L.end_episode()
-            obs, _ = w.reset()
-            a = L.act(obs)
-        else:
-            a = L.learn_act(obs, a, r, nxt)
-            obs = nxt
-        if probe is not None and t % 7 == 0:
-            L.greedy_actions(probe)  # a pure query
-    return obs
 
 
 def probe_states():
@@ -41,10 +17,10 @@ def probe_states():
 
 
 def test_learning_is_untouched_and_the_greedy_policy_reads_the_average():
-    w0, raw = car(PLAN)
-    w1, avg = car({**PLAN, "value_average": 500})
-    drive(w0, raw, 1500)
-    drive(w1, avg, 1500, probe=probe_states())  # queries on the way change nothing
+    w0, raw = car_learner(PLAN)
+    w1, avg = car_learner({**PLAN, "value_average": 500})
+    drive(w0, raw, 1500, seed=3)
+    drive(w1, avg, 1500, seed=3, probe=probe_states())  # queries on the way change nothing
     n = raw.cases.n
     assert avg.cases.n == n and np.array_equal(raw.cases.Q[:n], avg.cases.Q[:n])
     A = avg.average
@@ -60,18 +36,18 @@ def test_learning_is_untouched_and_the_greedy_policy_reads_the_average():
 
 
 def test_a_one_step_average_is_the_raw_values_at_each_averaging_step():
-    w, L = car({**PLAN, "value_average": 1})
-    drive(w, L, EVERY * 40)  # the 40th averaging step has just run
+    w, L = car_learner({**PLAN, "value_average": 1})
+    drive(w, L, EVERY * 40, seed=3)  # the 40th averaging step has just run
     n = L.cases.n
     assert np.array_equal(L.average.arrays(L.cases).Q[:n], L.cases.Q[:n])
 
 
 def test_learn_act_equals_learn_then_act_without_exploring():
     cfg = {**PLAN, "value_average": 300}
-    w0, a = car(cfg)
-    w1, b = car(cfg)
-    drive(w0, a, 700)
-    drive(w1, b, 700)
+    w0, a = car_learner(cfg)
+    w1, b = car_learner(cfg)
+    drive(w0, a, 700, seed=3)
+    drive(w1, b, 700, seed=3)
     s = np.array([-0.5, 0.01])
     s2 = np.array([-0.49, 0.012])
     b.learn(s, 1, -1.0, s2, False)
@@ -80,9 +56,9 @@ def test_learn_act_equals_learn_then_act_without_exploring():
 
 def test_saved_and_restored_average_continues_bit_for_bit():
     cfg = {**PLAN, "value_average": 400}
-    w0, a = car(cfg)
-    obs = drive(w0, a, 900)
-    w1, b = car(cfg)
+    w0, a = car_learner(cfg)
+    obs, _ = drive(w0, a, 900, seed=3)
+    w1, b = car_learner(cfg)
     b.set_state(a.get_state())
     X = probe_states()
     assert np.array_equal(a.q_values(X), b.q_values(X))
@@ -95,7 +71,7 @@ def test_saved_and_restored_average_continues_bit_for_bit():
     assert np.array_equal(a.q_values(X), b.q_values(X))
     # a state saved without an average restarts it from the raw values
     st = {k: v for k, v in a.get_state().items() if not k.startswith("average_")}
-    w2, c = car(cfg)
+    w2, c = car_learner(cfg)
     c.set_state(st)
     n = c.cases.n
     assert np.array_equal(c.average.arrays(c.cases).Q[:n], c.cases.Q[:n])
@@ -106,8 +82,8 @@ def test_saved_and_restored_average_continues_bit_for_bit():
 
 
 def test_a_detected_change_restarts_the_average():
-    w, L = car({**PLAN, "value_average": 10**6})
-    drive(w, L, 40 * EVERY)
+    w, L = car_learner({**PLAN, "value_average": 10**6})
+    drive(w, L, 40 * EVERY, seed=3)
     n = L.cases.n
     assert not np.array_equal(L.average.Q[:n], L.cases.Q[:n])
     L.memory.spread[2] += 1.0  # as a shift would
@@ -122,4 +98,4 @@ def test_value_average_is_validated():
     with pytest.raises(ValueError, match="value_average"):
         CaseBasedConfig(value_average=-1.0)
     with pytest.raises(ValueError, match="value_average"):
-        car({**PLAN, "value_average": 0.5})
+        car_learner({**PLAN, "value_average": 0.5})
