@@ -91,15 +91,21 @@ class ValueAverage:
         """Rows the average has not seen (new cases, reused slots) take the raw values;
         afterwards rows ``0..n-1`` are all averaged."""
         m = min(self.m, n)
-        ev = int(cases.meta[0]["evicted"])
-        if ev != self.evicted and m:
-            self.evicted = ev
-            moved = np.any(self.S[:m] != cases.S[:m], axis=1)
+        moved = self._moved(cases, m)
+        if moved is not None:
+            self.evicted = int(cases.meta[0]["evicted"])
             self.Q[:m][moved] = cases.Q[:m][moved]
             self.S[:m][moved] = cases.S[:m][moved]
         self.Q[m:n] = cases.Q[m:n]
         self.S[m:n] = cases.S[m:n]
         self.m = n
+
+    def _moved(self, cases, m: int):
+        """Rows among the first ``m`` whose slot LRU eviction gave to another case since
+        the last step (a mask), or None when nothing was evicted since."""
+        if not m or int(cases.meta[0]["evicted"]) == self.evicted:
+            return None
+        return np.any(self.S[:m] != cases.S[:m], axis=1)
 
     # -- the greedy policy's view -----------------------------------------------------
     def arrays(self, cases):
@@ -109,10 +115,9 @@ class ValueAverage:
         n = cases.n
         m = min(self.m, n)
         self.Q[m:n] = cases.Q[m:n]  # not averaged yet: the raw values (m stays)
-        if int(cases.meta[0]["evicted"]) != self.evicted and m:
-            moved = np.any(self.S[:m] != cases.S[:m], axis=1)
-            if moved.any():  # a reused slot: the raw values until the next step
-                self.Q[:m][moved] = cases.Q[:m][moved]
+        moved = self._moved(cases, m)
+        if moved is not None:  # a reused slot: the raw values until the next step
+            self.Q[:m][moved] = cases.Q[:m][moved]
         if self._bundle is None or self._src is not cases.arrays:
             src = types.SimpleNamespace(**{k: getattr(cases, k) for k in CASE_ARRAYS})
             src.Q = self.Q
