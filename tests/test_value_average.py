@@ -99,3 +99,17 @@ def test_value_average_is_validated():
         CaseBasedConfig(value_average=-1.0)
     with pytest.raises(ValueError, match="value_average"):
         car_learner({**PLAN, "value_average": 0.5})
+
+
+def test_a_slot_reused_by_eviction_shows_its_new_case_raw_values():
+    w, L = car_learner({**PLAN, "value_average": 5000, "max_cases": 40})
+    with pytest.warns(RuntimeWarning, match="evicting"):
+        drive(w, L, 60 * EVERY + EVERY // 2, seed=3)  # between two averaging steps
+    A, cb = L.average, L.cases
+    assert int(cb.meta[0]["evicted"]) > A.evicted  # evictions since the last step
+    n = cb.n
+    reused = np.any(A.S[:n] != cb.S[:n], axis=1)
+    assert reused.any()
+    view = A.arrays(cb)
+    assert np.array_equal(view.Q[:n][reused], cb.Q[:n][reused])
+    assert not np.array_equal(view.Q[:n][~reused], cb.Q[:n][~reused])  # still averaged
