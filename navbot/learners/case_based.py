@@ -51,6 +51,7 @@ import math
 import numpy as np
 
 from navbot.learners.base import Learner
+from navbot.learners.case_based_anneal import StepAnneal
 from navbot.learners.case_based_config import (
     DEFAULT_PRESET,
     INITS,
@@ -171,6 +172,11 @@ class CaseBasedLearner(CaseBasedInputs, Learner):
             init=INITS.index(c.init),
             normalize=NORMALIZE_CODES.index(c.normalize),
         )
+        # a larger step while young (alpha_start): alpha follows the learning-step count
+        self._anneal = None
+        if c.alpha_start > 0:
+            self._anneal = StepAnneal(c.alpha_start, c.alpha, c.alpha_hold, c.alpha_ramp)
+            self._set_alpha()
         self.action_params = ActionParams(
             inv2a2=inv2a2, refine=bool(c.frba and not self.discrete), iters=int(c.frba_iters)
         )
@@ -333,6 +339,9 @@ class CaseBasedLearner(CaseBasedInputs, Learner):
             self._clip_values()
         if self._cap is not None:
             self._cap(self.cases, s)
+        an = self._anneal
+        if an is not None and self.cases.meta_i[2] >= an.next:
+            self._set_alpha()
         if self.average is not None:
             mem = self.memory
             self.average.tick(self.cases, mem.spread[2] + mem.spread[3] if mem else 0.0)
@@ -340,6 +349,13 @@ class CaseBasedLearner(CaseBasedInputs, Learner):
             self._adapt()
             return True
         return False
+
+    def _set_alpha(self) -> None:
+        """alpha_start's schedule: the step size in force at the learning-step count."""
+        if self._anneal is None:
+            return
+        alpha = self._anneal.at(int(self.cases.meta_i[2]))
+        self.learn_params = self.learn_params._replace(alpha=alpha)
 
     def _grow(self) -> None:
         # the memory is indexed by case slot: it must cover the case base's capacity (which

@@ -86,6 +86,14 @@ class CaseBasedConfig:
     """per-dimension weights of the squared normalized state distance (None: all 1)"""
     alpha: float = setting(0.3, lo=0.0, lo_open=True, hi=2.0)
     """step size (with normalize="nlms" the fraction of the TD error corrected per step)"""
+    alpha_start: float = setting(0.0, lo=0.0, hi=2.0)
+    """a larger step size while the case base is young: alpha_start for the first
+    alpha_hold learning steps, then linearly down to alpha over alpha_ramp steps (0: off;
+    see navbot.learners.case_based_anneal)"""
+    alpha_hold: int = setting(0, lo=0, hi=10**12)
+    """learning steps at alpha_start before it anneals (with alpha_start > 0)"""
+    alpha_ramp: int = setting(0, lo=0, hi=10**12)
+    """learning steps over which alpha_start falls linearly to alpha (with alpha_start > 0)"""
     alpha_decay: float = setting(0.0, lo=0.0)
     """harmonic step decay alpha / (1 + t / alpha_decay), t = updates so far (0: constant;
     keep 0 for non-stationary worlds)"""
@@ -227,6 +235,11 @@ def _check_relations(c: CaseBasedConfig) -> None:
         raise ValueError(
             f"case-based replay_recent ({c.replay_recent}) must not exceed replay "
             f"({c.replay}): the recent replays are part of the tick's budget"
+        )
+    if c.alpha_start > 0 and c.alpha_hold + c.alpha_ramp == 0:
+        raise ValueError(
+            f"case-based alpha_start = {c.alpha_start!r} needs alpha_hold or alpha_ramp > 0 "
+            "(the learning steps it lasts); use alpha_start = 0 for a constant alpha"
         )
     if c.index_cell != 0 and c.index_cell < 1e-3:  # 0: the default cell
         raise ValueError(

@@ -58,6 +58,7 @@ def restore_learner_state(L, state) -> None:
         if signs & bit and L.config.shaped_gamma:
             L._see_sign(r)
     L.learn_params = L.learn_params._replace(gamma=L.gamma)
+    L._set_alpha()  # alpha_start: the step size at the restored step count
     if "value_bound" in state:
         vb = np.asarray(state["value_bound"], dtype=np.float64)
         on = L._bound_in > 0

@@ -1,0 +1,79 @@
+"""A larger step size while young (alpha_start, alpha_hold, alpha_ramp): the schedule, the
+learning it gives, saved and restored, validated."""
+
+import numpy as np
+import pytest
+from drivers import car_learner, drive
+
+from navbot.learners.case_based import CaseBasedConfig
+from navbot.learners.case_based_anneal import EVERY, StepAnneal
+
+PLAN = {"preset": "planning", "replay": 4, "value_average": 0, "alpha": 0.1}
+
+
+def walk(L, s, n):
+    """``n`` fixed transitions from ``s`` (the same for every learner)."""
+    for i in range(n):
+        s2 = s + np.array([0.002, 0.0003 * (-1) ** (i // 7)])
+        L.learn(s, i % 3, -1.0, s2, False)
+        s = s2
+
+
+def test_the_schedule_holds_then_falls_linearly_in_steps_of_every():
+    a = StepAnneal(0.3, 0.1, 10 * EVERY, 20 * EVERY)
+    assert a.alpha(0) == a.alpha(10 * EVERY - 1) == 0.3
+    assert a.alpha(20 * EVERY) == pytest.approx(0.2)
+    assert a.alpha(20 * EVERY + EVERY - 1) == a.alpha(20 * EVERY)  # constant between changes
+    assert a.alpha(30 * EVERY) == a.alpha(10**9) == 0.1
+    a.at(30 * EVERY - 1)
+    assert a.next == 30 * EVERY
+    a.at(30 * EVERY)
+    assert a.next > 10**15  # finished: never recomputed again
+
+
+def test_young_steps_learn_as_alpha_start_then_as_alpha():
+    hold = 2 * EVERY
+    w0, a = car_learner({**PLAN, "alpha_start": 0.3, "alpha_hold": hold})
+    w1, b = car_learner({**PLAN, "alpha": 0.3})
+    drive(w0, a, hold, seed=3)
+    drive(w1, b, hold, seed=3)
+    n = a.cases.n
+    assert b.cases.n == n and np.array_equal(a.cases.Q[:n], b.cases.Q[:n])
+    assert a.learn_params.alpha == 0.1  # the hold is over
+    # from here on it learns as alpha = 0.1 does, from the same state
+    w2, c = car_learner(PLAN)
+    c.set_state(a.get_state())
+    s = np.array([-0.6, 0.0])
+    walk(a, s, 100)
+    walk(c, s, 100)
+    walk(b, s, 100)
+    assert np.array_equal(a.cases.Q[: a.cases.n], c.cases.Q[: c.cases.n])
+    assert not np.array_equal(a.cases.Q[: a.cases.n], b.cases.Q[: b.cases.n])
+
+
+def test_a_learner_restored_mid_ramp_continues_on_the_schedule_bit_for_bit():
+    cfg = {**PLAN, "alpha_start": 0.4, "alpha_hold": 50, "alpha_ramp": 700}
+    w0, a = car_learner(cfg)
+    drive(w0, a, 300, seed=3, fused=False)
+    w1, b = car_learner(cfg)
+    b.set_state(a.get_state())
+    assert b.learn_params.alpha == a.learn_params.alpha
+    assert 0.1 < a.learn_params.alpha < 0.4
+    s = np.array([-0.5, 0.01])
+    walk(a, s, 3 * EVERY)
+    walk(b, s, 3 * EVERY)
+    assert b.learn_params.alpha == a.learn_params.alpha
+    assert np.array_equal(a.cases.Q[: a.cases.n], b.cases.Q[: b.cases.n])
+    # off (the field default): alpha throughout
+    w2, c = car_learner(PLAN)
+    drive(w2, c, 300, seed=3)
+    assert c.learn_params.alpha == 0.1
+
+
+def test_alpha_start_is_validated():
+    with pytest.raises(ValueError, match="alpha_start"):
+        CaseBasedConfig(alpha_start=0.3)  # lasts no learning step
+    with pytest.raises(ValueError, match="alpha_start"):
+        CaseBasedConfig(alpha_start=-0.1, alpha_hold=10)
+    with pytest.raises(ValueError, match="alpha_hold"):
+        CaseBasedConfig(alpha_start=0.3, alpha_hold=-1)
