@@ -23,8 +23,11 @@ from navbot.learners.casebase_kernels import (
     _action_weights,
     _argmax,
     _best_action,
+    _best_action_at,
     _bucket_of,
+    _grid_best,
     _qbar,
+    _qbar_at,
     _query,
     _store,
     _to_z,
@@ -281,22 +284,28 @@ def _learn_step(ca, cp, ag, ap, lp, s, an, r, s2, terminal, replay):
 
 
 @njit(cache=True)
-def _apply(ca, ag, ap, lp, ids, w, k, ww, ids2, w2, k2, ww2, uu, r, terminal, replay):  # noqa: C901 numba kernel
+def _apply(ca, ag, ap, lp, ids, w, k, ww, ids2, w2, k2, ww2, uu, r, terminal, replay):
     """The TD update of one transition given its active sets (weights ``w``/``w2``, their
     squared norms ``ww``/``ww2``) and the action weights ``u = ag.buf[0]`` (squared norm
-    ``uu``); returns delta."""
-    Q = ca.Q
-    last = ca.last
-    m = ca.meta[0]
+    ``uu``); returns delta. ``_update`` on the bundles' arrays."""
+    return _update(ca.Q, ca.last, ca.meta[0], ag.grid, ag.U, ag.spacing, ag.buf, ap, lp,
+                   ids, w, 0, k, ww, ids2, w2, 0, k2, ww2, uu, r, terminal, replay)  # fmt: skip
+
+
+@njit(cache=True)
+def _update(Q, last, m, grid, U, spacing, buf, ap, lp, I, W, off, k, ww, I2, W2, off2, k2,  # noqa: C901 numba kernel
+            ww2, uu, r, terminal, replay):  # fmt: skip
+    """``_apply`` on plain arrays, the active sets at ``I[off:off + k]`` (weights ``W``)
+    and ``I2[off2:off2 + k2]`` (``W2``): the replay loop calls it with the cache's arena
+    and no struct field read (each costs a reference count pair)."""
     N = Q.shape[1]
-    buf = ag.buf
     u = buf[0]
     u2 = buf[1]
     qb = buf[2]
     qg = buf[3]
     an2 = buf[_BEST]
     trial = buf[6]
-    _qbar(Q, ids, w, k, qb)
+    _qbar_at(Q, I, W, off, k, qb)
     qsa = lp.q_default
     if k > 0:
         qsa = 0.0
@@ -309,10 +318,13 @@ def _apply(ca, ag, ap, lp, ids, w, k, ww, ids2, w2, k2, ww2, uu, r, terminal, re
         c = 0.0
     if not terminal:
         if k2 > 0:
-            _qbar(Q, ids2, w2, k2, qb)
-            _b, boot = _best_action(qb, ag, ap, qg, u2, an2, trial)
+            _qbar_at(Q, I2, W2, off2, k2, qb)
+            if ap.refine:
+                _b, boot = _best_action_at(qb, grid, U, spacing, ap, qg, u2, an2, trial)
+            else:
+                _b, boot = _grid_best(qb, grid, U, qg, an2)
             if c != 0.0 or lp.normalize == 2:  # only the residual terms use u'
-                uu2 = _action_weights(an2, ag.grid, ap.inv2a2, u2)
+                uu2 = _action_weights(an2, grid, ap.inv2a2, u2)
         else:
             boot = lp.q_default
     gamma = lp.gamma
@@ -324,14 +336,14 @@ def _apply(ca, ag, ap, lp, ids, w, k, ww, ids2, w2, k2, ww2, uu, r, terminal, re
     elif lp.normalize == 2:
         # |g - c g'|^2 with g.g' = (sum over common cases w_i w'_i) (u . u')
         common = 0.0
-        p = 0
-        q = 0
-        while p < k and q < k2:
-            if ids[p] == ids2[q]:
-                common += w[p] * w2[q]
+        p = off
+        q = off2
+        while p < off + k and q < off2 + k2:
+            if I[p] == I2[q]:
+                common += W[p] * W2[q]
                 p += 1
                 q += 1
-            elif ids[p] < ids2[q]:
+            elif I[p] < I2[q]:
                 p += 1
             else:
                 q += 1
@@ -345,18 +357,18 @@ def _apply(ca, ag, ap, lp, ids, w, k, ww, ids2, w2, k2, ww2, uu, r, terminal, re
         step = lp.alpha * delta / norm
         if lp.alpha_decay > 0.0:
             step /= 1.0 + m.updates / lp.alpha_decay
-        for p in range(k):
-            i = ids[p]
-            a = step * w[p]
+        for p in range(off, off + k):
+            i = I[p]
+            a = step * W[p]
             for j in range(N):
                 Q[i, j] += a * u[j]
             if not replay:
                 last[i] = m.tick
         if c != 0.0:
             step2 = step * c
-            for p in range(k2):
-                i = ids2[p]
-                a = step2 * w2[p]
+            for p in range(off2, off2 + k2):
+                i = I2[p]
+                a = step2 * W2[p]
                 for j in range(N):
                     Q[i, j] -= a * u2[j]
     if not replay:
@@ -393,12 +405,10 @@ def _greedy_at(Q, ids, w, k, ag, ap, lp):
 
 
 @njit(cache=True)
-def _replay_entry(ca, cp, ag, ap, lp, mem, e):
-    """Replay remembered transition ``e``: the online update without a new case, with its
-    active sets at s and s' from the cache while no case was stored or evicted within
-    tau_s of either since they were cached (the case base's change clock). The cached ids
-    and weights are the ones a query would give, so the result is the same bit for bit.
-    Returns the case rows the update read (the sizes of both active sets)."""
+def _replay_miss(ca, cp, ag, ap, lp, mem, e):
+    """Replay remembered transition ``e`` (the online update without a new case) without a
+    valid cache entry: query both active sets, cache them (when the arena has room) and
+    update. Returns the case rows the update read (the sizes of both active sets)."""
     terminal = mem.TT[e]
     A = mem.AI.size
     if A == 0:
@@ -406,21 +416,6 @@ def _replay_entry(ca, cp, ag, ap, lp, mem, e):
                                     mem.TS2[e], terminal, True)  # fmt: skip
         return k + k2
     uu = _action_weights(mem.TA[e], ag.grid, ap.inv2a2, ag.buf[0])
-    ct = mem.CT[e]
-    off = mem.COFF[e]
-    k = mem.CK[e, 0]
-    k2 = mem.CK[e, 1]
-    if (
-        ct >= ca.clock[1]
-        and ca.btime[mem.CB[e, 0]] <= ct
-        and (terminal or ca.btime[mem.CB[e, 1]] <= ct)
-        and mem.ahead[0] - off <= A
-    ):
-        pos = off % A
-        _apply(ca, ag, ap, lp, mem.AI[pos : pos + k], mem.AW[pos : pos + k], k, mem.CW[e, 0],
-               mem.AI[pos + k : pos + k + k2], mem.AW[pos + k : pos + k + k2], k2, mem.CW[e, 1],
-               uu, mem.TR[e], terminal, True)  # fmt: skip
-        return k + k2
     if not _to_z(mem.TS[e], ca.low, ca.factor, ca.z):
         return 0
     k = _query(ca, cp, ca.z, ca.ids, ca.d2)
@@ -469,23 +464,55 @@ def _replay(ca, cp, ag, ap, lp, mem, pp, n_recent, n_random, work):
     mm = mem.meta[0]
     done = 0
     L = mem.recent.size
-    avail = min(mm.rcur, L)
-    q0 = ca.qwork[0]
+    n_rec = max(0, min(n_recent + 1, mm.rcur, L) - 1)  # recent entries 1 .. n_rec back
+    qwork = ca.qwork
+    q0 = qwork[0]
     rows = 0
-    for i in range(1, min(n_recent + 1, avail)):
-        if work > 0 and rows + ca.qwork[0] - q0 >= work:
-            break
-        q = (mm.rcur - 1 - i) % L
-        e = mem.recent[q]
-        if mem.stamp[e] != mem.recent_stamp[q]:
-            continue  # overwritten or dropped since
-        rows += _replay_entry(ca, cp, ag, ap, lp, mem, e)
-        done += 1
-    for _ in range(n_random):
-        if mm.nf == 0 or (work > 0 and rows + ca.qwork[0] - q0 >= work):
-            break
-        e = mem.filled[_rand_below(mem.rng, mm.nf)]
-        rows += _replay_entry(ca, cp, ag, ap, lp, mem, e)
+    # the arrays a cache hit reads, out of the bundles once: every struct field read costs
+    # a reference count pair, about a tenth of a cached replay
+    Q, last, m = ca.Q, ca.last, ca.meta[0]
+    grid, U, spacing, buf = ag.grid, ag.U, ag.spacing, ag.buf
+    TT, TA, TR, CT, COFF = mem.TT, mem.TA, mem.TR, mem.CT, mem.COFF
+    CK, CB, CW, AI, AW, ahead = mem.CK, mem.CB, mem.CW, mem.AI, mem.AW, mem.ahead
+    clock, btime = ca.clock, ca.btime
+    recent, recent_stamp, stamp, filled, rng = (mem.recent, mem.recent_stamp, mem.stamp,
+                                                mem.filled, mem.rng)  # fmt: skip
+    A = AI.size
+    for t in range(n_rec + n_random):
+        if t < n_rec:  # the trajectory's previous transitions, newest first
+            if work > 0 and rows + qwork[0] - q0 >= work:
+                break
+            q = (mm.rcur - 2 - t) % L
+            e = recent[q]
+            if stamp[e] != recent_stamp[q]:
+                continue  # overwritten or dropped since
+        else:  # uniform draws
+            if mm.nf == 0 or (work > 0 and rows + qwork[0] - q0 >= work):
+                break
+            e = filled[_rand_below(rng, mm.nf)]
+        # replay e with its active sets at s and s' from the cache while no case was
+        # stored or evicted within tau_s of either since they were cached (the case base's
+        # change clock): the cached ids and weights are the ones a query would give, so
+        # the result is the same bit for bit
+        terminal = TT[e]
+        ct = CT[e]
+        off = COFF[e]
+        if (
+            A > 0
+            and ct >= clock[1]
+            and btime[CB[e, 0]] <= ct
+            and (terminal or btime[CB[e, 1]] <= ct)
+            and ahead[0] - off <= A
+        ):
+            uu = _action_weights(TA[e], grid, ap.inv2a2, buf[0])
+            k = CK[e, 0]
+            k2 = CK[e, 1]
+            pos = off % A
+            _update(Q, last, m, grid, U, spacing, buf, ap, lp, AI, AW, pos, k, CW[e, 0], AI,
+                    AW, pos + k, k2, CW[e, 1], uu, TR[e], terminal, True)  # fmt: skip
+            rows += k + k2
+        else:
+            rows += _replay_miss(ca, cp, ag, ap, lp, mem, e)
         done += 1
     mm.replays += done
     return done

@@ -251,17 +251,24 @@ def _weights(d2s, k, inv2s2, w):
     return _normalized_exp(d2s, k, m, inv2s2, w)
 
 
-@njit(cache=True)
-def _qbar(Q, ids, w, k, out):
-    """``out_j = sum_i w_i q_ij``: the state-interpolated case values."""
+@njit(cache=True, inline="always")
+def _qbar_at(Q, ids, w, off, k, out):
+    """``out_j = sum_i w_i q_ij`` over the k active cases ``ids[off:off + k]`` with weights
+    ``w[off:off + k]`` (offsets instead of slices: no array view per call)."""
     N = Q.shape[1]
     for j in range(N):
         out[j] = 0.0
-    for p in range(k):
+    for p in range(off, off + k):
         i = ids[p]
         wp = w[p]
         for j in range(N):
             out[j] += wp * Q[i, j]
+
+
+@njit(cache=True)
+def _qbar(Q, ids, w, k, out):
+    """``out_j = sum_i w_i q_ij``: the state-interpolated case values."""
+    _qbar_at(Q, ids, w, 0, k, out)
 
 
 @njit(cache=True)
@@ -289,7 +296,7 @@ def _q_at(qbar, an, grid, inv2a2, u):
     return v
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _grid_q(qbar, U, out):
     """Q at every grid action: ``out_k = sum_j U[k, j] qbar_j``."""
     N = U.shape[0]
@@ -300,7 +307,7 @@ def _grid_q(qbar, U, out):
         out[a] = v
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _argmax(x):
     b = 0
     for j in range(1, x.size):
@@ -309,11 +316,30 @@ def _argmax(x):
     return b
 
 
+@njit(cache=True, inline="always")
+def _grid_best(qbar, grid, U, qg, an):
+    """The best grid action at interpolated case values ``qbar``: Q over the grid into
+    ``qg``, the action into ``an``; returns ``(grid index, value)`` (inlined: a call costs
+    about as much as this)."""
+    _grid_q(qbar, U, qg)
+    b = _argmax(qg)
+    for t in range(grid.shape[1]):
+        an[t] = grid[b, t]
+    return b, qg[b]
+
+
 @njit(cache=True)
 def _best_action(qbar, ag, ap, qg, u, an, trial):
+    """Best action at a state with interpolated case values ``qbar``: ``_best_action_at``
+    of the action grid's arrays ``ag`` (``grid``, ``U``, ``spacing``)."""
+    return _best_action_at(qbar, ag.grid, ag.U, ag.spacing, ap, qg, u, an, trial)
+
+
+@njit(cache=True)
+def _best_action_at(qbar, grid, U, spacing, ap, qg, u, an, trial):
     """Best action at a state with interpolated case values ``qbar``.
 
-    ``ag`` holds the action grid (``grid``, ``U``, ``spacing``), ``ap`` its constants
+    ``grid``, ``U``, ``spacing`` are the action grid's arrays, ``ap`` its constants
     (``inv2a2``, ``refine``, ``iters``). Grid argmax first (N^2 multiply-adds through U).
     With ``refine`` (continuous actions), coordinate-wise golden-section search on
     ``Q(s, a) = sum_j u_j(a) qbar_j`` inside one grid spacing of the best grid point (one
@@ -322,16 +348,10 @@ def _best_action(qbar, ag, ap, qg, u, an, trial):
     The refined point is kept only if it beats the grid point. Writes the normalized
     action into ``an``; returns ``(grid index, value)``.
     """
-    grid = ag.grid
-    spacing = ag.spacing
     inv2a2 = ap.inv2a2
     iters = ap.iters
-    _grid_q(qbar, ag.U, qg)
-    b = _argmax(qg)
-    best = qg[b]
+    b, best = _grid_best(qbar, grid, U, qg, an)
     ka = grid.shape[1]
-    for t in range(ka):
-        an[t] = grid[b, t]
     if not ap.refine:
         return b, best
     gr = 0.6180339887498949
