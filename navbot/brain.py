@@ -187,7 +187,10 @@ class NavBrain:
             self.config.learner, obs_space, act_space, self.config.learner_config, self.seed
         )
         # learn(s, a, r, s', False) + act(s') in one call, where the learner has it
-        self._fused = getattr(self.learner, "learn_act", None)
+        # (a learner may take NavBrain's checked copies as they are: _learn_act_owned)
+        self._fused = getattr(self.learner, "_learn_act_owned", None) or getattr(
+            self.learner, "learn_act", None
+        )
         self._discrete = isinstance(act_space, Discrete)
         # trace learners: select the agent's memory before each learn/act/end_episode
         self._per_agent = bool(getattr(self.learner, "agent_memory", False))

@@ -627,3 +627,38 @@ def test_high_dimensional_observations():
         with pytest.raises(ValueError, match="finite|shape"):
             brain.act(bad)
     assert brain.stats()["ticks"] == 2
+
+
+@pytest.mark.parametrize(
+    "world, cfg",
+    [
+        ("mountain-car", {"preset": "planning", "epsilon_when": "always"}),
+        ("mountain-car", {"preset": "model-free", "epsilon": 0.2}),
+        ("mountain-car-continuous", {"preset": "planning", "action_bins": 3}),
+    ],
+)
+def test_tick_on_the_brains_checked_copies_equals_learn_act(world, cfg):
+    """NavBrain's tick hands its own checked copies to the learner (_learn_act_owned):
+    the same actions, values and random draws as through learn_act's checks."""
+    from navbot.worlds import make_world
+
+    w = make_world(world)
+    brains = [NavBrain(w.observation_space, w.action_space, {"learner_config": cfg}, seed=5)
+              for _ in range(2)]  # fmt: skip
+    brains[1]._fused = brains[1].learner.learn_act
+    acts = [[], []]
+    for b, out in zip(brains, acts):
+        obs, _ = w.reset(seed=2)
+        for _ in range(400):
+            a = b.act(obs)
+            out.append(np.asarray(a, dtype=np.float64))
+            obs, r, term, trunc, _ = w.step(a)
+            b.reward(r, terminal=term, truncated=trunc)
+            if term or trunc:
+                obs, _ = w.reset()
+    np.testing.assert_array_equal(np.array(acts[0]), np.array(acts[1]))
+    A, B = (b.learner for b in brains)
+    n = A.cases.n
+    assert n == B.cases.n and n > 10
+    np.testing.assert_array_equal(A.cases.Q[:n], B.cases.Q[:n])
+    assert A.rng.random() == B.rng.random()

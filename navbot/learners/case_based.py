@@ -254,8 +254,11 @@ class CaseBasedLearner(CaseBasedInputs, Learner):
 
     def _epsilon(self) -> float:
         c = self.config
-        if c.epsilon_decay == 0.0 and c.epsilon_when == "always":
-            return c.epsilon  # what epsilon_at gives, without reading the counters
+        if c.epsilon_when == "always":
+            if c.epsilon_decay == 0.0:
+                return c.epsilon  # what epsilon_at gives, without reading the counters
+        elif not self._r_hi > (1.0 - c.gamma) * c.q_default:
+            return 0.0  # epsilon_at's pessimistic wait, without its call
         return c.epsilon_at(int(self.cases.meta_i[2]), self._r_hi)
 
     # -- the Learner interface --------------------------------------------------------
@@ -443,7 +446,25 @@ class CaseBasedLearner(CaseBasedInputs, Learner):
         Same result, same random draws as the two calls; returns the next action.
         """
         s, an, reward, s2 = self._transition(state, action, reward, next_state)
-        if self._signs != 3 and self.config.shaped_gamma:
+        return self._fused_tick(s, an, reward, s2, explore)
+
+    def _learn_act_owned(self, s, action, reward: float, s2, explore: bool = True):
+        """``learn_act`` for a caller whose inputs are already checked (NavBrain's tick):
+        ``s``/``s2`` its own float64 C-contiguous writeable arrays of the state's shape
+        (finiteness is checked in the kernel), ``reward`` a finite float, ``action`` one
+        this learner returned. Skips ``_transition``'s checks, nothing else."""
+        if not self._r_lo <= reward <= self._r_hi:
+            self._widen(reward)
+        cb = self.cases
+        cap = cb.Z.shape[0]
+        if cb.meta_i[0] >= cap or self._mem_cap != cap:
+            self._grow()
+        return self._fused_tick(s, self._norm_action(action), reward, s2, explore)
+
+    def _fused_tick(self, s, an, reward: float, s2, explore: bool):
+        """The fused tick on checked inputs (``learn_act`` after ``_transition``)."""
+        c = self.config
+        if self._signs != 3 and c.shaped_gamma:
             self._see_sign(reward)
         cb = self.cases
         # one struct of every bundle (rebuilt when one is replaced), called through the
@@ -468,8 +489,10 @@ class CaseBasedLearner(CaseBasedInputs, Learner):
             # or from the averaged values
             idx, an, _ = self._greedy(s2[None], self._out1, not explore)
             return self._finish_act(int(idx[0]), an[0], explore)
-        if self.discrete and not (explore and self.config.epsilon > 0):
-            return b  # what _finish_act returns then, without its call and buffer view
+        if self.discrete:  # what _finish_act returns, without its call
+            if explore and c.epsilon > 0 and self.rng.random() < self._epsilon():
+                return int(self.rng.integers(self.n_actions))
+            return b
         return self._finish_act(b, self.buf[_BEST], explore)
 
     def _finish_act(self, idx: int, an: np.ndarray, explore: bool):

@@ -283,7 +283,7 @@ def _learn_step(ca, cp, ag, ap, lp, s, an, r, s2, terminal, replay):
     return delta, 0, k, k2
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _apply(ca, ag, ap, lp, ids, w, k, ww, ids2, w2, k2, ww2, uu, r, terminal, replay):
     """The TD update of one transition given its active sets (weights ``w``/``w2``, their
     squared norms ``ww``/``ww2``) and the action weights ``u = ag.buf[0]`` (squared norm
