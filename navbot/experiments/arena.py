@@ -156,6 +156,7 @@ ARENA_METRICS = {
     "recovery_goals_level",
     "astar_success_loss",
     "astar_time_change",
+    "shielded",
 }
 
 
@@ -309,6 +310,8 @@ def _seed_values(vals: dict[str, list], r: dict) -> None:
     vals["minutes_to_floor"].append(s["minutes_to_floor"])
     vals["mean_time"].append(s.get("final_mean_time"))
     vals["time_ratio"].append(s.get("time_ratio"))
+    if s.get("final_shielded") is not None:
+        vals["shielded"].append(s["final_shielded"])
     for k in (
         "recovery_goals",
         "recovery_minutes",

@@ -173,6 +173,8 @@ def evaluate(
                 elif first[i] is not None:
                     paths[i].append([round(float(p[0]), 3), round(float(p[1]), 3)])
     out = goal_metrics(world.records, world.config.timeout_factor)
+    over, decisions = (int(x) for x in world.shield_stats)
+    out["shielded"] = over / decisions if decisions else None  # None: no shield decisions
     if paths is not None:
         done = {(r["bot"], r["goal_id"]): r["reached"] for r in world.records}
         first = goal_ids

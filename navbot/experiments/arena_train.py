@@ -13,7 +13,9 @@ straight-at-the-goal reference. Per evaluation:
 
 - ``success``: fraction of goals reached within 3x their lower bound (the goal timeout);
 - ``efficiency``: median of time-to-goal / lower bound over the reached goals;
-- ``collisions_per_min``: new wall contacts per bot per simulated minute.
+- ``collisions_per_min``: new wall contacts per bot per simulated minute;
+- ``shielded`` (with ``shield``): the share of the evaluation's decisions the shield
+  overrode (``train_shielded``: of all training decisions so far).
 
 A floor (``floor_success``, ``floor_efficiency``) is met by an evaluation when both hold.
 ``minutes_to_floor`` is the first evaluation time that meets it; after a change at
@@ -60,6 +62,8 @@ ROW_FIELDS = (
     "astar_efficiency",
     "astar_collisions_per_min",
     "items",
+    "shielded",
+    "train_shielded",
 )
 
 
@@ -203,6 +207,8 @@ def train_arena(run: ArenaRun, seed: int, report: Callable[[float], None] | None
                 "astar_mean_time": base.get("mean_time"),
                 "tuned_mean_time": baselines.get(phase, {}).get("astar_tuned", {}).get("mean_time"),
                 "items": int(_items(brain.stats())),
+                "shielded": res["shielded"],
+                "train_shielded": _share(world.shield_stats),
             }
         )
 
@@ -247,6 +253,7 @@ def summarize(rows: list[dict], run: ArenaRun, change_minutes: float | None) -> 
         "final_mean_time": final.get("mean_time"),
         "time_ratio": ratio(final.get("mean_time"), final.get("astar_mean_time")),
         "tuned_time_ratio": ratio(final.get("mean_time"), final.get("tuned_mean_time")),
+        "final_shielded": final.get("shielded"),
     }
     if change_minutes is not None:
         before = [r for r in rows if r["minutes"] <= change_minutes]
@@ -304,6 +311,11 @@ def _baselines(run: ArenaRun, layout: dict, pairs: list, seed: int) -> dict:
         gains, best, _ = tune(score, grid_for(run.world.get("body", "disc")))
         out["astar_tuned"] = {**best, "gains": gains}
     return out
+
+
+def _share(stats) -> float | None:
+    over, decisions = (int(x) for x in stats)
+    return over / decisions if decisions else None
 
 
 def _items(stats: dict) -> int:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from navbot.worlds.arena.options import OPTIONS
+from navbot.worlds.arena.options import DEFAULT_OPTIONS, OPTIONS
 
 __all__ = ["ArenaConfig", "EXTRA_CHANNELS"]
 
@@ -77,12 +77,17 @@ class ArenaConfig:
     control: str = "direct"
     """direct: the action is the body's command; options: a Discrete choice among the
     hand-written local options of ``options.OPTIONS`` (option 0 chases the waypoint)"""
-    options: list = field(default_factory=lambda: list(OPTIONS))
+    options: list = field(default_factory=lambda: list(DEFAULT_OPTIONS))
     """options: the ones the learner chooses among (names of ``options.OPTIONS``), the
-    first the default an unseen state takes"""
+    first the default an unseen state takes (default: the first six, without arrive)"""
     option_cost: float = 0.0
     """options: reward subtracted for each decision that picks an option other than 0 (a
     deliberation cost: deviate from chasing only where the learned gain pays for it)"""
+    shield: bool = False
+    """options: a hand-written safety layer overrides the chosen option where the bot could
+    no longer stop short of the wall its velocity sweeps into (see ``options``)"""
+    shield_margin: float = 0.05
+    """shield: the distance (m) it keeps in hand beyond the stopping distance"""
     extra_obs: list = field(default_factory=list)
     """extra inputs: grip, slope (2: ground push), ahead (rise 1 m ahead), current (2), turn"""
     car_engine: float = 6.0
@@ -116,6 +121,10 @@ class ArenaConfig:
                 f"got {self.options!r}"
             )
         self.options = list(self.options)
+        if not isinstance(self.shield, bool):
+            raise ValueError(f"arena shield must be true or false, got {self.shield!r}")
+        if self.shield and self.control != "options":
+            raise ValueError("arena shield needs control = 'options' (it guards the options)")
         if not isinstance(self.extra_obs, list | tuple) or not all(
             ch in EXTRA_CHANNELS for ch in self.extra_obs
         ):
@@ -165,7 +174,8 @@ class ArenaConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not (0 < v < math.inf):
                 raise ValueError(f"arena {name} must be a finite number > 0, got {v!r}")
-        nonneg = ("goal_min_dist", "plan_margin", "time_cost", "ray_spread_deg", "hint_sight")
+        nonneg = ("goal_min_dist", "plan_margin", "time_cost", "ray_spread_deg", "hint_sight",
+                  "shield_margin")  # fmt: skip
         for name in (*nonneg, "option_cost"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not (0 <= v < math.inf):

@@ -15,10 +15,20 @@ Disc options, in the waypoint frame (x at the waypoint), as the action ``(a_x, a
   into turning the velocity, none into speeding up: ice corners);
 - ``brake``: a zero command (all the grip stops the bot);
 - ``avoid``: chase plus the A*+steering's push away from walls along the rays;
+- ``arrive``: at the waypoint able to stop there: ``sqrt(2 b d)`` for the distance ``d``
+  left and ``b`` as in ``corner`` (capped at the top speed; on ground that is chasing);
 - ``corner``: at the waypoint, slow enough for the turn to the next one: the speed of a
   turn of angle ``a``, ``(1 - a / pi)`` of the top speed, plus what braking at
   ``b`` sheds over the distance ``d`` left, ``sqrt(v_c^2 + 2 b d)``, where ``b`` is
   ``CORNER_BRAKE`` of the grip under the bot (``max_accel`` times the surface's grip).
+
+The **shield** (``shield = true``) is a hand-written safety layer under the options: at
+every decision it sweeps each bot's disc along its velocity and, where the wall ahead is
+nearer (along its normal) than the bot can stop at the grip under it, allowing one
+decision's worth of further approach, it overrides the chosen option: a disc keeps its
+speed along the wall and spends all its grip on the speed into it; a car brakes (its
+steering kept). The learner still chooses everywhere and learns from the shielded outcome;
+``Arena.shield_stats`` counts (overridden, decisions).
 
 Car options, as ``(throttle, steer)`` from ``car_controls`` aimed at the waypoint: ``chase``
 (full throttle, pure pursuit), ``corner`` (as above), ``ease`` (half the top speed),
@@ -32,15 +42,20 @@ import math
 import numpy as np
 
 from navbot.spaces import check_array
+from navbot.worlds.arena.sensors import sweep
 
-__all__ = ["OPTIONS", "body_actions", "option_actions"]
+__all__ = ["DEFAULT_OPTIONS", "OPTIONS", "body_actions", "contact_margin", "option_actions"]
 
-OPTIONS = ("chase", "corner", "ease", "hold", "brake", "avoid")
-CHASE, CORNER, EASE, HOLD, BRAKE, AVOID = range(len(OPTIONS))
+OPTIONS = ("chase", "corner", "ease", "hold", "brake", "avoid", "arrive")
+CHASE, CORNER, EASE, HOLD, BRAKE, AVOID, ARRIVE = range(len(OPTIONS))
+DEFAULT_OPTIONS = OPTIONS[:6]  # the options a config gets unless it lists its own
 
 CORNER_BRAKE = 0.8  # the corner option plans its braking at this fraction of the grip under it
 AVOID_RANGE = 1.0  # m: walls nearer than this along a ray push the avoid option away
 AVOID_GAIN = 1.0  # push at zero clearance, in units of the top speed
+ARRIVE_BRAKE = 1.0  # arrive brakes at the full grip (the shield keeps the margin)
+SWEEP_PAD = 0.05  # m: the shield sweeps a disc this much wider than the bot (a near miss
+# at speed becomes a contact once the velocity turns toward the waypoint past the obstacle)
 
 
 def body_actions(world, actions) -> tuple[np.ndarray, np.ndarray | None]:
@@ -76,7 +91,89 @@ def option_actions(world, options: np.ndarray) -> np.ndarray:
         out = _car_actions(world, code, pos, tgt, ex, norm, top)
     else:
         out = _disc_actions(world, code, pos, tgt, ex, norm, top)
+    if world.config.shield:
+        _shield(world, out, pos, ex, top)
     return np.clip(out, -1.0, 1.0)
+
+
+def contact_margin(world, pos: np.ndarray, vel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per bot: (the normal gap to a wall its velocity ``vel`` sweeps into minus what it
+    needs to stop short of it, in m (inf: no such wall), and the shield's velocity: ``vel``
+    without its components into the walls it cannot stop for). "Needs to stop": one more
+    decision accelerating into the wall at the grip under it, then braking at that grip.
+    Two sweeps: along the velocity, then along it without its component into the first
+    wall (the slide along the first wall would meet a second one the first hit hides)."""
+    c, t = world.config, world.terrain
+    grip, _ = t.surface_at(pos)
+    b = c.max_accel * grip * (t.engine if c.body == "disc" else 1.0)
+    if c.body == "car":
+        b = np.minimum(b, c.car_brake)
+    m1, n1 = _sweep_margin(world, pos, vel, b)
+    u = np.where(np.isfinite(m1)[:, None], _along_wall(vel, n1), vel)
+    m2, n2 = _sweep_margin(world, pos, u, b)
+    m2 = np.where(np.isfinite(m1), m2, np.inf)
+    safe = np.where((m1 < 0)[:, None], _along_wall(vel, n1), vel)
+    safe = np.where((m2 < 0)[:, None], _along_wall(safe, n2), safe)
+    return np.minimum(m1, m2), safe
+
+
+def _sweep_margin(world, pos, vel, b) -> tuple[np.ndarray, np.ndarray]:
+    """(gap minus stopping need, the wall's normal) of one sweep along ``vel``."""
+    c = world.config
+    T = world.control_dt
+    s = np.hypot(vel[:, 0], vel[:, 1])
+    margin = np.full(len(pos), np.inf)
+    nrm = np.zeros((len(pos), 2))
+    moving = np.flatnonzero(s > 1e-3)
+    if moving.size == 0:
+        return margin, nrm
+    sm, bm = s[moving], b[moving]
+    reach = sm * T + (sm + bm * T) ** 2 / (2 * bm) + c.shield_margin + 0.5
+    dirs = vel[moving] / sm[:, None]
+    radius = c.bot_radius + SWEEP_PAD
+    dist, n = sweep(world.space, world._ray_filter, pos[moving], dirs, reach, radius)
+    vn = -np.sum(vel[moving] * n, axis=1)  # speed into the wall
+    hit = np.isfinite(dist) & (vn > 1e-6)
+    vn = np.maximum(vn, 0.0)
+    gap = np.where(hit, dist, 0.0) * vn / sm
+    need = vn * T + 0.5 * bm * T * T + (vn + bm * T) ** 2 / (2 * bm) + c.shield_margin
+    margin[moving] = np.where(hit, gap - need, np.inf)
+    nrm[moving] = n
+    return margin, nrm
+
+
+def _shield(world, out: np.ndarray, pos: np.ndarray, ex: np.ndarray, top: np.ndarray) -> None:
+    """Override ``out`` (in place) for the bots the shield stops (see the module notes)."""
+    c = world.config
+    vel = world.velocities()
+    margin, safe = contact_margin(world, pos, vel)
+    live = np.array([not b.idle for b in world.bots])
+    if c.body == "disc":  # the command's own velocity: into a wall the velocity misses?
+        a = np.clip(out, -1.0, 1.0)
+        cmd = (a[:, :1] * ex + a[:, 1:] * np.stack([-ex[:, 1], ex[:, 0]], axis=1)) * c.max_speed
+        cmd *= (top / np.maximum(np.hypot(cmd[:, 0], cmd[:, 1]) / c.max_speed, 1.0))[:, None]
+        grip, _ = world.terrain.surface_at(pos)
+        dv = cmd - vel
+        room = c.max_accel * grip * world.terrain.engine * world.control_dt
+        nxt = vel + dv * np.minimum(1.0, room / np.maximum(np.hypot(*dv.T), 1e-12))[:, None]
+        m3, cmd_safe = contact_margin(world, pos, nxt)
+        by_cmd = (m3 < 0) & (margin >= 0)
+        safe = np.where(by_cmd[:, None], cmd_safe - nxt + cmd, safe)
+        margin = np.minimum(margin, m3)
+    hit = (margin < 0) & live
+    world.shield_stats[0] += int(hit.sum())
+    world.shield_stats[1] += int(live.sum())
+    if not hit.any():
+        return
+    if c.body == "car":
+        fwd = np.array([[math.cos(b.body.angle), math.sin(b.body.angle)] for b in world.bots])
+        rolling = np.sum(vel * fwd, axis=1) > 0
+        out[hit & rolling, 0] = -1.0
+        out[hit & ~rolling, 0] = 0.0
+        return
+    u = safe / (c.max_speed * top[:, None])
+    out[hit, 0] = np.sum(u * ex, axis=1)[hit]
+    out[hit, 1] = (u[:, 1] * ex[:, 0] - u[:, 0] * ex[:, 1])[hit]
 
 
 def _disc_actions(world, code, pos, tgt, ex, norm, top) -> np.ndarray:
@@ -89,6 +186,8 @@ def _disc_actions(world, code, pos, tgt, ex, norm, top) -> np.ndarray:
     vel = world.velocities() if hold else None
     for i in hold:
         out[i, 0] = max(float(vel[i] @ ex[i]) / (vmax * float(top[i])), 0.0)
+    for i in np.flatnonzero(code == ARRIVE).tolist():
+        out[i, 0] = min(_arrive_speed(world, pos[i], float(norm[i])) / (vmax * top[i]), 1.0)
     for i in np.flatnonzero(code == CORNER).tolist():
         out[i, 0] = _corner_speed(world, i, pos[i], tgt[i], float(norm[i])) / (vmax * top[i])
     avoid = np.flatnonzero(code == AVOID)
@@ -120,6 +219,8 @@ def _car_actions(world, code, pos, tgt, ex, norm, top) -> np.ndarray:
             out[i] = car_controls(world, i, e * v, 2.0)
         elif k == EASE:
             out[i] = car_controls(world, i, e * vmax * 0.5, 2.0)
+        elif k == ARRIVE:
+            out[i] = car_controls(world, i, e * _arrive_speed(world, pos[i], float(norm[i])), 2.0)
         else:
             steer = car_controls(world, i, e * vmax, 2.0)[1]
             out[i] = (0.0 if k == HOLD else -1.0, steer)
@@ -155,3 +256,17 @@ def _corner_speed(world, i: int, pos: np.ndarray, way: np.ndarray, dist: float) 
     turn = math.acos(max(-1.0, min(1.0, cos)))
     v_c = vtop * (1.0 - turn / math.pi)
     return min(vtop, math.sqrt(v_c * v_c + 2.0 * brake * dist))
+
+
+def _along_wall(vel: np.ndarray, nrm: np.ndarray) -> np.ndarray:
+    """``vel`` without its component into the walls of unit normals ``nrm``."""
+    vn = np.maximum(-np.sum(vel * nrm, axis=1), 0.0)
+    return vel + vn[:, None] * nrm
+
+
+def _arrive_speed(world, pos: np.ndarray, dist: float) -> float:
+    """The arrive option's speed (m/s): able to stop within ``dist`` braking at
+    ``CORNER_BRAKE`` of the grip under ``pos``."""
+    grip = float(world.terrain.surface_at(pos[None])[0][0])
+    b = ARRIVE_BRAKE * world.config.max_accel * grip * world.terrain.engine
+    return math.sqrt(2.0 * b * dist)

@@ -21,7 +21,15 @@ import pymunk
 
 from navbot.worlds.arena.terrain import GRAVITY
 
-__all__ = ["basis", "cast_rays", "frame_axes", "observation_names", "observe", "ray_angles"]
+__all__ = [
+    "basis",
+    "cast_rays",
+    "frame_axes",
+    "observation_names",
+    "observe",
+    "ray_angles",
+    "sweep",
+]
 
 AHEAD = 1.0  # m: where the "ahead" input reads the height rise
 
@@ -94,6 +102,42 @@ def _raw_query(space: pymunk.Space):
         return out
 
     return first_alphas
+
+
+def sweep(
+    space: pymunk.Space,
+    flt: pymunk.ShapeFilter,
+    pos: np.ndarray,
+    dirs: np.ndarray,
+    lengths: np.ndarray,
+    radius: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Discs of ``radius`` swept from ``pos`` along unit ``dirs`` for ``lengths`` (m): the
+    distance (m) each travels to its first wall contact (inf: none within its length; 0:
+    touching already) and the wall's unit normal there (pointing away from the wall)."""
+    dist = np.full(len(pos), np.inf)
+    normal = np.zeros((len(pos), 2))
+    ends = pos + dirs * lengths[:, None]
+    try:
+        from pymunk._chipmunk import ffi, lib
+
+        cp_space, info, null = space._space, ffi.new("cpSegmentQueryInfo *"), ffi.NULL
+        query = lib.cpSpaceSegmentQueryFirst
+    except (ImportError, AttributeError):  # pragma: no cover - other pymunk layouts
+        query = None
+    for i, (start, end) in enumerate(zip(pos.tolist(), ends.tolist())):
+        if query is not None:
+            if query(cp_space, start, end, radius, flt, info) == null:
+                continue
+            alpha, nx, ny = info.alpha, info.normal.x, info.normal.y
+        else:  # pragma: no cover
+            hit = space.segment_query_first(start, end, radius, flt)
+            if hit is None:
+                continue
+            alpha, (nx, ny) = hit.alpha, hit.normal
+        dist[i] = alpha * float(lengths[i])
+        normal[i] = nx, ny
+    return dist, normal
 
 
 def frame_axes(world, idx: list[int], pos=None) -> tuple[np.ndarray, np.ndarray]:

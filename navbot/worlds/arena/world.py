@@ -113,6 +113,7 @@ class Arena(LayoutChanges):
         self._ray_filter = pymunk.ShapeFilter(mask=CAT_WALL)
         self.frame = 0
         self.goal_count = 0
+        self.shield_stats = np.zeros(2, dtype=np.int64)  # (overridden, decisions)
         self.records: list[dict] = []
         self.changes: list[dict] = []
         self._static: dict[str, list] = {}
