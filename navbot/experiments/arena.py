@@ -310,13 +310,12 @@ def _seed_values(vals: dict[str, list], r: dict) -> None:
     vals["minutes_to_floor"].append(s["minutes_to_floor"])
     vals["mean_time"].append(s.get("final_mean_time"))
     vals["time_ratio"].append(s.get("time_ratio"))
-    if s.get("final_shielded") is not None:
-        vals["shielded"].append(s["final_shielded"])
     for k in (
         "recovery_goals",
         "recovery_minutes",
         "success_after_change",
         "recovery_goals_level",
+        "shielded",
     ):
         if k in s:
             vals[k].append(s[k])

@@ -253,8 +253,9 @@ def summarize(rows: list[dict], run: ArenaRun, change_minutes: float | None) -> 
         "final_mean_time": final.get("mean_time"),
         "time_ratio": ratio(final.get("mean_time"), final.get("astar_mean_time")),
         "tuned_time_ratio": ratio(final.get("mean_time"), final.get("tuned_mean_time")),
-        "final_shielded": final.get("shielded"),
     }
+    if final.get("shielded") is not None:  # the shield's share of the final evaluation
+        out["shielded"] = final["shielded"]
     if change_minutes is not None:
         before = [r for r in rows if r["minutes"] <= change_minutes]
         after = [r for r in rows if r["minutes"] > change_minutes]

@@ -84,8 +84,8 @@ class ArenaConfig:
     """options: reward subtracted for each decision that picks an option other than 0 (a
     deliberation cost: deviate from chasing only where the learned gain pays for it)"""
     shield: bool = False
-    """options: a hand-written safety layer overrides the chosen option where the bot could
-    no longer stop short of the wall its velocity sweeps into (see ``options``)"""
+    """options, discs: a hand-written safety layer overrides the chosen option where the bot
+    could no longer stop short of the wall its velocity sweeps into (see ``options``)"""
     shield_margin: float = 0.05
     """shield: the distance (m) it keeps in hand beyond the stopping distance"""
     extra_obs: list = field(default_factory=list)
@@ -123,8 +123,11 @@ class ArenaConfig:
         self.options = list(self.options)
         if not isinstance(self.shield, bool):
             raise ValueError(f"arena shield must be true or false, got {self.shield!r}")
-        if self.shield and self.control != "options":
-            raise ValueError("arena shield needs control = 'options' (it guards the options)")
+        if self.shield and (self.control != "options" or self.body != "disc"):
+            raise ValueError(
+                "arena shield needs control = 'options' and body = 'disc' (it guards a disc's "
+                f"options), got control {self.control!r}, body {self.body!r}"
+            )
         if not isinstance(self.extra_obs, list | tuple) or not all(
             ch in EXTRA_CHANNELS for ch in self.extra_obs
         ):

@@ -16,19 +16,22 @@ Disc options, in the waypoint frame (x at the waypoint), as the action ``(a_x, a
 - ``brake``: a zero command (all the grip stops the bot);
 - ``avoid``: chase plus the A*+steering's push away from walls along the rays;
 - ``arrive``: at the waypoint able to stop there: ``sqrt(2 b d)`` for the distance ``d``
-  left and ``b`` as in ``corner`` (capped at the top speed; on ground that is chasing);
+  left, ``b`` the grip under the bot (capped at the top speed: on ground, beyond 0.4 m
+  from the waypoint, that is chasing);
 - ``corner``: at the waypoint, slow enough for the turn to the next one: the speed of a
   turn of angle ``a``, ``(1 - a / pi)`` of the top speed, plus what braking at
   ``b`` sheds over the distance ``d`` left, ``sqrt(v_c^2 + 2 b d)``, where ``b`` is
   ``CORNER_BRAKE`` of the grip under the bot (``max_accel`` times the surface's grip).
 
-The **shield** (``shield = true``) is a hand-written safety layer under the options: at
-every decision it sweeps each bot's disc along its velocity and, where the wall ahead is
-nearer (along its normal) than the bot can stop at the grip under it, allowing one
-decision's worth of further approach, it overrides the chosen option: a disc keeps its
-speed along the wall and spends all its grip on the speed into it; a car brakes (its
-steering kept). The learner still chooses everywhere and learns from the shielded outcome;
-``Arena.shield_stats`` counts (overridden, decisions).
+The **shield** (``shield = true``, discs) is a hand-written safety layer under the options:
+at every decision it sweeps each bot's disc (``SWEEP_PAD`` wider) along its velocity, along
+that velocity's slide past the first wall, and along the velocity the chosen option's
+command reaches in one decision; where a wall is nearer (along its normal) than the bot can
+stop at the grip under it after one more decision of accelerating into it, the chosen
+option is overridden: the bot keeps its speed along the wall and spends all its grip on the
+speed into it. The learner still chooses everywhere and learns from the shielded outcome;
+``Arena.shield_stats`` counts (overridden, decisions). Not for cars: braking with the
+steering kept, measured on the rink (2 seeds), lost goals and added contacts.
 
 Car options, as ``(throttle, steer)`` from ``car_controls`` aimed at the waypoint: ``chase``
 (full throttle, pure pursuit), ``corner`` (as above), ``ease`` (half the top speed),
@@ -103,11 +106,9 @@ def contact_margin(world, pos: np.ndarray, vel: np.ndarray) -> tuple[np.ndarray,
     decision accelerating into the wall at the grip under it, then braking at that grip.
     Two sweeps: along the velocity, then along it without its component into the first
     wall (the slide along the first wall would meet a second one the first hit hides)."""
-    c, t = world.config, world.terrain
+    t = world.terrain
     grip, _ = t.surface_at(pos)
-    b = c.max_accel * grip * (t.engine if c.body == "disc" else 1.0)
-    if c.body == "car":
-        b = np.minimum(b, c.car_brake)
+    b = world.config.max_accel * grip * t.engine
     m1, n1 = _sweep_margin(world, pos, vel, b)
     u = np.where(np.isfinite(m1)[:, None], _along_wall(vel, n1), vel)
     m2, n2 = _sweep_margin(world, pos, u, b)
@@ -148,28 +149,22 @@ def _shield(world, out: np.ndarray, pos: np.ndarray, ex: np.ndarray, top: np.nda
     vel = world.velocities()
     margin, safe = contact_margin(world, pos, vel)
     live = np.array([not b.idle for b in world.bots])
-    if c.body == "disc":  # the command's own velocity: into a wall the velocity misses?
-        a = np.clip(out, -1.0, 1.0)
-        cmd = (a[:, :1] * ex + a[:, 1:] * np.stack([-ex[:, 1], ex[:, 0]], axis=1)) * c.max_speed
-        cmd *= (top / np.maximum(np.hypot(cmd[:, 0], cmd[:, 1]) / c.max_speed, 1.0))[:, None]
-        grip, _ = world.terrain.surface_at(pos)
-        dv = cmd - vel
-        room = c.max_accel * grip * world.terrain.engine * world.control_dt
-        nxt = vel + dv * np.minimum(1.0, room / np.maximum(np.hypot(*dv.T), 1e-12))[:, None]
-        m3, cmd_safe = contact_margin(world, pos, nxt)
-        by_cmd = (m3 < 0) & (margin >= 0)
-        safe = np.where(by_cmd[:, None], cmd_safe - nxt + cmd, safe)
-        margin = np.minimum(margin, m3)
+    # the velocity the chosen command reaches in one decision: into a wall the velocity misses?
+    a = np.clip(out, -1.0, 1.0)
+    cmd = (a[:, :1] * ex + a[:, 1:] * np.stack([-ex[:, 1], ex[:, 0]], axis=1)) * c.max_speed
+    cmd *= (top / np.maximum(np.hypot(cmd[:, 0], cmd[:, 1]) / c.max_speed, 1.0))[:, None]
+    grip, _ = world.terrain.surface_at(pos)
+    dv = cmd - vel
+    room = c.max_accel * grip * world.terrain.engine * world.control_dt
+    nxt = vel + dv * np.minimum(1.0, room / np.maximum(np.hypot(*dv.T), 1e-12))[:, None]
+    m3, cmd_safe = contact_margin(world, pos, nxt)
+    by_cmd = (m3 < 0) & (margin >= 0)
+    safe = np.where(by_cmd[:, None], cmd_safe - nxt + cmd, safe)
+    margin = np.minimum(margin, m3)
     hit = (margin < 0) & live
     world.shield_stats[0] += int(hit.sum())
     world.shield_stats[1] += int(live.sum())
     if not hit.any():
-        return
-    if c.body == "car":
-        fwd = np.array([[math.cos(b.body.angle), math.sin(b.body.angle)] for b in world.bots])
-        rolling = np.sum(vel * fwd, axis=1) > 0
-        out[hit & rolling, 0] = -1.0
-        out[hit & ~rolling, 0] = 0.0
         return
     u = safe / (c.max_speed * top[:, None])
     out[hit, 0] = np.sum(u * ex, axis=1)[hit]
@@ -266,7 +261,7 @@ def _along_wall(vel: np.ndarray, nrm: np.ndarray) -> np.ndarray:
 
 def _arrive_speed(world, pos: np.ndarray, dist: float) -> float:
     """The arrive option's speed (m/s): able to stop within ``dist`` braking at
-    ``CORNER_BRAKE`` of the grip under ``pos``."""
+    ``ARRIVE_BRAKE`` of the grip under ``pos``."""
     grip = float(world.terrain.surface_at(pos[None])[0][0])
     b = ARRIVE_BRAKE * world.config.max_accel * grip * world.terrain.engine
     return math.sqrt(2.0 * b * dist)

@@ -1,0 +1,110 @@
+"""Fixed policies on an arena scenario's evaluation pairs: no learning, the same pairs.
+
+Each option alone (with and without the shield) and the A*+steering baseline, on the
+``eval_goals`` pairs of each seed that ``train_arena`` draws for that seed (the same world
+seed and evaluation seed), so their figures sit beside the learner's::
+
+    python3 -m navbot.experiments.arena_fixed scenarios/arena-ice.toml --seeds 10 \\
+        --policies arrive,arrive+shield,chase,chase+shield,astar --out runs/ice-fixed.json
+
+A policy is an option name of the scenario's world (``+shield``: with the shield on), or
+``astar`` (fixed gains) or ``straight`` (waypoint chasing). Prints the medians over seeds
+(min-max) of success, mean time (s), collisions per minute, efficiency and, with the
+shield, the share of decisions it overrode; ``--out`` writes every seed's figures as JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from navbot.experiments.arena_eval import eval_pairs, evaluate
+from navbot.worlds.arena import Arena
+
+__all__ = ["fixed_policies", "main"]
+
+FIELDS = ("success", "mean_time", "collisions_per_min", "efficiency", "shielded")
+
+
+def _policy(world_cfg: dict, name: str):
+    """(the world config, the evaluate policy) of one policy name."""
+    if name in ("astar", "straight"):
+        return world_cfg, name
+    option, _, extra = name.partition("+")
+    if extra not in ("", "shield"):
+        raise ValueError(f"policy {name!r}: expected an option name, optionally +shield")
+    options = world_cfg.get("options")
+    cfg = {**world_cfg, "shield": extra == "shield"}
+    names = Arena(dict(cfg), seed=0).config.options if options is None else options
+    if option not in names:
+        raise ValueError(f"policy {name!r}: {option!r} is not one of the world's options {names}")
+    k = list(names).index(option)
+    return cfg, lambda obs: np.full(len(obs), k)
+
+
+def fixed_policies(world_cfg: dict, policies: list[str], seeds: list[int], eval_goals: int,
+                   eval_bots: int) -> dict[str, list[dict]]:  # fmt: skip
+    """Per policy, one ``evaluate`` result per seed on that seed's evaluation pairs."""
+    out: dict[str, list[dict]] = {p: [] for p in policies}
+    built = {p: _policy(world_cfg, p) for p in policies}
+    for seed in seeds:
+        ss = np.random.SeedSequence(int(seed)).generate_state(3)
+        world_seed, _, eval_seed = (int(x) for x in ss)
+        world = Arena(dict(world_cfg), seed=world_seed)
+        pairs = eval_pairs(world, eval_goals, eval_seed)
+        for p, (cfg, pol) in built.items():
+            res = evaluate(cfg, world.layout, pairs, pol, eval_bots, eval_seed)
+            out[p].append({"seed": seed, **{k: res.get(k) for k in FIELDS}})
+    return out
+
+
+def _fmt(vals: list) -> str:
+    v = [x for x in vals if x is not None]
+    if not v:
+        return "-"
+    return f"{np.median(v):.3g} ({min(v):.3g}-{max(v):.3g})"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python3 -m navbot.experiments.arena_fixed",
+                                 description=__doc__.split("\n")[0])  # fmt: skip
+    ap.add_argument("scenario", help="an arena scenario file (its [world], eval_goals, eval_bots)")
+    ap.add_argument("--seeds", type=int, default=10, help="seeds 0..N-1 (default 10)")
+    ap.add_argument("--policies", default="chase,chase+shield,astar",
+                    help="comma-separated policy names (see the module notes)")  # fmt: skip
+    ap.add_argument("--out", help="write every seed's figures to this JSON file")
+    args = ap.parse_args(argv)
+    path = Path(args.scenario)
+    try:
+        raw = tomllib.loads(path.read_text())
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise SystemExit(f"{path}: cannot read the scenario ({exc})") from exc
+    if raw.get("kind") != "arena" or not isinstance(raw.get("world"), dict):
+        raise SystemExit(f"{path}: kind = 'arena' with a [world] table expected")
+    if args.seeds < 1:
+        raise SystemExit(f"--seeds must be >= 1, got {args.seeds}")
+    policies = [p for p in args.policies.split(",") if p]
+    goals, bots = int(raw.get("eval_goals", 40)), int(raw.get("eval_bots", 8))
+    try:
+        res = fixed_policies(raw["world"], policies, list(range(args.seeds)), goals, bots)
+    except ValueError as exc:
+        raise SystemExit(f"{path}: {exc}") from exc
+    print(f"{path.name}, {args.seeds} seeds, medians (min-max)")
+    print("policy | " + " | ".join(FIELDS))
+    for p, rows in res.items():
+        print(f"{p} | " + " | ".join(_fmt([r[k] for r in rows]) for k in FIELDS))
+    if args.out:
+        from navbot.io import atomic_write_bytes
+
+        doc = {"scenario": str(path), "seeds": args.seeds, "policies": res}
+        atomic_write_bytes(Path(args.out), json.dumps(doc, indent=1).encode())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

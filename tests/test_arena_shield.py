@@ -1,0 +1,98 @@
+"""The shield under the options and the arrive option (navbot.worlds.arena.options)."""
+
+import numpy as np
+import pytest
+
+from navbot.worlds.arena import Arena
+from navbot.worlds.arena.options import contact_margin, option_actions
+
+# a wall across the way on ice: the route turns over its top, so a bot coming fast along
+# +x at the wall's height overshoots into it unless it brakes in time
+WALL = {"name": "t", "size": [12, 8], "boxes": [{"name": "b", "rect": [7.0, 0.0, 8.0, 6.0]}],
+        "circles": [], "doors": [], "terrain": {"surface": "ice"}}  # fmt: skip
+
+
+def world(shield, layout=WALL, spawn=(2.0, 3.0), goal=(10.0, 2.0), v=(3.0, 0.0), **kw):
+    cfg = {"layout": layout, "n_bots": 1, "spawn": [list(spawn)], "route_hint": True,
+           "hint_sight": 3.0, "control": "options", "shield": shield,
+           "options": ["chase", "arrive"], **kw}  # fmt: skip
+    w = Arena(cfg)
+    w.set_goal(0, list(goal))
+    w.bots[0].body.velocity = v
+    return w
+
+
+def contacts(w, option, steps=60):
+    n = 0
+    for _ in range(steps):
+        w.step(np.array([option]))
+        n += w.bots[0].contacts
+    return n
+
+
+@pytest.mark.parametrize("option", [0, 1])
+def test_the_shield_stops_the_overshoot_into_the_wall_and_counts_its_overrides(option):
+    assert contacts(world(False), option) > 0
+    w = world(True)
+    assert contacts(w, option) == 0
+    over, decisions = w.shield_stats.tolist()
+    assert decisions == 60 and 0 < over < 60
+
+
+def test_the_shield_leaves_a_bot_alone_when_nothing_is_ahead():
+    open_ice = {**WALL, "boxes": []}
+    w = world(True, open_ice, goal=(10.0, 3.0))
+    a = option_actions(w, np.array([0]))
+    assert a.tolist() == [[1.0, 0.0]] and w.shield_stats.tolist() == [0, 1]
+    margin, safe = contact_margin(w, w.positions(), w.velocities())
+    assert margin[0] == np.inf and safe[0].tolist() == [3.0, 0.0]
+
+
+def test_the_shields_velocity_keeps_the_slide_along_the_wall_and_drops_the_speed_into_it():
+    open_ice = {**WALL, "boxes": []}
+    w = world(True, open_ice, spawn=(6.0, 7.3), goal=(10.0, 7.3))
+    vel = np.array([[3.0, 1.0]])  # 1 m/s toward the top wall, 0.3 m of gap: too late to stop
+    margin, safe = contact_margin(w, w.positions(), vel)
+    assert margin[0] < 0
+    assert safe[0] == pytest.approx([3.0, 0.0])
+    far = np.array([[3.0, 0.1]])  # 0.1 m/s toward it: room to stop
+    assert contact_margin(w, w.positions(), far)[0][0] > 0
+
+
+def test_arrive_is_the_chaser_on_ground_far_out_and_slower_on_ice_near_the_waypoint():
+    ground = {**WALL, "boxes": [], "terrain": {"surface": "ground"}}
+    w = world(False, ground, goal=(10.0, 3.0), v=(0.0, 0.0))
+    assert option_actions(w, np.array([1])).tolist() == option_actions(w, np.array([0])).tolist()
+    ice = world(False, {**WALL, "boxes": []}, spawn=(9.0, 3.0), goal=(10.0, 3.0), v=(0.0, 0.0))
+    v = option_actions(ice, np.array([1]))[0]
+    # able to stop within the 1 m left at ice's grip (12 * 0.2 m/s^2), of 1.6 x 3 m/s
+    assert v[0] == pytest.approx(np.sqrt(2 * 2.4 * 1.0) / 4.8) and v[1] == 0.0
+
+
+def test_a_bad_shield_setting_is_refused():
+    with pytest.raises(ValueError, match="shield must be true or false"):
+        world("yes")
+    with pytest.raises(ValueError, match="shield needs control = 'options'"):
+        Arena({"layout": WALL, "shield": True})
+    with pytest.raises(ValueError, match="body 'car'"):
+        world(True, body="car")
+    with pytest.raises(ValueError, match="shield_margin must be a finite number >= 0"):
+        world(True, shield_margin=-1.0)
+
+
+def test_the_default_options_are_the_six_without_arrive():
+    w = Arena({"layout": WALL, "route_hint": True, "control": "options"})
+    assert w.config.options == ["chase", "corner", "ease", "hold", "brake", "avoid"]
+
+
+def test_fixed_policies_share_the_pairs_and_report_the_shielded_share():
+    from navbot.experiments.arena_fixed import fixed_policies
+
+    cfg = {"layout": "ice", "n_bots": 2, "route_hint": True, "hint_sight": 3.0,
+           "control": "options", "options": ["arrive", "chase"]}  # fmt: skip
+    res = fixed_policies(cfg, ["arrive", "arrive+shield"], [0], eval_goals=3, eval_bots=3)
+    plain, shielded = res["arrive"][0], res["arrive+shield"][0]
+    assert plain["shielded"] is None and 0 <= shielded["shielded"] < 1
+    assert plain["success"] is not None and plain["seed"] == 0
+    with pytest.raises(ValueError, match="not one of the world's options"):
+        fixed_policies(cfg, ["ease"], [0], eval_goals=3, eval_bots=3)
