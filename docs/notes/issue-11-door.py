@@ -3,7 +3,7 @@ closed, how a learner does on them and on the others, and how ambiguous the lear
 inputs become (docs/notes/issue-11.md, session 4).
 
     python3 docs/notes/issue-11-door.py groups [LABEL] [SEED]   # trains one seed (~60 s CPU)
-    python3 docs/notes/issue-11-door.py alias                   # no training (~20 s CPU)
+    python3 docs/notes/issue-11-door.py alias [KINDS]           # no training (~20 s CPU)
 
 ``groups`` runs one seed of ``scenarios/arena-change-planning.toml`` (learner LABEL,
 default "planning"; no baselines or traces) and, at every evaluation after the change,
@@ -14,6 +14,7 @@ longer than with every door open) and the others, separately.
 door closed, and for each state the heading (in the goal-aligned frame the learner sees)
 that descends the geodesic fastest. It prints the mean share of each state's input-space
 neighbours (normalized inputs within r) whose best heading is more than 90 degrees off.
+KINDS (comma-separated arena ``extra_obs`` kinds, e.g. ``position,goal``) adds those inputs.
 """
 
 from __future__ import annotations
@@ -67,8 +68,9 @@ def groups(label: str, seed: int) -> None:
         print(r["minutes"], "train goals", r["train_goals"], "success", r["success"])
 
 
-def _states(closed: bool, rng, n: int = 3000):
+def _states(closed: bool, rng, n: int = 3000, extra=()):
     cfg = {"layout": copy.deepcopy(get_layout("rooms")), "route_hint": False, "n_bots": 1}
+    cfg["extra_obs"] = list(extra)
     w = Arena({**cfg, "player": False}, seed=0)
     wo = Arena({**cfg, "layout": copy.deepcopy(get_layout("rooms")), "player": False}, seed=0)
     if closed:
@@ -90,10 +92,10 @@ def _states(closed: bool, rng, n: int = 3000):
     return np.array(xs), np.array(heads), np.array(changed)
 
 
-def alias() -> None:
+def alias(extra=()) -> None:
     rng = np.random.default_rng(0)
     for closed in (False, True):
-        x, th, ch = _states(closed, rng)
+        x, th, ch = _states(closed, rng, extra=extra)
         d = np.sqrt(((x[:, None, :] - x[None, :, :]) ** 2).sum(-1))
         np.fill_diagonal(d, np.inf)
         off = np.abs((th[:, None] - th[None, :] + np.pi) % (2 * np.pi) - np.pi) > np.pi / 2
@@ -112,7 +114,7 @@ def alias() -> None:
 
 if __name__ == "__main__":
     if sys.argv[1:2] == ["alias"]:
-        alias()
+        alias(sys.argv[2].split(",") if len(sys.argv) > 2 else ())
     else:
         groups(
             sys.argv[2] if len(sys.argv) > 2 else "planning",

@@ -9,7 +9,15 @@ from navbot.worlds.arena.options import DEFAULT_OPTIONS, OPTIONS
 
 __all__ = ["ArenaConfig", "EXTRA_CHANNELS"]
 
-EXTRA_CHANNELS = {"grip": 1, "slope": 2, "ahead": 1, "current": 2, "turn": 1}
+EXTRA_CHANNELS = {
+    "grip": 1,
+    "slope": 2,
+    "ahead": 1,
+    "current": 2,
+    "turn": 1,
+    "position": 2,
+    "goal": 2,
+}
 
 
 @dataclass
@@ -89,7 +97,8 @@ class ArenaConfig:
     shield_margin: float = 0.05
     """shield: the distance (m) it keeps in hand beyond the stopping distance"""
     extra_obs: list = field(default_factory=list)
-    """extra inputs: grip, slope (2: ground push), ahead (rise 1 m ahead), current (2), turn"""
+    """extra inputs: grip, slope (2: ground push), ahead (rise 1 m ahead), current (2), turn,
+    position (2: the bot's world x, y on [-1, 1]), goal (2: the goal's, likewise)"""
     car_engine: float = 6.0
     """car: engine acceleration at full throttle (m/s^2)"""
     car_brake: float = 12.0

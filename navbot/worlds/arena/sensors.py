@@ -8,6 +8,10 @@ distance ``min(d / distance_scale, 1)``; own velocity ``(v_x, v_y) / max_speed``
 frame; ``n_rays`` range sensors at angles spread over ``ray_spread_deg`` around +x. Why 8:
 1 + 2 are the least a goal seeker needs; 5 rays (front, +-40 deg, +-80 deg) are the fewest
 that see a pillar ahead and a wall alongside, and the case base grows with every input.
+The opt-in ``extra_obs`` kinds ``position`` and ``goal`` are the bot's and its goal's
+world coordinates mapped onto [-1, 1]: the only inputs that are not egocentric. They tell
+apart places the egocentric inputs alias (two rooms either side of a closed door, whose
+detours turn opposite ways); a game knows both, and a level-specific bot may use them.
 Rays are ``space.segment_query_first`` casts that only see walls (the shape filter masks
 bots and the player), each ``clearance / ray_range`` clipped to [0, 1].
 """
@@ -200,6 +204,11 @@ def observe(world, idx: list[int]) -> np.ndarray:
         elif ch == "ahead":
             rise = t.height(pos + AHEAD * ex) - t.height(pos)
             out[:, j] = np.clip(rise / (2 * AHEAD), -1.0, 1.0)
+        elif ch in ("position", "goal"):  # world frame, the arena mapped onto [-1, 1]^2
+            xy = pos if ch == "position" else goals
+            out[:, j] = np.clip(2 * xy[:, 0] / world.width - 1, -1.0, 1.0)
+            out[:, j + 1] = np.clip(2 * xy[:, 1] / world.height - 1, -1.0, 1.0)
+            j += 1
         else:
             if ch == "slope":
                 v, scale = t.slope_accel(pos), 2 * GRAVITY
