@@ -17,7 +17,7 @@ def main() -> None:
     ap.add_argument("--threshold", type=float, default=-110.0)
     ap.add_argument("--within", type=int, default=10000)
     args = ap.parse_args()
-    firsts, early, stays = [], 0, 0
+    firsts, early, stays, both = [], 0, 0, 0
     seeds = sorted(args.run.glob("seed*/curve.csv"), key=lambda p: int(p.parent.name[4:]))
     for path in seeds:
         with path.open(newline="") as f:
@@ -28,11 +28,12 @@ def main() -> None:
         firsts.append(first)
         early += first is not None and first <= args.within
         stays += kept
+        both += kept and first <= args.within  # issue 17's floor: reached early AND stays
         worst = f"{min(later):.2f}" if later else "-"
         print(f"{path.parent.name}: first >= {args.threshold:g} at {first}, worst later {worst}")
     print(
         f"{len(seeds)} seeds: first within {args.within:,} in {early}; "
-        f"every later evaluation >= {args.threshold:g} in {stays}"
+        f"every later evaluation >= {args.threshold:g} in {stays}; both in {both}"
     )
 
 
