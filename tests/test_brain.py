@@ -335,7 +335,7 @@ def test_bench_brain_runs_small(tmp_path, capsys):
     assert main([*argv, "--batch", "20", "--bots", "4", "--json", str(out)]) == 0
     text = capsys.readouterr().out
     assert "ratio 200/50 cases" in text and "x tabular" in text and "states/s" in text
-    assert "x tile coding" in text
+    assert "x tile coding" in text and "tile coding's (measured side by side)" in text
     res = json.loads(out.read_text())
     assert res["ticks"] == 40 and res["tick_us_200"] > 0 and res["bytes_per_case_50"] > 0
     assert res["tile_coding_tick_us"] > 0 and res["ratio_tile_coding_50"] > 0

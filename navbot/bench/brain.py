@@ -388,6 +388,26 @@ def _report_batches(res: dict, sizes: list[int], brains: dict, tab, args, rng) -
         )
 
 
+#: issue 11's act+reward rows: the planning preset's tick (us) by case count, and the
+#: main rows' tick over tile coding's
+PLANNING_FLOORS_US = {1000: 40.0, 10000: 60.0}
+TILE_RATIO_FLOOR = 1.5
+
+
+def _report_floors(res: dict, sizes: list[int], args) -> None:
+    """The figures issue 11's tick rows name, on one line each, against their floors."""
+    cells = [f"{res[f'planning_tick_us_{n}']:.2f} us at {n} cases (floor <= "
+             f"{PLANNING_FLOORS_US[n]:g})" for n in sizes if n in PLANNING_FLOORS_US]  # fmt: skip
+    if cells:
+        print("  issue 11 floor, planning preset at its default budget: " + "; ".join(cells))
+    if "tile_coding_tick_us" in res:
+        ratios = "; ".join(f"{res[f'ratio_tile_coding_{n}']:.2f}x at {n} cases" for n in sizes)
+        print(
+            f"  issue 11 floor, {args.preset or 'field-default'} tick / tile coding's (measured "
+            f"side by side): {ratios} (floor <= {TILE_RATIO_FLOOR:g}x)"
+        )
+
+
 def run(args) -> int:
     from navbot.io import atomic_write_json
     from navbot.learners import LEARNERS
@@ -420,6 +440,7 @@ def run(args) -> int:
     _report_sizes(res, med, sizes, brains, rng)
     _report_peers(res, med, sizes, planning, args)
     _report_batches(res, sizes, brains, tab, args, rng)
+    _report_floors(res, sizes, args)
     if args.json:
         atomic_write_json(args.json, res)
     return 0
