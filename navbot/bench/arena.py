@@ -32,6 +32,9 @@ DEFAULT_LEARNER = {
 #: the recommended hierarchical controller (scenarios/arena-pillars-route.toml)
 OPTIONS_WORLD = {"route_hint": True, "hint_sight": 3.0, "control": "options"}
 OPTIONS_LEARNER = {**DEFAULT_LEARNER, "gamma": 0.95, "sigma_a": 0.05}
+#: the same with the shield (scenarios/arena-ice.toml's world, on the bench's layout)
+SHIELD_WORLD = {**OPTIONS_WORLD, "options": ["arrive", "chase", "ease", "corner"],
+                "option_cost": 0.1, "shield": True}  # fmt: skip
 
 
 def add_arguments(p) -> None:
@@ -46,9 +49,10 @@ def add_arguments(p) -> None:
     p.add_argument(
         "--control",
         default="direct",
-        choices=["direct", "options"],
+        choices=["direct", "options", "shield"],
         help="direct: the learner's action is the velocity command; options: the "
-        "hierarchical controller (taut route waypoint, the learner picks an option)",
+        "hierarchical controller (taut route waypoint, the learner picks an option); shield: "
+        "session 5's options (arrive, chase, ease, corner) with the shield under them",
     )
 
 
@@ -71,8 +75,9 @@ def run(args) -> int:
         raise ValueError("--bots and --control-every must be >= 1, --seconds > 0")
     cfg = {"layout": args.layout, "n_bots": args.bots, "control_every": args.control_every}
     learner = DEFAULT_LEARNER
-    if args.control == "options":
-        cfg, learner = {**cfg, **OPTIONS_WORLD}, OPTIONS_LEARNER
+    if args.control != "direct":
+        world_cfg = OPTIONS_WORLD if args.control == "options" else SHIELD_WORLD
+        cfg, learner = {**cfg, **world_cfg}, OPTIONS_LEARNER
     world = Arena(cfg, seed=0)
     brain = NavBrain(
         world.observation_space,
@@ -80,7 +85,7 @@ def run(args) -> int:
         {"learner": "case-based", "learner_config": {**learner, "index": args.index}},
         seed=0,
     )
-    chase = np.zeros(args.bots, dtype=np.int64) if args.control == "options" else None
+    chase = np.zeros(args.bots, dtype=np.int64) if args.control != "direct" else None
     ids = list(range(args.bots))
     state = {"obs": world.observe()}
 
