@@ -199,6 +199,7 @@ class CaseBasedLearner(CaseBasedInputs, Learner):
                 shift_min=int(c.shift_min),
                 remap=bool(c.remap),
                 work=int(c.replay_work),
+                bonus=float(c.replay_bonus),
             )
         # the greedy policy's values: a Polyak average of Q (navbot.learners.value_average)
         self.average = ValueAverage(self.cases, c.value_average) if c.value_average else None

@@ -158,6 +158,9 @@ class CaseBasedConfig:
     within a case-action (a running RMS learned as it plays: no world's units; 0: off)"""
     surprise_reward: float = setting(0.0, lo=0.0)
     """planning: ... or whose reward differs by more than this (0: off)"""
+    replay_bonus: float = setting(0.0, lo=0.0, hi=1e6)
+    """planning: Dyna-Q+ optimism for actions the policy stopped taking: a replayed reward
+    gains this x sqrt(transitions remembered since its case-action was last taken); 0: off"""
     value_bound: bool = False
     """every 256 updates clip the case values into the range of discounted returns,
     [min(0, r_min), max(0, r_max)] / (1 - gamma) from the rewards seen, widened by its own

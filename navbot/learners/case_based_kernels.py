@@ -35,6 +35,7 @@ from navbot.learners.casebase_kernels import (
 )
 from navbot.learners.entry_point import EntryPoint
 from navbot.learners.planning import _nearest, _rand_below, _remember
+from navbot.learners.planning_change import _stale_reward
 from navbot.spaces import Discrete
 
 __all__ = [
@@ -405,15 +406,16 @@ def _greedy_at(Q, ids, w, k, ag, ap, lp):
 
 
 @njit(cache=True)
-def _replay_miss(ca, cp, ag, ap, lp, mem, e):
-    """Replay remembered transition ``e`` (the online update without a new case) without a
-    valid cache entry: query both active sets, cache them (when the arena has room) and
-    update. Returns the case rows the update read (the sizes of both active sets)."""
+def _replay_miss(ca, cp, ag, ap, lp, mem, e, r):
+    """Replay remembered transition ``e`` with reward ``r`` (the online update without a
+    new case) without a valid cache entry: query both active sets, cache them (when the
+    arena has room) and update. Returns the case rows the update read (the sizes of both
+    active sets)."""
     terminal = mem.TT[e]
     A = mem.AI.size
     if A == 0:
-        _d, _c, k, k2 = _learn_step(ca, cp, ag, ap, lp, mem.TS[e], mem.TA[e], mem.TR[e],
-                                    mem.TS2[e], terminal, True)  # fmt: skip
+        _d, _c, k, k2 = _learn_step(ca, cp, ag, ap, lp, mem.TS[e], mem.TA[e], r, mem.TS2[e],
+                                    terminal, True)  # fmt: skip
         return k + k2
     uu = _action_weights(mem.TA[e], ag.grid, ap.inv2a2, ag.buf[0])
     if not _to_z(mem.TS[e], ca.low, ca.factor, ca.z):
@@ -450,8 +452,8 @@ def _replay_miss(ca, cp, ag, ap, lp, mem, e):
         mem.CB[e, 0] = _bucket_of(ca.z, cp.cell, ca.ib[3], mask)
         mem.CW[e, 0] = ww
         mem.CW[e, 1] = ww2
-    _apply(ca, ag, ap, lp, ca.ids, ca.w, k, ww, ca.ids2, ca.w2, k2, ww2, uu, mem.TR[e],
-           terminal, True)  # fmt: skip
+    _apply(ca, ag, ap, lp, ca.ids, ca.w, k, ww, ca.ids2, ca.w2, k2, ww2, uu, r, terminal,
+           True)  # fmt: skip
     return k + k2
 
 
@@ -478,6 +480,7 @@ def _replay(ca, cp, ag, ap, lp, mem, pp, n_recent, n_random, work):
     recent, recent_stamp, stamp, filled, rng = (mem.recent, mem.recent_stamp, mem.stamp,
                                                 mem.filled, mem.rng)  # fmt: skip
     A = AI.size
+    bonus, slot = pp.bonus, pp.memory
     for t in range(n_rec + n_random):
         if t < n_rec:  # the trajectory's previous transitions, newest first
             if work > 0 and rows + qwork[0] - q0 >= work:
@@ -495,6 +498,7 @@ def _replay(ca, cp, ag, ap, lp, mem, pp, n_recent, n_random, work):
         # change clock): the cached ids and weights are the ones a query would give, so
         # the result is the same bit for bit
         terminal = TT[e]
+        r = TR[e] if bonus == 0.0 else _stale_reward(mem, e, slot, bonus)
         ct = CT[e]
         off = COFF[e]
         if (
@@ -509,10 +513,10 @@ def _replay(ca, cp, ag, ap, lp, mem, pp, n_recent, n_random, work):
             k2 = CK[e, 1]
             pos = off % A
             _update(Q, last, m, grid, U, spacing, buf, ap, lp, AI, AW, pos, k, CW[e, 0], AI,
-                    AW, pos + k, k2, CW[e, 1], uu, TR[e], terminal, True)  # fmt: skip
+                    AW, pos + k, k2, CW[e, 1], uu, r, terminal, True)  # fmt: skip
             rows += k + k2
         else:
-            rows += _replay_miss(ca, cp, ag, ap, lp, mem, e)
+            rows += _replay_miss(ca, cp, ag, ap, lp, mem, e, r)
         done += 1
     mm.replays += done
     return done

@@ -82,6 +82,9 @@ class PlanParams(NamedTuple):
     work: int = 0
     """the tick's replays stop once they have read this many case rows (both active sets
     of each replay, plus the cases a cache miss's queries scanned); 0: no bound"""
+    bonus: float = 0.0
+    """Dyna-Q+ optimism: a replayed reward gains bonus * sqrt(transitions remembered since
+    its case-action was last taken); 0: off"""
 
 
 #: the memory's counters: filled entries, recent-ring cursor, stored, replays, dropped, clock

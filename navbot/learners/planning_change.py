@@ -21,6 +21,12 @@ j''s own surprises, too few yet for a shift of their own, already point the othe
 swapped (inverted controls): they swap their values (those they had when the first of
 them shifted, if j' shifts later). Waiting for j''s shift cost up to 30 episodes after an
 engine reversal: once j's values moved, the policy may stop taking j' at all.
+
+Stale actions (``replay_bonus``, Dyna-Q+): a slow change shows no surprise where the policy
+no longer goes, and a stronger engine makes actions better that the policy stopped taking
+(a shortcut opens). A replayed transition's reward gains ``bonus * sqrt(tau)``, ``tau`` the
+transitions remembered since its case-action was last taken, so the optimism flows back
+through the replays until the action is taken again and re-measured.
 """
 
 from __future__ import annotations
@@ -309,6 +315,17 @@ def _drop_old(mem, pp, N, j, jj, t0, t0_jj):
             _drop(mem, e)  # swap-removes: the filled list's last entry comes to q
         else:
             q += 1
+
+
+@njit(cache=True)
+def _stale_reward(mem, e, m, bonus):
+    """Entry ``e``'s reward plus the Dyna-Q+ bonus ``bonus * sqrt(tau)``, ``tau`` the
+    transitions remembered since its case-action (``m`` entries a slot) was last taken."""
+    b0 = (e // m) * m
+    newest = 0
+    for t in range(m):
+        newest = max(newest, mem.stamp[b0 + t])
+    return mem.TR[e] + bonus * np.sqrt(max(mem.meta[0].clock - newest, 0))
 
 
 @njit(cache=True)
