@@ -32,6 +32,26 @@ def test_grid_index_finds_exactly_the_cases_within_tau(d, cell):
     assert total > 100  # the test saw real neighbourhoods
 
 
+@pytest.mark.parametrize("tau", [0.02, 0.03, 0.05])
+def test_active_sets_of_every_size_come_sorted_by_id(tau):
+    """The query sorts its active set by insertion up to 64 cases, by quicksort above:
+    both give the ids in order with their own distances (tau 0.02 / 0.03 / 0.05: about
+    25 / 57 / 157 cases active)."""
+    rng = np.random.default_rng(3)
+    pts = rng.random((20000, 2))
+    cb = make(2, tau_s=tau, delta_s=0.001, sigma_s=tau)
+    cb.add_cases(pts, np.zeros((20000, 3)))
+    sizes = []
+    for q in rng.uniform(0.1, 0.9, (20, 2)):
+        ids, dist = cb.neighbours(q)
+        true = np.sqrt(np.sum((pts - q) ** 2, axis=1))
+        expected = np.flatnonzero(true < tau)
+        np.testing.assert_array_equal(ids, expected)
+        np.testing.assert_allclose(dist, true[expected], rtol=1e-12)
+        sizes.append(len(ids))
+    assert (np.median(sizes) > 64) == (tau == 0.05)
+
+
 @pytest.mark.parametrize("index", ["grid", "brute"])
 def test_max_active_keeps_the_nearest_cases_sorted_by_id(index):
     rng = np.random.default_rng(7)

@@ -70,11 +70,16 @@ class _Bot:
         world, obs = self.world, self.obs
         if self.bare:
             learner, prev = self.target, self.prev
+            fused = getattr(learner, "learn_act", None)  # as NavBrain ticks it
             for t in range(ticks):
                 t0 = pc()
-                if prev is not None:
+                if prev is None:
+                    a = learner.act(obs, True)
+                elif fused is not None:
+                    a = fused(prev[0], prev[1], prev[2], obs, True)
+                else:
                     learner.learn(prev[0], prev[1], prev[2], obs, False)
-                a = learner.act(obs, True)
+                    a = learner.act(obs, True)
                 t1 = pc()
                 nxt, r, term, trunc, _ = world.step(a)
                 t2 = pc()
@@ -343,7 +348,7 @@ def _report_peers(res: dict, med: dict, sizes: list[int], planning: dict, args) 
         )
     overhead = med[f"brain {hi}"] - med[f"learner {hi}"]
     print(
-        f"  bare case-based learner at {hi} cases (learn+act, no NavBrain): "
+        f"  bare case-based learner at {hi} cases (learn_act, no NavBrain): "
         f"{med[f'learner {hi}']:.2f} us; NavBrain's own share {overhead:.2f} us"
     )
     own, own_batch = _own_cost_us(args.ticks, args.bots)

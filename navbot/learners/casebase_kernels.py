@@ -114,7 +114,9 @@ def _quick_by_id(ids, d2s, k):
 
 @njit(cache=True)
 def _sort_by_id(ids, d2s, k):
-    if k > 24:
+    # insertion below 64: a query's order (cells in turn, each cell's cases newest first)
+    # sorts faster so than by the quicksort up to about 80 (31 cases: 0.25 against 0.38 us)
+    if k > 64:
         _quick_by_id(ids, d2s, k)
     else:
         _insertion_by_id(ids, d2s, 0, k - 1)
