@@ -8,7 +8,7 @@ from drivers import car_learner, drive
 from navbot.learners.case_based import CaseBasedConfig
 from navbot.learners.case_based_anneal import EVERY, StepAnneal
 
-PLAN = {"preset": "planning", "replay": 4, "value_average": 0, "alpha": 0.1}
+PLAN = {"preset": "planning", "replay": 4, "value_average": 0, "alpha": 0.1, "alpha_start": 0}
 
 
 def walk(L, s, n):
@@ -33,7 +33,7 @@ def test_the_schedule_holds_then_falls_linearly_in_steps_of_every():
 
 def test_young_steps_learn_as_alpha_start_then_as_alpha():
     hold = 2 * EVERY
-    w0, a = car_learner({**PLAN, "alpha_start": 0.3, "alpha_hold": hold})
+    w0, a = car_learner({**PLAN, "alpha_start": 0.3, "alpha_hold": hold, "alpha_ramp": 0})
     w1, b = car_learner({**PLAN, "alpha": 0.3})
     drive(w0, a, hold, seed=3)
     drive(w1, b, hold, seed=3)
@@ -77,3 +77,23 @@ def test_alpha_start_is_validated():
         CaseBasedConfig(alpha_start=-0.1, alpha_hold=10)
     with pytest.raises(ValueError, match="alpha_hold"):
         CaseBasedConfig(alpha_start=0.3, alpha_hold=-1)
+
+
+def test_a_shaped_reward_ends_the_young_step_and_a_restore_keeps_that():
+    cfg = {**PLAN, "alpha_start": 0.3, "alpha_hold": 1000, "shaped_gamma": 0.9}
+    _, a = car_learner(cfg)
+    s = np.array([-0.5, 0.0])
+    a.learn(s, 0, -1.0, s + 0.001, False)
+    assert a.learn_params.alpha == 0.3  # one sign so far: still young
+    a.learn(s, 1, 0.5, s + 0.002, False)  # both signs: shaped_gamma switches
+    assert a.learn_params.alpha == 0.1 and a.learn_params.gamma == 0.9
+    walk(a, s, 2 * EVERY)
+    assert a.learn_params.alpha == 0.1
+    _, b = car_learner(cfg)
+    b.set_state(a.get_state())
+    assert b.learn_params.alpha == 0.1 and b.learn_params.gamma == 0.9
+    # without shaped_gamma the schedule runs on whatever the rewards' signs
+    _, c = car_learner({**cfg, "shaped_gamma": 0})
+    c.learn(s, 0, -1.0, s + 0.001, False)
+    c.learn(s, 1, 0.5, s + 0.002, False)
+    assert c.learn_params.alpha == 0.3

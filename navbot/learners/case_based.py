@@ -51,7 +51,7 @@ import math
 import numpy as np
 
 from navbot.learners.base import Learner
-from navbot.learners.case_based_anneal import StepAnneal
+from navbot.learners.case_based_anneal import DONE, StepAnneal
 from navbot.learners.case_based_config import (
     DEFAULT_PRESET,
     INITS,
@@ -356,9 +356,15 @@ class CaseBasedLearner(CaseBasedInputs, Learner):
 
     def _set_alpha(self) -> None:
         """alpha_start's schedule: the step size in force at the learning-step count."""
-        if self._anneal is None:
+        an = self._anneal
+        if an is None:
             return
-        alpha = self._anneal.at(int(self.cases.meta_i[2]))
+        if self._signs == 3 and self.config.shaped_gamma:
+            # a shaped reward (shaped_gamma switched): alpha from then on; with the young
+            # step the arena's default lost its quick pillars run (docs/notes/issue-11.md)
+            an.next, alpha = DONE, self.config.alpha
+        else:
+            alpha = an.at(int(self.cases.meta_i[2]))
         self.learn_params = self.learn_params._replace(alpha=alpha)
 
     def _grow(self) -> None:
@@ -399,6 +405,7 @@ class CaseBasedLearner(CaseBasedInputs, Learner):
         if self._signs == 3:
             self.gamma = float(self.config.shaped_gamma)
             self.learn_params = self.learn_params._replace(gamma=self.gamma)
+            self._set_alpha()
             for r in (self._r_lo, self._r_hi):
                 if math.isfinite(r):
                     self._widen(r)

@@ -10,12 +10,14 @@ docs/notes/issue-11.md, session 5.
 The step size is a function of the learner's count of real learning steps (the case
 base's ``updates`` counter, saved with it), taken every ``EVERY`` steps, so a run repeats
 bit for bit and a restored learner continues on the same schedule. Replays (``replay``,
-``plan()``) use the step size in force.
+``plan()``) use the step size in force. Once ``shaped_gamma`` switches the discount (a
+shaped reward, e.g. the arena's progress) the step is ``alpha``: with the young step the
+arena's default learner lost its quick pillars run (success 0.125 against 0.69).
 """
 
 from __future__ import annotations
 
-__all__ = ["EVERY", "StepAnneal"]
+__all__ = ["DONE", "EVERY", "StepAnneal"]
 
 EVERY = 32  # learning steps between two step-size changes while annealing
 DONE = 2**62  # the next change of a finished schedule: never

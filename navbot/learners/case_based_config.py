@@ -88,8 +88,8 @@ class CaseBasedConfig:
     """step size (with normalize="nlms" the fraction of the TD error corrected per step)"""
     alpha_start: float = setting(0.0, lo=0.0, hi=2.0)
     """a larger step size while the case base is young: alpha_start for the first
-    alpha_hold learning steps, then linearly down to alpha over alpha_ramp steps (0: off;
-    see navbot.learners.case_based_anneal)"""
+    alpha_hold learning steps, then linearly down to alpha over alpha_ramp steps; alpha
+    once shaped_gamma switches (0: off; see navbot.learners.case_based_anneal)"""
     alpha_hold: int = setting(0, lo=0, hi=10**12)
     """learning steps at alpha_start before it anneals (with alpha_start > 0)"""
     alpha_ramp: int = setting(0, lo=0, hi=10**12)
