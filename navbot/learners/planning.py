@@ -243,12 +243,13 @@ class TransitionMemory:
         self.qsnap = np.zeros((cap, self.n_actions))
         if old is not None and keep:
             self.qsnap[:keep] = old[:keep]
-        # the cache starts empty at every reallocation (it is exact: values do not change)
-        self.CT = np.full(M, -1, dtype=np.int64)
-        self.COFF = np.zeros(M, dtype=np.int64)
-        self.CK = np.zeros((M, 2), dtype=np.int64)
-        self.CB = np.zeros((M, 2), dtype=np.int64)
-        self.CW = np.zeros((M, 2))
+        # the cache starts empty at every reallocation (it is exact: values do not change).
+        # One 64-byte row per entry holds CT COFF CK CB CW (views into it): a replay reads
+        # one cache line of them, not five (the replays wait on memory at 10^4 cases)
+        rec = np.zeros((M, 8), dtype=np.int64)
+        self.CT, self.COFF, self.CK, self.CB = rec[:, 0], rec[:, 1], rec[:, 2:4], rec[:, 4:6]
+        self.CW = rec.view(np.float64)[:, 6:8]
+        self.CT[:] = -1
         self.AI = np.zeros(self.cache * cap, dtype=np.int32)
         self.AW = np.zeros(self.cache * cap)
         self.ahead = np.zeros(1, dtype=np.int64)
