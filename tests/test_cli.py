@@ -136,3 +136,17 @@ def test_progress_line_has_units_no_nan_and_no_repeats():
     assert len(lines) == 3 and "nan" not in out.getvalue()
     assert "0/4 runs" in lines[0] and "3.9/4 runs" in lines[1] and " 99%" in lines[1]
     assert "4/4 runs" in lines[2] and "100%" in lines[2]
+
+
+def test_gym_note_when_set_fields_drop_the_default_preset():
+    from navbot.commands.gym import _brain_config, _preset_note
+
+    def note(overrides, env="MountainCar-v0"):
+        return _preset_note(_brain_config(env, overrides), overrides)
+
+    text = note({"gamma": 0.9})
+    assert "gamma" in text and "--set preset=planning" in text
+    assert note({}) == ""  # nothing set: the default preset applies
+    assert note({"preset": "planning", "gamma": 0.9}) == ""
+    assert note({"preset": "", "gamma": 0.9}) == ""  # the field defaults, asked for
+    assert note({"learner": "tabular", "bins": 20}) == ""  # not the case-based learner

@@ -111,6 +111,26 @@ def _brain_config(env_id: str, overrides: dict) -> dict:
     return cfg
 
 
+def _preset_note(cfg: dict, overrides: dict) -> str:
+    """A note when ``--set`` fields replace NavBrain's default preset without saying so.
+
+    A case-based learner config with fields and no ``preset`` starts from the field
+    defaults (NavBrain's rule for a non-empty config), so ``--set gamma=0.9`` alone also
+    drops the default preset's other fields: easy to miss, and it changes every figure.
+    """
+    from navbot.learners.case_based_config import DEFAULT_PRESET
+
+    fields = [k for k in overrides if k not in _BRAIN_KEYS]
+    if cfg["learner"] != "case-based" or not fields or "preset" in overrides:
+        return ""
+    return (
+        f"navbot gym: note: --set {', '.join(fields)} without preset: the learner starts "
+        f"from the field defaults, not NavBrain's default preset {DEFAULT_PRESET!r}; add "
+        f"--set preset={DEFAULT_PRESET} to keep it (--set preset= keeps the field defaults "
+        "and silences this note)"
+    )
+
+
 def _parse_bounds(text: str | None):
     if text is None or text == "auto":
         return text
@@ -330,7 +350,11 @@ def run(args) -> int:
 
     if (args.resume or args.report_only) and args.out is None:
         raise ValueError("--resume / --report-only need --out DIR (an earlier run's folder)")
-    cfg = _brain_config(args.env_id, parse_overrides(args.set))
+    overrides = parse_overrides(args.set)
+    cfg = _brain_config(args.env_id, overrides)
+    note = _preset_note(cfg, overrides)
+    if note:
+        print(note, file=sys.stderr)
     bounds = _parse_bounds(args.obs_bounds)
     slug = re.sub(r"[^A-Za-z0-9._-]+", "_", args.env_id)
     name = f"gym-{slug}-s{args.seed}" + (f"-x{args.seeds}" if args.seeds > 1 else "")
