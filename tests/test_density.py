@@ -184,3 +184,43 @@ def test_epsilon_decays_and_waits_for_pessimistic_defaults():
         CaseBasedConfig(epsilon_when="sometimes")
     with pytest.raises(ValueError, match="epsilon_decay"):
         CaseBasedConfig(epsilon_decay=-1.0)
+
+
+def _survival_learner(config):
+    obs = Box(np.zeros(4), np.ones(4))
+    return CaseBasedLearner(obs, Discrete(2), CaseBasedConfig(**config), 0)
+
+
+def _feed(L, rewards):
+    s = np.full(4, 0.5)
+    for k, r in enumerate(rewards):
+        L.learn(s + 0.01 * (k % 5), k % 2, r, s + 0.01 * ((k + 1) % 5), False)
+
+
+def test_survival_rewards_lengthen_the_horizon_after_the_first_updates_and_it_is_saved():
+    from navbot.learners.case_based_config import SURVIVAL_AFTER
+
+    on = {"preset": "planning", "survival_gamma": 0.995}
+    L = _survival_learner(on)
+    assert L.gamma == 0.99
+    _feed(L, [1.0] * (SURVIVAL_AFTER - 1))
+    assert L.gamma == L.learn_params.gamma == 0.99  # not decided before SURVIVAL_AFTER
+    _feed(L, [1.0])
+    assert L.gamma == L.learn_params.gamma == 0.995 and L.survival
+    B = _survival_learner(on)
+    B.set_state(L.get_state())
+    assert B.gamma == B.learn_params.gamma == 0.995 and B.survival
+    _feed(L, [-1.0])  # a shaped reward after all: shaped_gamma wins
+    assert L.gamma == 0.9
+    # one negative reward among the first updates (a cost, a shaped reward): gamma stays
+    for first in ([-1.0] + [1.0] * SURVIVAL_AFTER, [0.0] * (SURVIVAL_AFTER + 1)):
+        M = _survival_learner({**on, "shaped_gamma": 0.0})
+        _feed(M, first)
+        assert M.gamma == M.learn_params.gamma == 0.99 and not M.survival
+    off = _survival_learner({"preset": "planning"})  # off by default
+    _feed(off, [1.0] * (SURVIVAL_AFTER + 1))
+    assert off.gamma == 0.99
+    with pytest.raises(ValueError, match="survival_gamma"):
+        off.set_state(L.get_state())
+    with pytest.raises(ValueError, match="survival_gamma"):
+        CaseBasedConfig(preset="planning", survival_gamma=1.5)

@@ -56,6 +56,7 @@ from navbot.learners.case_based_config import (
     DEFAULT_PRESET,
     INITS,
     PRESETS,
+    SURVIVAL_AFTER,
     CaseBasedConfig,
     with_default_preset,
 )
@@ -121,8 +122,12 @@ class CaseBasedLearner(CaseBasedInputs, Learner):
         # estimate the cases an uncapped base would hold (about one per cell; 756 cases in
         # 737 cells on Mountain-Car); warned after max_cases evictions, then 4x, 16x, ...
         self._cap = CapWatch(c.max_cases) if c.max_cases else None
-        self.gamma = float(c.gamma)  # the discount in use (shaped_gamma may lower it)
-        self._signs = 0  # shaped_gamma: bit 1 a positive, bit 2 a negative reward seen
+        self.gamma = float(c.gamma)  # the discount in use (shaped/survival_gamma change it)
+        self._signs = 0  # bit 1 a positive, bit 2 a negative non-terminal reward seen
+        self._track = bool(c.shaped_gamma or c.survival_gamma)  # signs are needed
+        # survival_gamma: the update count at which it is decided (-1: decided, or off)
+        self._survival_at = SURVIVAL_AFTER if c.survival_gamma else -1
+        self.survival = False  # survival_gamma in use
         self.discrete = isinstance(action_space, Discrete)
         self.grid, self.spacing, self.U = action_grid(action_space, c.action_bins, c.sigma_a)
         self.n_actions = N = len(self.grid)
@@ -298,7 +303,7 @@ class CaseBasedLearner(CaseBasedInputs, Learner):
 
     def learn(self, state, action, reward, next_state, terminal) -> float:
         s, an, reward, s2 = self._transition(state, action, reward, next_state)
-        if self._signs != 3 and not terminal and self.config.shaped_gamma:
+        if self._signs != 3 and not terminal and self._track:
             self._see_sign(reward)
         cb = self.cases
         if self.memory is not None:
@@ -349,6 +354,11 @@ class CaseBasedLearner(CaseBasedInputs, Learner):
         if self.average is not None:
             mem = self.memory
             self.average.tick(self.cases, mem.spread[2] + mem.spread[3] if mem else 0.0)
+        if self._survival_at >= 0 and self.cases.meta_i[2] >= self._survival_at:
+            self._survival_at = -1
+            if self._signs == 1:
+                self._set_gamma(float(self.config.survival_gamma))
+                self.survival = True
         if self.density is not None and self.cases.meta_i[2] >= self._next_adapt:
             self._adapt()
             return True
@@ -402,13 +412,17 @@ class CaseBasedLearner(CaseBasedInputs, Learner):
         """shaped_gamma: non-terminal rewards of both signs (a shaped, progress-like
         reward) switch the discount to shaped_gamma, once."""
         self._signs |= 1 if reward > 0 else (2 if reward < 0 else 0)
-        if self._signs == 3:
-            self.gamma = float(self.config.shaped_gamma)
-            self.learn_params = self.learn_params._replace(gamma=self.gamma)
+        if self._signs == 3 and self.config.shaped_gamma:
+            self._set_gamma(float(self.config.shaped_gamma))
             self._set_alpha()
-            for r in (self._r_lo, self._r_hi):
-                if math.isfinite(r):
-                    self._widen(r)
+
+    def _set_gamma(self, gamma: float) -> None:
+        """The discount in use becomes ``gamma`` (the value bound follows it)."""
+        self.gamma = gamma
+        self.learn_params = self.learn_params._replace(gamma=gamma)
+        for r in (self._r_lo, self._r_hi):
+            if math.isfinite(r):
+                self._widen(r)
 
     def _widen(self, reward: float) -> None:
         """A reward outside the range seen so far: widen it and the value bound."""
@@ -472,7 +486,7 @@ class CaseBasedLearner(CaseBasedInputs, Learner):
     def _fused_tick(self, s, an, reward: float, s2, explore: bool):
         """The fused tick on checked inputs (``learn_act`` after ``_transition``)."""
         c = self.config
-        if self._signs != 3 and c.shaped_gamma:
+        if self._signs != 3 and self._track:
             self._see_sign(reward)
         cb = self.cases
         # one struct of every bundle (rebuilt when one is replaced), called through the

@@ -26,6 +26,8 @@ MAX_GRID = 2048  # grid actions N; the action-kernel table U is N x N
 MAX_FRBA_ITERS = 64
 MAX_CACHE = 2**16  # arena elements per case
 MAX_QUERY_CELLS = 2**16  # hash-grid cells one query may visit
+#: learning updates after which survival_gamma decides whether the rewards are a survival reward
+SURVIVAL_AFTER = 1000
 NORMALIZE = ("nlms", "none", "nlms-residual")
 INITS = ("paper", "interpolate", "constant")
 
@@ -188,6 +190,11 @@ class CaseBasedConfig:
     shaped_gamma: float = setting(0.0, lo=0.0, hi=1.0)
     """once the non-terminal rewards have had both signs (a shaped, progress-like reward,
     where a long horizon drowns the action gaps), gamma becomes this (0: keep gamma)"""
+    survival_gamma: float = setting(0.0, lo=0.0, hi=1.0)
+    """if the first SURVIVAL_AFTER (1000) learning updates saw positive non-terminal rewards
+    and no negative one (a reward for staying alive, like CartPole's +1: the episode's end
+    is the penalty, and a slow failure hundreds of steps ahead vanishes under gamma 0.99),
+    gamma becomes this from then on (0: keep gamma; shaped_gamma wins if both signs come)"""
 
     def __post_init__(self) -> None:
         if self.preset != "" and self.preset not in PRESETS:

@@ -9,6 +9,7 @@ import math
 import numpy as np
 
 from navbot.learners.base import rng_from_state_array, rng_state_array
+from navbot.learners.case_based_config import SURVIVAL_AFTER
 
 __all__ = ["BOUND_EVERY", "learner_state", "restore_learner_state"]
 
@@ -24,7 +25,8 @@ def learner_state(L) -> dict[str, np.ndarray]:
         mem = L.memory.get_state(L.cases.n)
         st.update({f"memory_{k}": v for k, v in mem.items()})
     st["value_bound"] = np.array([L._r_lo, L._r_hi, float(L._bound_in)])
-    st["reward_signs"] = np.array([L._signs], dtype=np.int64)
+    # bits 1 / 2: a positive / negative non-terminal reward seen; bit 4: survival_gamma in use
+    st["reward_signs"] = np.array([L._signs | (4 if L.survival else 0)], dtype=np.int64)
     if L.average is not None:
         st.update({f"average_{k}": v for k, v in L.average.get_state().items()})
     return st
@@ -51,11 +53,16 @@ def restore_learner_state(L, state) -> None:
         except KeyError as exc:
             raise ValueError(f"saved planning memory lacks {exc}") from exc
     signs = int(np.asarray(state.get("reward_signs", [0])).reshape(-1)[0])
-    if not 0 <= signs <= 3:
-        raise ValueError(f"saved reward_signs must be 0..3, got {signs}")
+    if not 0 <= signs <= 7:
+        raise ValueError(f"saved reward_signs must be 0..7, got {signs}")
+    if signs & 4 and not L.config.survival_gamma:
+        raise ValueError("saved learner uses survival_gamma, this one has survival_gamma = 0")
     L._signs, L.gamma = 0, float(L.config.gamma)
+    L.survival = bool(signs & 4)
+    if L.survival:
+        L.gamma = float(L.config.survival_gamma)
     for r, bit in ((1.0, 1), (-1.0, 2)):  # the discount in use when saved
-        if signs & bit and L.config.shaped_gamma:
+        if signs & bit and L._track:
             L._see_sign(r)
     L.learn_params = L.learn_params._replace(gamma=L.gamma)
     L._set_alpha()  # alpha_start: the step size at the restored step count
@@ -80,6 +87,8 @@ def restore_learner_state(L, state) -> None:
     if L.average is not None:  # saved without one: restart from the raw values
         avg = {k[8:]: v for k, v in state.items() if k.startswith("average_")}
         L.average.set_state(avg, L.cases)
+    if L.config.survival_gamma:  # decided once SURVIVAL_AFTER updates were learned
+        L._survival_at = -1 if L.cases.counters()["updates"] >= SURVIVAL_AFTER else SURVIVAL_AFTER
     if L.density is not None:
         every = L.density.adapt_every
         L._next_adapt = (L.cases.counters()["updates"] // every + 1) * every
