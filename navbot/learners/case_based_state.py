@@ -52,19 +52,7 @@ def restore_learner_state(L, state) -> None:
             L.memory.set_state(mem, L.cases.n, L.cases.capacity)
         except KeyError as exc:
             raise ValueError(f"saved planning memory lacks {exc}") from exc
-    signs = int(np.asarray(state.get("reward_signs", [0])).reshape(-1)[0])
-    if not 0 <= signs <= 7:
-        raise ValueError(f"saved reward_signs must be 0..7, got {signs}")
-    if signs & 4 and not L.config.survival_gamma:
-        raise ValueError("saved learner uses survival_gamma, this one has survival_gamma = 0")
-    L._signs, L.gamma = 0, float(L.config.gamma)
-    L.survival = bool(signs & 4)
-    if L.survival:
-        L.gamma = float(L.config.survival_gamma)
-    for r, bit in ((1.0, 1), (-1.0, 2)):  # the discount in use when saved
-        if signs & bit and L._track:
-            L._see_sign(r)
-    L.learn_params = L.learn_params._replace(gamma=L.gamma)
+    _restore_discount(L, int(np.asarray(state.get("reward_signs", [0])).reshape(-1)[0]))
     L._set_alpha()  # alpha_start: the step size at the restored step count
     if "value_bound" in state:
         vb = np.asarray(state["value_bound"], dtype=np.float64)
@@ -92,3 +80,19 @@ def restore_learner_state(L, state) -> None:
     if L.density is not None:
         every = L.density.adapt_every
         L._next_adapt = (L.cases.counters()["updates"] // every + 1) * every
+
+
+def _restore_discount(L, signs: int) -> None:
+    """The discount in use when saved, from the saved reward_signs bits."""
+    if not 0 <= signs <= 7:
+        raise ValueError(f"saved reward_signs must be 0..7, got {signs}")
+    if signs & 4 and not L.config.survival_gamma:
+        raise ValueError("saved learner uses survival_gamma, this one has survival_gamma = 0")
+    L._signs, L.gamma = 0, float(L.config.gamma)
+    L.survival = bool(signs & 4)
+    if L.survival:
+        L.gamma = float(L.config.survival_gamma)
+    for r, bit in ((1.0, 1), (-1.0, 2)):
+        if signs & bit and L._track:
+            L._see_sign(r)
+    L.learn_params = L.learn_params._replace(gamma=L.gamma)
