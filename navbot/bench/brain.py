@@ -281,6 +281,11 @@ def _bots(args, sizes: list[int], rng) -> tuple[dict, dict, dict, object]:
 
 def _median_ticks_us(configs: dict, args) -> tuple[dict[str, float], float, int]:
     """Median tick by label (us, timer overhead off), the timer's overhead (ns), ticks timed."""
+    from navbot.brain import NavBrain
+
+    # the brains' background kernel warm-up must be done: until then they run the kernels'
+    # plain-Python twins (a cold numba cache once timed tile coding at 114 us a tick)
+    NavBrain.warmup()
     for bot in configs.values():  # warm-up: numba compilation, caches
         bot.run(1000)
     chunk = args.ticks // args.rounds
