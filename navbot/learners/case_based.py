@@ -330,13 +330,18 @@ class CaseBasedLearner(CaseBasedInputs, Learner):
             reward = float(check_array("reward", reward, ()))
         elif not math.isfinite(reward):
             raise ValueError(f"reward must be finite, got {reward!r}")
+        self._make_room(reward)
+        return s, an, reward, s2
+
+    def _make_room(self, reward: float) -> None:
+        """Before a learning step: widen the reward range to a checked ``reward``; grow the
+        case base (and memory) to take one more case."""
         if not self._r_lo <= reward <= self._r_hi:
             self._widen(reward)
         cb = self.cases
         cap = cb.Z.shape[0]
         if cb.meta_i[0] >= cap or self._mem_cap != cap:
             self._grow()
-        return s, an, reward, s2
 
     def _after_learn(self, code: int, s: np.ndarray, s2: np.ndarray) -> bool:
         """The bookkeeping after one learning kernel call; True when the density adapted
@@ -475,12 +480,7 @@ class CaseBasedLearner(CaseBasedInputs, Learner):
         ``s``/``s2`` its own float64 C-contiguous writeable arrays of the state's shape
         (finiteness is checked in the kernel), ``reward`` a finite float, ``action`` one
         this learner returned. Skips ``_transition``'s checks, nothing else."""
-        if not self._r_lo <= reward <= self._r_hi:
-            self._widen(reward)
-        cb = self.cases
-        cap = cb.Z.shape[0]
-        if cb.meta_i[0] >= cap or self._mem_cap != cap:
-            self._grow()
+        self._make_room(reward)
         return self._fused_tick(s, self._norm_action(action), reward, s2, explore)
 
     def _fused_tick(self, s, an, reward: float, s2, explore: bool):
