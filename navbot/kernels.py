@@ -200,7 +200,9 @@ def _drive_all(brain_cls: type) -> None:
     obs_space = {"low": [-1.0, -1.0], "high": [1.0, 1.0]}
     rng = np.random.default_rng(0)
     states = rng.uniform(-1.0, 1.0, (40, 2))
-    with tempfile.TemporaryDirectory(prefix="navbot-warmup-") as tmp:
+    # a background warm-up can still be saving when the interpreter exits and the
+    # directory's finalizer runs: a failed cleanup there is harmless, not a traceback
+    with tempfile.TemporaryDirectory(prefix="navbot-warmup-", ignore_cleanup_errors=True) as tmp:
         for config in _brain_configs():
             for act_space in ({"n": 3}, {"low": [-1.0], "high": [1.0]}):
                 try:
