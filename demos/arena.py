@@ -62,8 +62,11 @@ def _build(args):
     learner["gamma"] = 0.9
     if terrain:  # the hierarchical controller: the taut route waypoint, learned options
         cfg |= {"hint_sight": 3.0, "control": "options", "reward_collision": -10.0}
-        if args.body == "car":
-            cfg["options"] = ["chase", "corner", "ease"]
+        cfg |= {"options": ["arrive", "chase", "ease", "corner"], "option_cost": 0.1}
+        if args.body == "car":  # the shield guards discs only
+            cfg["options"] = ["arrive", "chase", "corner", "ease"]
+        else:
+            cfg["shield"] = True
         learner |= {"gamma": 0.95, "sigma_a": 0.05}
     world = Arena(cfg, seed=args.seed)
     if args.brain and os.path.exists(args.brain):
