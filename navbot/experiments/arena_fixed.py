@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from navbot.experiments.arena_eval import eval_pairs, evaluate
+from navbot.experiments.arena_train import run_seeds
 from navbot.worlds.arena import Arena
 
 __all__ = ["fixed_policies", "main"]
@@ -53,8 +54,7 @@ def fixed_policies(world_cfg: dict, policies: list[str], seeds: list[int], eval_
     out: dict[str, list[dict]] = {p: [] for p in policies}
     built = {p: _policy(world_cfg, p) for p in policies}
     for seed in seeds:
-        ss = np.random.SeedSequence(int(seed)).generate_state(3)
-        world_seed, _, eval_seed = (int(x) for x in ss)
+        world_seed, _, eval_seed = run_seeds(seed)
         world = Arena(dict(world_cfg), seed=world_seed)
         pairs = eval_pairs(world, eval_goals, eval_seed)
         for p, (cfg, pol) in built.items():

@@ -45,7 +45,7 @@ from navbot.experiments.arena_eval import (
 )
 from navbot.worlds.arena import Arena, ArenaConfig
 
-__all__ = ["ROW_FIELDS", "ArenaRun", "ratio", "rows_csv", "summarize", "train_arena"]
+__all__ = ["ROW_FIELDS", "ArenaRun", "ratio", "rows_csv", "run_seeds", "summarize", "train_arena"]
 
 ROW_FIELDS = (
     "minutes",
@@ -141,12 +141,19 @@ def _schedule(run: ArenaRun, total: int, steps_per_min: int) -> tuple[set[int], 
     return eval_steps, change_step
 
 
+def run_seeds(seed: int) -> tuple[int, int, int]:
+    """A run seed's (world, brain, evaluation) seeds; fixed policies compared with a run
+    (``arena_fixed``) take the same world and evaluation pairs from them."""
+    ss = np.random.SeedSequence(int(seed)).generate_state(3)
+    world_seed, brain_seed, eval_seed = (int(x) for x in ss)
+    return world_seed, brain_seed, eval_seed
+
+
 def train_arena(run: ArenaRun, seed: int, report: Callable[[float], None] | None = None) -> dict:
     """One seed of the arena experiment; returns ``{"rows", "baselines", "summary"}``."""
     from navbot.brain import NavBrain
 
-    ss = np.random.SeedSequence(int(seed)).generate_state(3)
-    world_seed, brain_seed, eval_seed = (int(x) for x in ss)
+    world_seed, brain_seed, eval_seed = run_seeds(seed)
     world = Arena(dict(run.world), seed=world_seed)
     brain = NavBrain(
         world.observation_space,

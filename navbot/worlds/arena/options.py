@@ -106,9 +106,18 @@ def contact_margin(world, pos: np.ndarray, vel: np.ndarray) -> tuple[np.ndarray,
     decision accelerating into the wall at the grip under it, then braking at that grip.
     Two sweeps: along the velocity, then along it without its component into the first
     wall (the slide along the first wall would meet a second one the first hit hides)."""
+    return _contact_margin(world, pos, vel, _grip_brake(world, pos))
+
+
+def _grip_brake(world, pos: np.ndarray) -> np.ndarray:
+    """Per bot: the braking (m/s^2) the grip under it allows at the engine in force."""
     t = world.terrain
     grip, _ = t.surface_at(pos)
-    b = world.config.max_accel * grip * t.engine
+    return world.config.max_accel * grip * t.engine
+
+
+def _contact_margin(world, pos, vel, b) -> tuple[np.ndarray, np.ndarray]:
+    """``contact_margin`` at the braking ``b`` (``_grip_brake``) under the bots."""
     m1, n1 = _sweep_margin(world, pos, vel, b)
     u = np.where(np.isfinite(m1)[:, None], _along_wall(vel, n1), vel)
     m2, n2 = _sweep_margin(world, pos, u, b)
@@ -147,17 +156,17 @@ def _shield(world, out: np.ndarray, pos: np.ndarray, ex: np.ndarray, top: np.nda
     """Override ``out`` (in place) for the bots the shield stops (see the module notes)."""
     c = world.config
     vel = world.velocities()
-    margin, safe = contact_margin(world, pos, vel)
+    b = _grip_brake(world, pos)
+    margin, safe = _contact_margin(world, pos, vel, b)
     live = np.array([not b.idle for b in world.bots])
     # the velocity the chosen command reaches in one decision: into a wall the velocity misses?
     a = np.clip(out, -1.0, 1.0)
     cmd = (a[:, :1] * ex + a[:, 1:] * np.stack([-ex[:, 1], ex[:, 0]], axis=1)) * c.max_speed
     cmd *= (top / np.maximum(np.hypot(cmd[:, 0], cmd[:, 1]) / c.max_speed, 1.0))[:, None]
-    grip, _ = world.terrain.surface_at(pos)
     dv = cmd - vel
-    room = c.max_accel * grip * world.terrain.engine * world.control_dt
+    room = b * world.control_dt
     nxt = vel + dv * np.minimum(1.0, room / np.maximum(np.hypot(*dv.T), 1e-12))[:, None]
-    m3, cmd_safe = contact_margin(world, pos, nxt)
+    m3, cmd_safe = _contact_margin(world, pos, nxt, b)
     by_cmd = (m3 < 0) & (margin >= 0)
     safe = np.where(by_cmd[:, None], cmd_safe - nxt + cmd, safe)
     margin = np.minimum(margin, m3)
@@ -262,6 +271,5 @@ def _along_wall(vel: np.ndarray, nrm: np.ndarray) -> np.ndarray:
 def _arrive_speed(world, pos: np.ndarray, dist: float) -> float:
     """The arrive option's speed (m/s): able to stop within ``dist`` braking at
     ``ARRIVE_BRAKE`` of the grip under ``pos``."""
-    grip = float(world.terrain.surface_at(pos[None])[0][0])
-    b = ARRIVE_BRAKE * world.config.max_accel * grip * world.terrain.engine
+    b = ARRIVE_BRAKE * float(_grip_brake(world, pos[None])[0])
     return math.sqrt(2.0 * b * dist)

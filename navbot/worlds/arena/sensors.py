@@ -84,20 +84,25 @@ def cast_rays(
     return np.clip((alpha * reach - bot_radius) / ray_range, 0.0, 1.0)
 
 
-def _raw_query(space: pymunk.Space):
-    """The same chipmunk call as ``segment_query_first`` without its Python wrapper objects
-    (a third of the world's step with 100 bots), over lists of (start, end) points: each
-    ray's first-hit alpha, 1 where it hits nothing; None if this pymunk lays it out
-    otherwise."""
+def _chipmunk_query(space: pymunk.Space):
+    """``(query, cp_space, info, null)``: chipmunk's own first-hit segment query, the call
+    under ``segment_query_first`` without its Python wrapper objects (a third of the world's
+    step with 100 bots); None if this pymunk lays it out otherwise."""
     try:
         from pymunk._chipmunk import ffi, lib
 
-        cp_space = space._space
-        info = ffi.new("cpSegmentQueryInfo *")
-        null = ffi.NULL
-        query = lib.cpSpaceSegmentQueryFirst
+        return lib.cpSpaceSegmentQueryFirst, space._space, ffi.new("cpSegmentQueryInfo *"), ffi.NULL
     except (ImportError, AttributeError):  # pragma: no cover - other pymunk layouts
         return None
+
+
+def _raw_query(space: pymunk.Space):
+    """``_chipmunk_query`` over lists of (start, end) points: each ray's first-hit alpha, 1
+    where it hits nothing; None if this pymunk lays it out otherwise."""
+    raw = _chipmunk_query(space)
+    if raw is None:  # pragma: no cover - other pymunk layouts
+        return None
+    query, cp_space, info, null = raw
 
     def first_alphas(starts, ends, flt) -> list[float]:
         out = []
@@ -122,13 +127,8 @@ def sweep(
     dist = np.full(len(pos), np.inf)
     normal = np.zeros((len(pos), 2))
     ends = pos + dirs * lengths[:, None]
-    try:
-        from pymunk._chipmunk import ffi, lib
-
-        cp_space, info, null = space._space, ffi.new("cpSegmentQueryInfo *"), ffi.NULL
-        query = lib.cpSpaceSegmentQueryFirst
-    except (ImportError, AttributeError):  # pragma: no cover - other pymunk layouts
-        query = None
+    raw = _chipmunk_query(space)
+    query, cp_space, info, null = raw if raw is not None else (None,) * 4
     for i, (start, end) in enumerate(zip(pos.tolist(), ends.tolist())):
         if query is not None:
             if query(cp_space, start, end, radius, flt, info) == null:
