@@ -6,7 +6,7 @@ import pytest
 from drivers import car_learner, drive
 
 from navbot.learners.case_based import CaseBasedConfig
-from navbot.learners.case_based_anneal import EVERY, StepAnneal
+from navbot.learners.case_based_anneal import EVERY, WAIT, StepAnneal
 
 PLAN = {"preset": "planning", "replay": 4, "value_average": 0, "alpha": 0.1, "alpha_start": 0}
 
@@ -21,7 +21,8 @@ def walk(L, s, n):
 
 def test_the_schedule_holds_then_falls_linearly_in_steps_of_every():
     a = StepAnneal(0.3, 0.1, 10 * EVERY, 20 * EVERY)
-    assert a.alpha(0) == a.alpha(10 * EVERY - 1) == 0.3
+    assert a.alpha(0) == a.alpha(WAIT - 1) == 0.1  # the wait for a shaped reward
+    assert a.alpha(WAIT) == a.alpha(10 * EVERY - 1) == 0.3
     assert a.alpha(20 * EVERY) == pytest.approx(0.2)
     assert a.alpha(20 * EVERY + EVERY - 1) == a.alpha(20 * EVERY)  # constant between changes
     assert a.alpha(30 * EVERY) == a.alpha(10**9) == 0.1
@@ -31,14 +32,18 @@ def test_the_schedule_holds_then_falls_linearly_in_steps_of_every():
     assert a.next > 10**15  # finished: never recomputed again
 
 
-def test_young_steps_learn_as_alpha_start_then_as_alpha():
-    hold = 2 * EVERY
+def test_young_steps_learn_as_alpha_then_alpha_start_then_as_alpha():
+    hold = WAIT + 2 * EVERY
     w0, a = car_learner({**PLAN, "alpha_start": 0.3, "alpha_hold": hold, "alpha_ramp": 0})
-    w1, b = car_learner({**PLAN, "alpha": 0.3})
-    drive(w0, a, hold, seed=3)
-    drive(w1, b, hold, seed=3)
+    w1, b = car_learner(PLAN)
+    obs, act = drive(w0, a, WAIT, seed=3, fused=False)
+    drive(w1, b, WAIT, seed=3, fused=False)
     n = a.cases.n
-    assert b.cases.n == n and np.array_equal(a.cases.Q[:n], b.cases.Q[:n])
+    assert b.cases.n == n and np.array_equal(a.cases.Q[:n], b.cases.Q[:n])  # the wait
+    assert a.learn_params.alpha == 0.3
+    walk(a, obs, hold - WAIT)
+    walk(b, obs, hold - WAIT)
+    assert not np.array_equal(a.cases.Q[: a.cases.n], b.cases.Q[: b.cases.n])
     assert a.learn_params.alpha == 0.1  # the hold is over
     # from here on it learns as alpha = 0.1 does, from the same state
     w2, c = car_learner(PLAN)
@@ -46,9 +51,7 @@ def test_young_steps_learn_as_alpha_start_then_as_alpha():
     s = np.array([-0.6, 0.0])
     walk(a, s, 100)
     walk(c, s, 100)
-    walk(b, s, 100)
     assert np.array_equal(a.cases.Q[: a.cases.n], c.cases.Q[: c.cases.n])
-    assert not np.array_equal(a.cases.Q[: a.cases.n], b.cases.Q[: b.cases.n])
 
 
 def test_a_learner_restored_mid_ramp_continues_on_the_schedule_bit_for_bit():
@@ -73,18 +76,36 @@ def test_a_learner_restored_mid_ramp_continues_on_the_schedule_bit_for_bit():
 def test_alpha_start_is_validated():
     with pytest.raises(ValueError, match="alpha_start"):
         CaseBasedConfig(alpha_start=0.3)  # lasts no learning step
+    with pytest.raises(ValueError, match="alpha_hold"):
+        CaseBasedConfig(alpha_start=0.3, alpha_hold=WAIT)  # over before the wait ends
     with pytest.raises(ValueError, match="alpha_start"):
         CaseBasedConfig(alpha_start=-0.1, alpha_hold=10)
     with pytest.raises(ValueError, match="alpha_hold"):
         CaseBasedConfig(alpha_start=0.3, alpha_hold=-1)
 
 
+def test_a_shaped_reward_within_the_wait_never_takes_a_young_step():
+    cfg = {**PLAN, "alpha_start": 0.3, "alpha_hold": 1000, "shaped_gamma": 0.9}
+    _, a = car_learner(cfg)
+    _, b = car_learner({**cfg, "alpha_start": 0})
+    s = np.array([-0.5, 0.0])
+    for L in (a, b):
+        for i in range(600):  # a progress-like reward: both signs from the start
+            s2 = s + np.array([0.0015, 0.0004 * (-1) ** (i // 9)])
+            L.learn(s, i % 3, 0.2 * (-1) ** (i // 5), s2, False)
+            s = s2 if s2[0] < 0.4 else np.array([-0.5, 0.0])
+        assert L.learn_params.alpha == 0.1 and L.learn_params.gamma == 0.9
+    n = a.cases.n
+    assert n == b.cases.n and np.array_equal(a.cases.Q[:n], b.cases.Q[:n])
+
+
 def test_a_shaped_reward_ends_the_young_step_and_a_restore_keeps_that():
     cfg = {**PLAN, "alpha_start": 0.3, "alpha_hold": 1000, "shaped_gamma": 0.9}
     _, a = car_learner(cfg)
     s = np.array([-0.5, 0.0])
+    walk(a, s, WAIT)
     a.learn(s, 0, -1.0, s + 0.001, False)
-    assert a.learn_params.alpha == 0.3  # one sign so far: still young
+    assert a.learn_params.alpha == 0.3  # one sign so far: young after the wait
     a.learn(s, 1, 0.5, s + 0.002, False)  # both signs: shaped_gamma switches
     assert a.learn_params.alpha == 0.1 and a.learn_params.gamma == 0.9
     walk(a, s, 2 * EVERY)
@@ -94,6 +115,7 @@ def test_a_shaped_reward_ends_the_young_step_and_a_restore_keeps_that():
     assert b.learn_params.alpha == 0.1 and b.learn_params.gamma == 0.9
     # without shaped_gamma the schedule runs on whatever the rewards' signs
     _, c = car_learner({**cfg, "shaped_gamma": 0})
+    walk(c, s, WAIT)
     c.learn(s, 0, -1.0, s + 0.001, False)
     c.learn(s, 1, 0.5, s + 0.002, False)
     assert c.learn_params.alpha == 0.3

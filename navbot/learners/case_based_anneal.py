@@ -1,9 +1,11 @@
 """A larger step size while the case base is young: ``alpha_start`` annealed to ``alpha``.
 
-``CaseBasedConfig.alpha_start`` (0: off) is the step size for the first ``alpha_hold``
-learning steps; over the next ``alpha_ramp`` steps it falls linearly to ``alpha``, which
-it keeps from then on. Early on the values are far from their fixed point and the noise
-of a large step costs little; later a small step keeps the greedy policy precise.
+``CaseBasedConfig.alpha_start`` (0: off) is the step size up to learning step
+``alpha_hold``; over the next ``alpha_ramp`` steps it falls linearly to ``alpha``, which
+it keeps from then on. The first ``WAIT`` learning steps are at ``alpha``: a shaped reward
+shows both signs within them, so such a world never takes a young step (below). Early on
+the values are far from their fixed point and the noise of a large step costs little;
+later a small step keeps the greedy policy precise.
 Measured on Mountain-Car (planning preset, 0.3 for 3k steps, then to 0.1 by 8k):
 docs/notes/issue-11.md, session 5.
 
@@ -12,14 +14,17 @@ base's ``updates`` counter, saved with it), taken every ``EVERY`` steps, so a ru
 bit for bit and a restored learner continues on the same schedule. Replays (``replay``,
 ``plan()``) use the step size in force. Once ``shaped_gamma`` switches the discount (a
 shaped reward, e.g. the arena's progress) the step is ``alpha``: with the young step the
-arena's default learner lost its quick pillars run (success 0.125 against 0.69).
+arena's default learner lost its quick pillars run (success 0.125 against 0.69), and with
+two young updates before the switch still 0.44. The arena's pillars switch after 2-6
+learning steps (10 seeds), so with the wait it learns exactly as without alpha_start.
 """
 
 from __future__ import annotations
 
-__all__ = ["DONE", "EVERY", "StepAnneal"]
+__all__ = ["DONE", "EVERY", "WAIT", "StepAnneal"]
 
 EVERY = 32  # learning steps between two step-size changes while annealing
+WAIT = 2 * EVERY  # learning steps at alpha before the young step begins
 DONE = 2**62  # the next change of a finished schedule: never
 
 
@@ -34,6 +39,8 @@ class StepAnneal:
     def alpha(self, t: int) -> float:
         """The step size in force from learning step ``t`` (rounded down to EVERY)."""
         t -= t % EVERY
+        if t < WAIT:
+            return self.end
         if t < self.hold:
             return self.start
         if t >= self.hold + self.ramp:

@@ -13,6 +13,7 @@ import math
 from dataclasses import dataclass
 
 from navbot.config import check, setting
+from navbot.learners.case_based_anneal import WAIT as ANNEAL_WAIT
 from navbot.learners.casebase import EVICTIONS, INDEXES
 from navbot.learners.density import DEFAULT_BUDGET
 
@@ -89,11 +90,11 @@ class CaseBasedConfig:
     alpha: float = setting(0.3, lo=0.0, lo_open=True, hi=2.0)
     """step size (with normalize="nlms" the fraction of the TD error corrected per step)"""
     alpha_start: float = setting(0.0, lo=0.0, hi=2.0)
-    """a larger step size while the case base is young: alpha_start for the first
-    alpha_hold learning steps, then linearly down to alpha over alpha_ramp steps; alpha
-    once shaped_gamma switches (0: off; see navbot.learners.case_based_anneal)"""
+    """a larger step size while the case base is young: alpha_start up to learning step
+    alpha_hold, then linearly down to alpha over alpha_ramp steps; alpha for the first 64
+    steps and once shaped_gamma switches (0: off; see navbot.learners.case_based_anneal)"""
     alpha_hold: int = setting(0, lo=0, hi=10**12)
-    """learning steps at alpha_start before it anneals (with alpha_start > 0)"""
+    """learning step up to which alpha_start holds before it anneals (with alpha_start > 0)"""
     alpha_ramp: int = setting(0, lo=0, hi=10**12)
     """learning steps over which alpha_start falls linearly to alpha (with alpha_start > 0)"""
     alpha_decay: float = setting(0.0, lo=0.0)
@@ -246,10 +247,11 @@ def _check_relations(c: CaseBasedConfig) -> None:
             f"case-based replay_recent ({c.replay_recent}) must not exceed replay "
             f"({c.replay}): the recent replays are part of the tick's budget"
         )
-    if c.alpha_start > 0 and c.alpha_hold + c.alpha_ramp == 0:
+    if c.alpha_start > 0 and c.alpha_hold + c.alpha_ramp <= ANNEAL_WAIT:
         raise ValueError(
-            f"case-based alpha_start = {c.alpha_start!r} needs alpha_hold or alpha_ramp > 0 "
-            "(the learning steps it lasts); use alpha_start = 0 for a constant alpha"
+            f"case-based alpha_start = {c.alpha_start!r} needs alpha_hold + alpha_ramp > "
+            f"{ANNEAL_WAIT} (the young step begins at learning step {ANNEAL_WAIT}); use "
+            "alpha_start = 0 for a constant alpha"
         )
     if c.index_cell != 0 and c.index_cell < 1e-3:  # 0: the default cell
         raise ValueError(
