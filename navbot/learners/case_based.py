@@ -77,6 +77,7 @@ from navbot.learners.case_based_kernels import (
 )
 from navbot.learners.case_based_state import BOUND_EVERY, learner_state, restore_learner_state
 from navbot.learners.case_based_watch import CapWatch, raise_nonfinite
+from navbot.learners.case_thinning import thin_cases
 from navbot.learners.casebase import CaseBase
 from navbot.learners.density import DensityController, density_for
 from navbot.learners.planning import PlanParams, TransitionMemory, check_budget, spend_budget
@@ -459,11 +460,17 @@ class CaseBasedLearner(CaseBasedInputs, Learner):
         ctl = self.density
         t = int(cb.meta[0]["updates"])
         factor, weights = ctl.propose(t, cb)
-        if factor != 1.0:
-            cb.set_density(cb.tau_s * factor, cb.delta_s * factor, cb.sigma_s * factor)
-        if weights is not None:
-            cb.set_state_weights(weights)
-        ctl.record(t, cb)
+        removed = 0
+        if factor != 1.0 and self.config.thin != "off":
+            w = cb.state_weights if weights is None else weights
+            lengths = (cb.tau_s * factor, cb.delta_s * factor, cb.sigma_s * factor)
+            removed = thin_cases(self, *lengths, w, self.config.thin)
+        else:
+            if factor != 1.0:
+                cb.set_density(cb.tau_s * factor, cb.delta_s * factor, cb.sigma_s * factor)
+            if weights is not None:
+                cb.set_state_weights(weights)
+        ctl.record(t, cb, removed)
         self._next_adapt = (t // ctl.adapt_every + 1) * ctl.adapt_every
 
     def learn_act(self, state, action, reward, next_state, explore: bool = True):

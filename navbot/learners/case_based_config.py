@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 from navbot.config import check, setting
 from navbot.learners.case_based_anneal import WAIT as ANNEAL_WAIT
+from navbot.learners.case_thinning import THIN_MODES
 from navbot.learners.casebase import EVICTIONS, INDEXES
 from navbot.learners.density import DEFAULT_BUDGET
 
@@ -80,6 +81,11 @@ class CaseBasedConfig:
     adapt_density: bool | None = None
     """budget guard: widen tau_s, Delta_s, sigma_s when the cases outgrow the budget
     (None: on when all three lengths come from the density rule)"""
+    thin: str = setting("off", choices=THIN_MODES)
+    """when the budget guard widens the lengths, thin the stored cases to the new Delta_s,
+    a removed case's remembered transitions going to its nearest kept case ("keep": kept
+    cases keep their values; "smooth": they take the old interpolated values at their
+    centres; "off": never; see navbot.learners.case_thinning)"""
     learn_weights: bool | None = None
     """learn the state_weights from the inputs' extents and relevance to Q (None: on when
     the lengths come from the rule, state_weights is None and there are >= 3 inputs)"""

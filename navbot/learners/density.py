@@ -171,11 +171,12 @@ class DensityController:
         self.history: list[dict] = []
         self._inserted = 0
 
-    def record(self, steps: int, cb) -> None:
+    def record(self, steps: int, cb, removed: int = 0) -> None:
         self.history.append(
             {
                 "steps": int(steps),
                 "cases": cb.n,
+                "removed": int(removed),
                 "tau_s": cb.tau_s,
                 "delta_s": cb.delta_s,
                 "sigma_s": cb.sigma_s,
