@@ -424,37 +424,57 @@ def _replay_miss(ca, cp, ag, ap, lp, mem, e, r):
     ww = _weights(ca.d2, k, cp.inv2s2, ca.w)
     k2 = 0
     ww2 = 0.0
-    mask = np.int64(ca.btime.size - 1)
     if not terminal:
         _to_z(mem.TS2[e], ca.low, ca.factor, ca.z2)
         k2 = _query(ca, cp, ca.z2, ca.ids2, ca.d22)
         if k2 > 0:
             ww2 = _weights(ca.d22, k2, cp.inv2s2, ca.w2)
-        mem.CB[e, 1] = _bucket_of(ca.z2, cp.cell, ca.ib[3], mask)
-    n = k + k2
-    if n <= A:
-        head = mem.ahead[0]
-        pos = head % A
-        if pos + n > A:  # keep each entry's run contiguous: skip the arena's tail
-            head += A - pos
-            pos = 0
-        for p in range(k):
-            mem.AI[pos + p] = ca.ids[p]
-            mem.AW[pos + p] = ca.w[p]
-        for p in range(k2):
-            mem.AI[pos + k + p] = ca.ids2[p]
-            mem.AW[pos + k + p] = ca.w2[p]
-        mem.COFF[e] = head
-        mem.ahead[0] = head + n
-        mem.CT[e] = ca.clock[0]
-        mem.CK[e, 0] = k
-        mem.CK[e, 1] = k2
-        mem.CB[e, 0] = _bucket_of(ca.z, cp.cell, ca.ib[3], mask)
-        mem.CW[e, 0] = ww
-        mem.CW[e, 1] = ww2
+    _cache(ca, cp, mem, e, k, ww, k2, ww2, terminal)
     _apply(ca, ag, ap, lp, ca.ids, ca.w, k, ww, ca.ids2, ca.w2, k2, ww2, uu, r, terminal,
            True)  # fmt: skip
     return k + k2
+
+
+@njit(cache=True)
+def _cache(ca, cp, mem, e, k, ww, k2, ww2, terminal):
+    """Cache entry e's active sets, ``ca.ids``/``ca.w`` at ``ca.z`` (s) and
+    ``ca.ids2``/``ca.w2`` at ``ca.z2`` (s', unless terminal), with their weights' squared
+    norms, when the arena has room."""
+    A = mem.AI.size
+    n = k + k2
+    if A == 0 or n > A:
+        return
+    mask = np.int64(ca.btime.size - 1)
+    if not terminal:
+        mem.CB[e, 1] = _bucket_of(ca.z2, cp.cell, ca.ib[3], mask)
+    head = mem.ahead[0]
+    pos = head % A
+    if pos + n > A:  # keep each entry's run contiguous: skip the arena's tail
+        head += A - pos
+        pos = 0
+    for p in range(k):
+        mem.AI[pos + p] = ca.ids[p]
+        mem.AW[pos + p] = ca.w[p]
+    for p in range(k2):
+        mem.AI[pos + k + p] = ca.ids2[p]
+        mem.AW[pos + k + p] = ca.w2[p]
+    mem.COFF[e] = head
+    mem.ahead[0] = head + n
+    mem.CT[e] = ca.clock[0]
+    mem.CK[e, 0] = k
+    mem.CK[e, 1] = k2
+    mem.CB[e, 0] = _bucket_of(ca.z, cp.cell, ca.ib[3], mask)
+    mem.CW[e, 0] = ww
+    mem.CW[e, 1] = ww2
+
+
+@njit(cache=True)
+def _sum_sq(w, k):
+    """sum w_p^2 in order: what ``_weights`` returned for these weights, bit for bit."""
+    ss = 0.0
+    for p in range(k):
+        ss += w[p] * w[p]
+    return ss
 
 
 @njit(cache=True)
@@ -526,13 +546,18 @@ def _replay(ca, cp, ag, ap, lp, mem, pp, n_recent, n_random, work):
 def _plan_tick(ca, cp, ag, ap, lp, mem, pp, s, an, r, s2, terminal, want):
     """The planning tick: the online update, remember the transition, spend the tick's
     replay budget, then (``want``) the greedy action at s'. Returns ``(delta, code, b)``."""
-    delta, code, k, _k2 = _learn_step(ca, cp, ag, ap, lp, s, an, r, s2, terminal, False)
+    delta, code, k, k2 = _learn_step(ca, cp, ag, ap, lp, s, an, r, s2, terminal, False)
     if code != 0:
         return delta, code, 0
     if k > 0:
         owner = _nearest(ca.ids, ca.d2, k)
         j = _argmax(ag.buf[0])  # the grid action nearest to a (u is largest there)
-        _remember(ca, mem, pp, owner, j, s, an, r, s2, terminal)
+        e = _remember(ca, mem, pp, owner, j, s, an, r, s2, terminal)
+        if pp.work == 0:
+            # the online update's active sets are the ones the entry's first replay would
+            # query: cached now, that replay is no miss (about 1 in 3 misses). Not with a
+            # work bound, which counts a miss's queries
+            _cache(ca, cp, mem, e, k, _sum_sq(ca.w, k), k2, _sum_sq(ca.w2, k2), terminal)
     _replay(ca, cp, ag, ap, lp, mem, pp, pp.recent, pp.replay - pp.recent, pp.work)
     b = 0
     if want:  # the greedy action at s', whose active set the online update left in pids

@@ -142,7 +142,8 @@ def _rand_below(rng, n):
 
 @njit(cache=True)
 def _remember(ca, mem, pp, owner, j, s, an, r, s2, terminal):
-    """Store one real transition under (owner case, grid action j); drop stale entries."""
+    """Store one real transition under (owner case, grid action j); drop stale entries.
+    Returns the entry written."""
     mm = mem.meta[0]
     m = pp.memory
     cj = owner * (ca.Q.shape[1]) + j
@@ -181,6 +182,7 @@ def _remember(ca, mem, pp, owner, j, s, an, r, s2, terminal):
         mem.recent_stamp[q] = mm.clock
         mm.rcur += 1
     mm.stored += 1
+    return e
 
 
 @njit(cache=True)
