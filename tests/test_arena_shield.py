@@ -96,3 +96,27 @@ def test_fixed_policies_share_the_pairs_and_report_the_shielded_share():
     assert plain["success"] is not None and plain["seed"] == 0
     with pytest.raises(ValueError, match="not one of the world's options"):
         fixed_policies(cfg, ["ease"], [0], eval_goals=3, eval_bots=3)
+
+
+def test_rush_is_arrive_planned_at_twice_the_grip():
+    ice = world(False, {**WALL, "boxes": []}, spawn=(9.0, 3.0), goal=(10.0, 3.0), v=(0.0, 0.0),
+                options=["arrive", "rush"])  # fmt: skip
+    arrive, rush = option_actions(ice, np.array([0]))[0], option_actions(ice, np.array([1]))[0]
+    assert rush[0] == pytest.approx(np.sqrt(2) * arrive[0]) and rush[1] == 0.0
+
+
+def test_the_stop_and_waypoint_inputs_and_the_speed_scale():
+    kw = {"extra_obs": ["waypoint", "stop"], "distance_scale": 4.0}
+    open_ice = {**WALL, "boxes": []}
+    w = world(False, open_ice, spawn=(8.0, 3.0), goal=(10.0, 3.0), v=(4.0, 0.0), **kw)
+    obs = w.observe()[0]
+    names = w.observation_space.names
+    # 2 m to the waypoint (the goal); 4 m/s needs 16 / (2 * 2.4) = 3.33 m to stop on ice
+    assert obs[names.index("waypoint")] == pytest.approx(2.0 / 4.0)
+    assert obs[names.index("stop")] == pytest.approx((2.0 - 16 / 4.8) / 4.0)
+    assert obs[names.index("v_x")] == 1.0  # 4 m/s reads past the 3 m/s top: clipped
+    fast = world(False, open_ice, spawn=(8.0, 3.0), goal=(10.0, 3.0), v=(4.0, 0.0),
+                 speed_scale=4.8, **kw)  # fmt: skip
+    assert fast.observe()[0][names.index("v_x")] == pytest.approx(4.0 / 4.8)
+    with pytest.raises(ValueError, match="speed_scale"):
+        world(False, speed_scale=-1.0)

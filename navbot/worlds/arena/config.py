@@ -15,6 +15,8 @@ EXTRA_CHANNELS = {
     "ahead": 1,
     "current": 2,
     "turn": 1,
+    "waypoint": 1,
+    "stop": 1,
     "position": 2,
     "goal": 2,
 }
@@ -98,7 +100,11 @@ class ArenaConfig:
     """shield: the distance (m) it keeps in hand beyond the stopping distance"""
     extra_obs: list = field(default_factory=list)
     """extra inputs: grip, slope (2: ground push), ahead (rise 1 m ahead), current (2), turn,
-    position (2: the bot's world x, y on [-1, 1]), goal (2: the goal's, likewise)"""
+    position (2: the bot's world x, y on [-1, 1]), goal (2: the goal's, likewise), waypoint
+    (its distance), stop (the waypoint's distance minus the stopping distance at the grip)"""
+    speed_scale: float = 0.0
+    """the speed (m/s) the velocity inputs read as 1 (0: max_speed; a surface whose top
+    speed exceeds it needs more, or its fast states all read 1)"""
     car_engine: float = 6.0
     """car: engine acceleration at full throttle (m/s^2)"""
     car_brake: float = 12.0
@@ -187,7 +193,7 @@ class ArenaConfig:
             if isinstance(v, bool) or not isinstance(v, int | float) or not (0 < v < math.inf):
                 raise ValueError(f"arena {name} must be a finite number > 0, got {v!r}")
         nonneg = ("goal_min_dist", "plan_margin", "time_cost", "ray_spread_deg", "hint_sight",
-                  "shield_margin")  # fmt: skip
+                  "shield_margin", "speed_scale")  # fmt: skip
         for name in (*nonneg, "option_cost"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not (0 <= v < math.inf):

@@ -21,7 +21,9 @@ Disc options, in the waypoint frame (x at the waypoint), as the action ``(a_x, a
 - ``corner``: at the waypoint, slow enough for the turn to the next one: the speed of a
   turn of angle ``a``, ``(1 - a / pi)`` of the top speed, plus what braking at
   ``b`` sheds over the distance ``d`` left, ``sqrt(v_c^2 + 2 b d)``, where ``b`` is
-  ``CORNER_BRAKE`` of the grip under the bot (``max_accel`` times the surface's grip).
+  ``CORNER_BRAKE`` of the grip under the bot (``max_accel`` times the surface's grip);
+- ``rush``: arrive planned at ``RUSH_BRAKE`` (twice) the grip: ``sqrt(2)`` times arrive's
+  speed, so it overshoots the waypoint by at most its distance (bounded regret).
 
 The **shield** (``shield = true``, discs) is a hand-written safety layer under the options:
 at every decision it sweeps each bot's disc (``SWEEP_PAD`` wider) along its velocity, along
@@ -49,14 +51,15 @@ from navbot.worlds.arena.sensors import sweep
 
 __all__ = ["DEFAULT_OPTIONS", "OPTIONS", "body_actions", "contact_margin", "option_actions"]
 
-OPTIONS = ("chase", "corner", "ease", "hold", "brake", "avoid", "arrive")
-CHASE, CORNER, EASE, HOLD, BRAKE, AVOID, ARRIVE = range(len(OPTIONS))
+OPTIONS = ("chase", "corner", "ease", "hold", "brake", "avoid", "arrive", "rush")
+CHASE, CORNER, EASE, HOLD, BRAKE, AVOID, ARRIVE, RUSH = range(len(OPTIONS))
 DEFAULT_OPTIONS = OPTIONS[:6]  # the options a config gets unless it lists its own
 
 CORNER_BRAKE = 0.8  # the corner option plans its braking at this fraction of the grip under it
 AVOID_RANGE = 1.0  # m: walls nearer than this along a ray push the avoid option away
 AVOID_GAIN = 1.0  # push at zero clearance, in units of the top speed
 ARRIVE_BRAKE = 1.0  # arrive brakes at the full grip (the shield keeps the margin)
+RUSH_BRAKE = 2.0  # rush: arrive planned at twice the grip (overshoots by at most the distance)
 SWEEP_PAD = 0.05  # m: the shield sweeps a disc this much wider than the bot (a near miss
 # at speed becomes a contact once the velocity turns toward the waypoint past the obstacle)
 
@@ -190,8 +193,10 @@ def _disc_actions(world, code, pos, tgt, ex, norm, top) -> np.ndarray:
     vel = world.velocities() if hold else None
     for i in hold:
         out[i, 0] = max(float(vel[i] @ ex[i]) / (vmax * float(top[i])), 0.0)
-    for i in np.flatnonzero(code == ARRIVE).tolist():
-        out[i, 0] = min(_arrive_speed(world, pos[i], float(norm[i])) / (vmax * top[i]), 1.0)
+    for i in np.flatnonzero((code == ARRIVE) | (code == RUSH)).tolist():
+        f = RUSH_BRAKE if code[i] == RUSH else 1.0
+        v = _arrive_speed(world, pos[i], float(norm[i]), f)
+        out[i, 0] = min(v / (vmax * top[i]), 1.0)
     for i in np.flatnonzero(code == CORNER).tolist():
         out[i, 0] = _corner_speed(world, i, pos[i], tgt[i], float(norm[i])) / (vmax * top[i])
     avoid = np.flatnonzero(code == AVOID)
@@ -223,8 +228,9 @@ def _car_actions(world, code, pos, tgt, ex, norm, top) -> np.ndarray:
             out[i] = car_controls(world, i, e * v, 2.0)
         elif k == EASE:
             out[i] = car_controls(world, i, e * vmax * 0.5, 2.0)
-        elif k == ARRIVE:
-            out[i] = car_controls(world, i, e * _arrive_speed(world, pos[i], float(norm[i])), 2.0)
+        elif k in (ARRIVE, RUSH):
+            v = _arrive_speed(world, pos[i], float(norm[i]), RUSH_BRAKE if k == RUSH else 1.0)
+            out[i] = car_controls(world, i, e * v, 2.0)
         else:
             steer = car_controls(world, i, e * vmax, 2.0)[1]
             out[i] = (0.0 if k == HOLD else -1.0, steer)
@@ -268,8 +274,8 @@ def _along_wall(vel: np.ndarray, nrm: np.ndarray) -> np.ndarray:
     return vel + vn[:, None] * nrm
 
 
-def _arrive_speed(world, pos: np.ndarray, dist: float) -> float:
+def _arrive_speed(world, pos: np.ndarray, dist: float, factor: float = 1.0) -> float:
     """The arrive option's speed (m/s): able to stop within ``dist`` braking at
-    ``ARRIVE_BRAKE`` of the grip under ``pos``."""
-    b = ARRIVE_BRAKE * float(_grip_brake(world, pos[None])[0])
+    ``ARRIVE_BRAKE`` of the grip under ``pos`` (times ``factor``: rush)."""
+    b = factor * ARRIVE_BRAKE * float(_grip_brake(world, pos[None])[0])
     return math.sqrt(2.0 * b * dist)

@@ -167,13 +167,18 @@ def observation_names(config) -> tuple[tuple[str, ...], np.ndarray]:
     names += [f"ray{k}" for k in range(config.n_rays)]
     low += [0.0] * config.n_rays
     for ch in config.extra_obs:
-        if ch in ("grip", "ahead", "turn"):
+        if ch in ("grip", "ahead", "turn", "waypoint", "stop"):
             names.append(ch)
-            low.append(0.0 if ch == "grip" else -1.0)
+            low.append(_low(ch))
         else:
             names += [f"{ch}_x", f"{ch}_y"]
             low += [-1.0, -1.0]
     return tuple(names), np.array(low)
+
+
+def _low(ch: str) -> float:
+    """The lower bound of a one-input channel."""
+    return 0.0 if ch in ("grip", "waypoint") else -1.0
 
 
 def observe(world, idx: list[int]) -> np.ndarray:
@@ -190,8 +195,9 @@ def observe(world, idx: list[int]) -> np.ndarray:
     if c.body == "car":
         d = world._targets(idx) - pos
         out[:, 1] = np.arctan2(np.sum(d * ey, axis=1), np.sum(d * ex, axis=1)) / np.pi
-    out[:, k - 2] = np.clip(np.sum(vel * ex, axis=1) / c.max_speed, -1.0, 1.0)
-    out[:, k - 1] = np.clip(np.sum(vel * ey, axis=1) / c.max_speed, -1.0, 1.0)
+    vs = c.speed_scale or c.max_speed
+    out[:, k - 2] = np.clip(np.sum(vel * ex, axis=1) / vs, -1.0, 1.0)
+    out[:, k - 1] = np.clip(np.sum(vel * ey, axis=1) / vs, -1.0, 1.0)
     out[:, k : k + c.n_rays] = world._rays_batch(pos, ex)
     j = k + c.n_rays
     t = world.terrain
@@ -201,6 +207,13 @@ def observe(world, idx: list[int]) -> np.ndarray:
         elif ch == "turn":
             far = np.array([world.far_point(i) for i in idx]).reshape(-1, 2) - pos
             out[:, j] = np.arctan2(np.sum(far * ey, axis=1), np.sum(far * ex, axis=1)) / np.pi
+        elif ch in ("waypoint", "stop"):
+            dw = np.hypot(*(world._targets(idx) - pos).T)
+            if ch == "stop":  # room left at the waypoint after braking at the grip under the bot
+                v = np.maximum(np.sum(vel * ex, axis=1), 0.0)
+                b = c.max_accel * t.surface_at(pos)[0] * t.engine
+                dw = dw - v * v / (2 * b)
+            out[:, j] = np.clip(dw / c.distance_scale, _low(ch), 1.0)
         elif ch == "ahead":
             rise = t.height(pos + AHEAD * ex) - t.height(pos)
             out[:, j] = np.clip(rise / (2 * AHEAD), -1.0, 1.0)
