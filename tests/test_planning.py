@@ -288,6 +288,41 @@ def test_the_active_set_caches_change_nothing_bit_for_bit(extra):
     np.testing.assert_array_equal(A.cases.Q[:n], B.cases.Q[:n])
 
 
+@pytest.mark.parametrize("extra", [{}, {"max_cases": 120}])
+def test_the_touch_log_keeps_only_active_sets_a_query_gives_back(extra):
+    # a cached entry whose buckets a change stamped since: the touch log keeps it only if
+    # fresh queries at s and s' give the same ids and weights, bit for bit
+    from navbot.learners.case_based_kernels import _untouched
+    from navbot.learners.casebase_kernels import _query, _to_z, _weights
+
+    w, L = car_learner({**PLAN, **extra}, seed=3)
+    drive(w, L, 1500, seed=3)
+    cb, mem = L.cases, L.memory
+    ca, z = cb.arrays, np.zeros(2)
+    ids, d2, wt = np.zeros(cb.capacity, np.int64), np.zeros(cb.capacity), np.zeros(cb.capacity)
+    kept = dropped = 0
+    for e in mem.filled[: mem.meta[0]["nf"]]:
+        ct, terminal, off = mem.CT[e], bool(mem.TT[e]), mem.COFF[e] % mem.AI.size
+        stamped = cb.btime[mem.CB[e, 0]] > ct or (not terminal and cb.btime[mem.CB[e, 1]] > ct)
+        if ct < cb.clock[1] or mem.ahead[0] - mem.COFF[e] > mem.AI.size or not stamped:
+            continue
+        same = True
+        for side, ts in enumerate((mem.TS, mem.TS2)[: 1 if terminal else 2]):
+            _to_z(ts[e], cb.low, cb.factor, z)
+            k = _query(ca, cb.params, z, ids, d2)
+            _weights(d2, k, cb.inv2s2, wt)
+            start = off + (mem.CK[e, 0] if side else 0)
+            got = slice(start, start + mem.CK[e, side])
+            same &= k == mem.CK[e, side] and np.array_equal(mem.AI[got], ids[:k])
+            same &= bool(np.array_equal(mem.AW[got], wt[:k]))
+        if _untouched(ca, cb.params, mem.arrays, e, ct, terminal):
+            assert same, f"entry {e} kept with changed active sets"
+            kept += 1
+        else:
+            dropped += not same
+    assert kept > 0 and dropped > 0
+
+
 def test_replay_cache_is_validated():
     with pytest.raises(ValueError, match="replay_cache"):
         CaseBasedConfig(preset="planning", replay_cache=-1)

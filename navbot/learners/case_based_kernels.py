@@ -25,6 +25,7 @@ from navbot.learners.casebase_kernels import (
     _best_action,
     _best_action_at,
     _bucket_of,
+    _dist2,
     _grid_best,
     _qbar,
     _qbar_at,
@@ -469,6 +470,30 @@ def _cache(ca, cp, mem, e, k, ww, k2, ww2, terminal):
 
 
 @njit(cache=True)
+def _untouched(ca, cp, mem, e, ct, terminal):
+    """True when every case stored or evicted since clock ``ct`` (all in the touch log)
+    lies at tau_s or farther from entry e's s and s': its active sets cached at ``ct`` are
+    still the ones a query gives. Uses ``ca.z``/``ca.z2`` as scratch."""
+    now = ca.clock[0]
+    tclk = ca.tclk
+    L = tclk.size
+    if now - ct > L:
+        return False
+    _to_z(mem.TS[e], ca.low, ca.factor, ca.z)
+    if not terminal:
+        _to_z(mem.TS2[e], ca.low, ca.factor, ca.z2)
+    for c in range(ct + 1, now + 1):
+        q = c % L
+        if tclk[q] != c:
+            return False
+        if _dist2(ca.tz[q], ca.z) < cp.tau2:
+            return False
+        if not terminal and _dist2(ca.tz[q], ca.z2) < cp.tau2:
+            return False
+    return True
+
+
+@njit(cache=True)
 def _sum_sq(w, k):
     """sum w_p^2 in order: what ``_weights`` returned for these weights, bit for bit."""
     ss = 0.0
@@ -501,6 +526,7 @@ def _replay(ca, cp, ag, ap, lp, mem, pp, n_recent, n_random, work):
                                                 mem.filled, mem.rng)  # fmt: skip
     A = AI.size
     bonus, slot = pp.bonus, pp.memory
+    exact = pp.work == 0  # a work bound counts a miss's queries: hits stay as they were
     for t in range(n_rec + n_random):
         if t < n_rec:  # the trajectory's previous transitions, newest first
             if work > 0 and rows + qwork[0] - q0 >= work:
@@ -521,13 +547,14 @@ def _replay(ca, cp, ag, ap, lp, mem, pp, n_recent, n_random, work):
         r = TR[e] if bonus == 0.0 else _stale_reward(mem, e, slot, bonus)
         ct = CT[e]
         off = COFF[e]
-        if (
-            A > 0
-            and ct >= clock[1]
-            and btime[CB[e, 0]] <= ct
-            and (terminal or btime[CB[e, 1]] <= ct)
-            and ahead[0] - off <= A
-        ):
+        hit = A > 0 and ct >= clock[1] and ahead[0] - off <= A
+        if hit and (btime[CB[e, 0]] > ct or (not terminal and btime[CB[e, 1]] > ct)):
+            # a case came or went in a bucket's cells near s or s' since; the touch log
+            # tells whether within tau_s of them (the cells reach farther, and collide)
+            hit = exact and _untouched(ca, cp, mem, e, ct, terminal)
+            if hit:
+                CT[e] = clock[0]
+        if hit:
             uu = _action_weights(TA[e], grid, ap.inv2a2, buf[0])
             k = CK[e, 0]
             k2 = CK[e, 1]

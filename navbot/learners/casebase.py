@@ -51,6 +51,8 @@ __all__ = ["CaseArrays", "CaseBase", "CaseParams", "META_DTYPE", "gaussian_weigh
 
 EVICTIONS = ("lru", "none")
 INDEXES = ("grid", "brute")
+#: the changes (cases stored or evicted) the touch log keeps, newest (see ``CaseArrays``)
+TOUCH_LOG = 64
 
 
 def gaussian_weights(d2: np.ndarray, sigma: float) -> np.ndarray:
@@ -91,7 +93,7 @@ META_DTYPE = np.dtype(
 CASE_ARRAYS = (
     "Z", "S", "Q", "last", "nxt", "head", "bmark", "stamp", "meta", "ib", "low", "factor",
     "ids", "d2", "w", "ids2", "d22", "w2", "z", "z2", "btime", "clock", "pids", "pd2", "pz",
-    "pmeta", "qwork", "pw", "pww",
+    "pmeta", "qwork", "pw", "pww", "tz", "tclk",
 )  # fmt: skip
 
 
@@ -117,6 +119,8 @@ class CaseArrays(structref.StructRefProxy):
     ``pids``/``pd2`` (cap,), ``pz`` (d,) its z, ``pmeta`` (2,) [size (-1: none), clock].
     ``qwork`` (1,) the cases queries have scanned so far (a cost counter; not saved).
     ``pw`` (cap,) / ``pww`` (1,) that active set's kernel weights and their squared norm.
+    The touch log (not saved): ``tz`` (TOUCH_LOG, d) the z of the case stored or evicted
+    at clock c in row ``c % TOUCH_LOG``, ``tclk`` (TOUCH_LOG,) that c (-1: none).
     The struct shares memory with the ``CaseBase`` attributes of the
     same names; ``CaseBase`` rebuilds it whenever it reallocates one of them.
     """
@@ -217,6 +221,8 @@ class CaseBase:
         self.pmeta = np.array([-1, -1], dtype=np.int64)
         self.qwork = np.zeros(1, dtype=np.int64)
         self.pww = np.zeros(1)
+        self.tz = np.zeros((TOUCH_LOG, d))  # never reallocated, as the clock
+        self.tclk = np.full(TOUCH_LOG, -1, dtype=np.int64)
         self.params = self._params()
         self._alloc(cap)
         self._rehash()

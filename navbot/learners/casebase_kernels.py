@@ -254,6 +254,16 @@ def _weights(d2s, k, inv2s2, w):
 
 
 @njit(cache=True, inline="always")
+def _dist2(a, b):
+    """Squared distance of scaled points, summed as ``_query`` sums it."""
+    dd = 0.0
+    for t in range(b.size):
+        diff = a[t] - b[t]
+        dd += diff * diff
+    return dd
+
+
+@njit(cache=True, inline="always")
 def _qbar_at(Q, ids, w, off, k, out):
     """``out_j = sum_i w_i q_ij`` over the k active cases ``ids[off:off + k]`` with weights
     ``w[off:off + k]`` (offsets instead of slices: no array view per call)."""
@@ -473,6 +483,10 @@ def _touch(ca, cp, z):
         clock[1] = clock[0]
         return
     now = clock[0]
+    q = now % ca.tclk.size  # the log: the planner's cache checks a stamped bucket exactly
+    ca.tclk[q] = now
+    for t in range(z.size):
+        ca.tz[q, t] = z[t]
     btime = ca.btime
     cell = cp.cell
     tau2 = cp.tau2
