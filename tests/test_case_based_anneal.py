@@ -84,17 +84,22 @@ def test_alpha_start_is_validated():
         CaseBasedConfig(alpha_start=0.3, alpha_hold=-1)
 
 
-def test_a_shaped_reward_within_the_wait_never_takes_a_young_step():
-    cfg = {**PLAN, "alpha_start": 0.3, "alpha_hold": 1000, "shaped_gamma": 0.9}
+@pytest.mark.parametrize("kind", ["shaped", "survival"])
+def test_a_positive_reward_within_the_wait_never_takes_a_young_step(kind):
+    cfg = {"preset": "planning", "replay": 4, "alpha_start": 0.3, "alpha_hold": 3000,
+           "alpha_ramp": 5000}  # fmt: skip
     _, a = car_learner(cfg)
     _, b = car_learner({**cfg, "alpha_start": 0})
-    s = np.array([-0.5, 0.0])
     for L in (a, b):
-        for i in range(600):  # a progress-like reward: both signs from the start
+        s = np.array([-0.5, 0.0])
+        for i in range(600):
             s2 = s + np.array([0.0015, 0.0004 * (-1) ** (i // 9)])
-            L.learn(s, i % 3, 0.2 * (-1) ** (i // 5), s2, False)
+            # a progress-like reward (both signs from step 5) or CartPole's +1
+            r = 0.2 * (-1) ** (i // 5) if kind == "shaped" else 1.0
+            L.learn(s, i % 3, r, s2, False)
+            assert L.learn_params.alpha == 0.1  # never alpha_start
             s = s2 if s2[0] < 0.4 else np.array([-0.5, 0.0])
-        assert L.learn_params.alpha == 0.1 and L.learn_params.gamma == 0.9
+        assert L.learn_params.gamma == (0.9 if kind == "shaped" else 0.99)
     n = a.cases.n
     assert n == b.cases.n and np.array_equal(a.cases.Q[:n], b.cases.Q[:n])
 
@@ -113,9 +118,49 @@ def test_a_shaped_reward_ends_the_young_step_and_a_restore_keeps_that():
     _, b = car_learner(cfg)
     b.set_state(a.get_state())
     assert b.learn_params.alpha == 0.1 and b.learn_params.gamma == 0.9
-    # without shaped_gamma the schedule runs on whatever the rewards' signs
+    # without shaped_gamma a positive reward (Q = 0 no longer optimistic) ends it too,
+    # within EVERY steps, and a restore keeps that (from the saved reward range)
     _, c = car_learner({**cfg, "shaped_gamma": 0})
     walk(c, s, WAIT)
     c.learn(s, 0, -1.0, s + 0.001, False)
-    c.learn(s, 1, 0.5, s + 0.002, False)
     assert c.learn_params.alpha == 0.3
+    c.learn(s, 1, 0.5, s + 0.002, False)
+    walk(c, s, EVERY)
+    assert c.learn_params.alpha == 0.1
+    _, d = car_learner({**cfg, "shaped_gamma": 0})
+    d.set_state(c.get_state())
+    assert d.learn_params.alpha == 0.1
+
+
+def test_refine_at_shrinks_the_lengths_once_and_a_restore_keeps_them():
+    cfg = {**PLAN, "refine_at": 100, "refine": 0.5}
+    w0, a = car_learner(cfg)
+    tau, delta, sigma = a.cases.tau_s, a.cases.delta_s, a.cases.sigma_s
+    drive(w0, a, 99, seed=3, fused=False)
+    assert a.cases.tau_s == tau  # not yet
+    obs, act = drive(w0, a, 1, seed=4, fused=False)
+    assert (a.cases.tau_s, a.cases.delta_s, a.cases.sigma_s) == (tau / 2, delta / 2, sigma / 2)
+    _, b = car_learner(cfg)
+    b.set_state(a.get_state())
+    assert b.cases.tau_s == tau / 2  # refined once, not again
+    s = np.array([-0.5, 0.01])
+    walk(a, s, 3 * EVERY)
+    walk(b, s, 3 * EVERY)
+    assert a.cases.tau_s == b.cases.tau_s == tau / 2
+    assert np.array_equal(a.cases.Q[: a.cases.n], b.cases.Q[: b.cases.n])
+    # restored before refine_at: it refines when it gets there
+    w2, c = car_learner(cfg)
+    drive(w2, c, 50, seed=3, fused=False)
+    _, d = car_learner(cfg)
+    d.set_state(c.get_state())
+    walk(d, s, 50)
+    assert d.cases.tau_s == tau / 2
+
+
+def test_refine_is_validated():
+    with pytest.raises(ValueError, match="refine"):
+        CaseBasedConfig(refine_at=100)  # no factor
+    with pytest.raises(ValueError, match="refine"):
+        CaseBasedConfig(refine=0.5)  # no step
+    with pytest.raises(ValueError, match="refine"):
+        CaseBasedConfig(refine_at=100, refine=1.5)

@@ -97,12 +97,20 @@ class CaseBasedConfig:
     """step size (with normalize="nlms" the fraction of the TD error corrected per step)"""
     alpha_start: float = setting(0.0, lo=0.0, hi=2.0)
     """a larger step size while the case base is young: alpha_start up to learning step
-    alpha_hold, then linearly down to alpha over alpha_ramp steps; alpha for the first 64
-    steps and once shaped_gamma switches (0: off; see navbot.learners.case_based_anneal)"""
+    alpha_hold, then linearly down to alpha over alpha_ramp steps; alpha once shaped_gamma
+    switches, and for the first 64 steps, so that a shaped reward is seen first and such a
+    world never takes a young step (the arena's shows both signs after 2-12 steps; 0: off;
+    see navbot.learners.case_based_anneal)"""
     alpha_hold: int = setting(0, lo=0, hi=10**12)
     """learning step up to which alpha_start holds before it anneals (with alpha_start > 0)"""
     alpha_ramp: int = setting(0, lo=0, hi=10**12)
     """learning steps over which alpha_start falls linearly to alpha (with alpha_start > 0)"""
+    refine_at: int = setting(0, lo=0, hi=10**12)
+    """learning step at which tau_s, Delta_s and sigma_s shrink by the factor refine: a
+    finer case base once the values are mature (new cases fill in at the finer Delta_s;
+    0: never; see navbot.learners.case_based_anneal)"""
+    refine: float = setting(1.0, lo=0.0, lo_open=True, hi=1.0)
+    """the factor refine_at applies to the three lengths (1: none)"""
     alpha_decay: float = setting(0.0, lo=0.0)
     """harmonic step decay alpha / (1 + t / alpha_decay), t = updates so far (0: constant;
     keep 0 for non-stationary worlds)"""
@@ -258,6 +266,11 @@ def _check_relations(c: CaseBasedConfig) -> None:
             f"case-based alpha_start = {c.alpha_start!r} needs alpha_hold + alpha_ramp > "
             f"{ANNEAL_WAIT} (the young step begins at learning step {ANNEAL_WAIT}); use "
             "alpha_start = 0 for a constant alpha"
+        )
+    if (c.refine_at > 0) != (c.refine < 1.0):
+        raise ValueError(
+            f"case-based refine_at = {c.refine_at!r} and refine = {c.refine!r}: give both "
+            "(a learning step > 0 and a factor < 1) or neither"
         )
     if c.index_cell != 0 and c.index_cell < 1e-3:  # 0: the default cell
         raise ValueError(

@@ -53,7 +53,6 @@ def restore_learner_state(L, state) -> None:
         except KeyError as exc:
             raise ValueError(f"saved planning memory lacks {exc}") from exc
     _restore_discount(L, int(np.asarray(state.get("reward_signs", [0])).reshape(-1)[0]))
-    L._set_alpha()  # alpha_start: the step size at the restored step count
     if "value_bound" in state:
         vb = np.asarray(state["value_bound"], dtype=np.float64)
         on = L._bound_in > 0
@@ -71,6 +70,10 @@ def restore_learner_state(L, state) -> None:
     for r in (r_lo, r_hi):
         if math.isfinite(r):
             L._widen(r)
+    if L.config.refine < 1.0:  # refined before it was saved: its lengths are the saved ones
+        done = L.cases.counters()["updates"] >= L.config.refine_at
+        L._refine_at = 0 if done else int(L.config.refine_at)
+    L._set_alpha()  # alpha_start: the step size at the restored step count and rewards
     L.rng = rng_from_state_array(state["rng"])
     if L.average is not None:  # saved without one: restart from the raw values
         avg = {k[8:]: v for k, v in state.items() if k.startswith("average_")}
