@@ -211,6 +211,7 @@ class CaseBasedLearner(CaseBasedInputs, Learner):
                 remap=bool(c.remap),
                 work=int(c.replay_work),
                 bonus=float(c.replay_bonus),
+                max_age=int(c.memory_age),
             )
         # the greedy policy's values: a Polyak average of Q (navbot.learners.value_average)
         self.average = ValueAverage(self.cases, c.value_average) if c.value_average else None

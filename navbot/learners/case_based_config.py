@@ -183,6 +183,10 @@ class CaseBasedConfig:
     [min(0, r_min), max(0, r_max)] / (1 - gamma) from the rewards seen, widened by its own
     width on either side, so long play cannot drift them; off when gamma = 1 (NavBrain
     turns it on by default)"""
+    memory_age: int = setting(0, lo=0)
+    """planning: remembered transitions older than this many remembered transitions are
+    dropped, so the actions the policy stopped taking no longer replay a world that drifted
+    away (a slot still visited renews its entries long before; 0: keep them)"""
     surprise_scope: str = setting("action", choices=("action", "case"))
     """planning: a surprise drops that case-action's stale entries ("action") or every
     action's entries of the case ("case")"""

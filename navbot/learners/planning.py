@@ -41,11 +41,13 @@ from numba.experimental import structref
 
 from navbot.learners.casebase import make_bundle
 from navbot.learners.planning_change import (
+    AGE_EVERY,
     SHIFT_KEEP,
     SURPRISE_RING,
     _compare,
     _decay_shift,
     _drop,
+    _drop_aged,
     _maybe_shift,
 )
 
@@ -85,6 +87,8 @@ class PlanParams(NamedTuple):
     bonus: float = 0.0
     """Dyna-Q+ optimism: a replayed reward gains bonus * sqrt(transitions remembered since
     its case-action was last taken); 0: off"""
+    max_age: int = 0
+    """entries remembered more than this many transitions ago are dropped; 0: never"""
 
 
 #: the memory's counters: filled entries, recent-ring cursor, stored, replays, dropped, clock
@@ -175,6 +179,8 @@ def _remember(ca, mem, pp, owner, j, s, an, r, s2, terminal):
     mem.CT[e] = -1
     mm.clock += 1
     mem.stamp[e] = mm.clock
+    if pp.max_age > 0 and mm.clock % AGE_EVERY == 0:
+        _drop_aged(mem, pp.max_age)  # the new entry e is the youngest: it stays
     L = mem.recent.size
     if L > 0:
         q = mm.rcur % L

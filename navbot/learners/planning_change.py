@@ -27,6 +27,13 @@ no longer goes, and a stronger engine makes actions better that the policy stopp
 (a shortcut opens). A replayed transition's reward gains ``bonus * sqrt(tau)``, ``tau`` the
 transitions remembered since its case-action was last taken, so the optimism flows back
 through the replays until the action is taken again and re-measured.
+
+Age (``memory_age``): entries remembered more than ``max_age`` transitions ago are dropped
+(every ``AGE_EVERY`` remembered transitions). A slot the policy keeps visiting renews its
+entries long before that; what ages out are the actions it stopped taking. Under a slow
+drift their old transitions show no surprise (nothing new is compared with them), yet they
+describe an engine that is gone, and their replays also move the taken action's values at
+the neighbouring cases (a replay updates every active case) towards that old engine.
 """
 
 from __future__ import annotations
@@ -46,6 +53,7 @@ SHIFT_SHARE = 0.25  # of the compared transitions of an action that must be surp
 REMAP_WINDOW = 20000  # remembered transitions within which shifts belong to one change
 SWAP_EVIDENCE = 8.0  # surprises of j' (decaying count) that may confirm a swap with j
 SWAP_AGREE = 0.25  # their mean mismatch lies within sqrt(this) x j''s mirrored effect
+AGE_EVERY = 1024  # remembered transitions between two sweeps for aged entries (memory_age)
 
 
 @njit(cache=True)
@@ -326,6 +334,20 @@ def _stale_reward(mem, e, m, bonus):
     for t in range(m):
         newest = max(newest, mem.stamp[b0 + t])
     return mem.TR[e] + bonus * np.sqrt(max(mem.meta[0].clock - newest, 0))
+
+
+@njit(cache=True)
+def _drop_aged(mem, max_age):
+    """Drop every entry remembered more than ``max_age`` transitions ago."""
+    mm = mem.meta[0]
+    now = mm.clock
+    q = 0
+    while q < mm.nf:
+        e = mem.filled[q]
+        if now - mem.stamp[e] > max_age:
+            _drop(mem, e)  # swap-removes: the filled list's last entry comes to q
+        else:
+            q += 1
 
 
 @njit(cache=True)
