@@ -201,18 +201,12 @@ class CaseBasedLearner(CaseBasedInputs, Learner):
                 self.seed, c.replay_cache,
             )  # fmt: skip
             self.plan_params = PlanParams(
-                memory=int(c.memory),
-                replay=int(c.replay),
-                recent=int(c.replay_recent),
-                surprise2=float(c.surprise) ** 2,
-                surprise_reward=float(c.surprise_reward),
-                surprise_case=c.surprise_scope == "case",
-                shift_min=int(c.shift_min),
-                remap=bool(c.remap),
-                work=int(c.replay_work),
-                bonus=float(c.replay_bonus),
+                memory=int(c.memory), replay=int(c.replay), recent=int(c.replay_recent),
+                surprise2=float(c.surprise) ** 2, surprise_reward=float(c.surprise_reward),
+                surprise_case=c.surprise_scope == "case", shift_min=int(c.shift_min),
+                remap=bool(c.remap), work=int(c.replay_work), bonus=float(c.replay_bonus),
                 max_age=int(c.memory_age),
-            )
+            )  # fmt: skip
         # the greedy policy's values: a Polyak average of Q (navbot.learners.value_average)
         self.average = ValueAverage(self.cases, c.value_average) if c.value_average else None
         self._rows = list(self.grid)  # the grid actions' rows, without a view per call
