@@ -35,8 +35,9 @@ from navbot.learners.casebase_kernels import (
     _weights,
 )
 from navbot.learners.entry_point import EntryPoint
-from navbot.learners.planning import _nearest, _rand_below, _remember
+from navbot.learners.planning import _nearest, _peek_below, _rand_below, _remember
 from navbot.learners.planning_change import _stale_reward
+from navbot.learners.prefetch import prefetch
 from navbot.spaces import Discrete
 
 __all__ = [
@@ -503,6 +504,31 @@ def _sum_sq(w, k):
 
 
 @njit(cache=True)
+def _prefetch_draw(mem, ahead, nf, arena):
+    """Prefetch hints for the uniform draw ``ahead`` places on (no effect on results):
+    its entry's record, or (``arena``; the record is there by then) its cached run."""
+    e = mem.filled[_peek_below(mem.rng, ahead, nf)]
+    if not arena:
+        prefetch(mem.COFF, e)  # the cache row
+        prefetch(mem.TR, e)
+        prefetch(mem.TT, e)
+        prefetch(mem.TA.reshape(mem.TA.size), e * mem.TA.shape[1])
+        return
+    A = mem.AI.size
+    if A == 0 or mem.CT[e] < 0:
+        return
+    o = mem.COFF[e] % A
+    end = min(o + mem.CK[e, 0] + mem.CK[e, 1], A)
+    for p in range(o, end, 16):  # 64-byte lines
+        prefetch(mem.AI, p)
+    for p in range(o, end, 8):
+        prefetch(mem.AW, p)
+    if end > o:
+        prefetch(mem.AI, end - 1)
+        prefetch(mem.AW, end - 1)
+
+
+@njit(cache=True)
 def _replay(ca, cp, ag, ap, lp, mem, pp, n_recent, n_random, work):
     """Replay remembered transitions: the trajectory's previous ``n_recent`` newest first
     (the current one, just learned online, is skipped), then ``n_random`` uniform draws,
@@ -538,6 +564,17 @@ def _replay(ca, cp, ag, ap, lp, mem, pp, n_recent, n_random, work):
         else:  # uniform draws
             if mm.nf == 0 or (work > 0 and rows + qwork[0] - q0 >= work):
                 break
+            # the draws wait on memory one after another: start the next ones' loads
+            # (the record two draws on, the cached run of the next)
+            u = t - n_rec
+            if u == 0:
+                _prefetch_draw(mem, 1, mm.nf, False)
+                if n_random > 1:
+                    _prefetch_draw(mem, 2, mm.nf, False)
+            if u + 2 < n_random:
+                _prefetch_draw(mem, 3, mm.nf, False)
+            if u + 1 < n_random:
+                _prefetch_draw(mem, 2, mm.nf, True)
             e = filled[_rand_below(rng, mm.nf)]
         # replay e with its active sets at s and s' from the cache while no case was
         # stored or evicted within tau_s of either since they were cached (the case base's

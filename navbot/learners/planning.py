@@ -133,15 +133,28 @@ structref.define_proxy(MemoryArrays, MemoryArraysType, list(MEMORY_ARRAYS))
 
 
 # -- kernels --------------------------------------------------------------------------
+@njit(cache=True, inline="always")
+def _mix_below(x, n):
+    """splitmix64's output of state ``x`` as a uniform integer in [0, n)."""
+    x = (x ^ (x >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    x = (x ^ (x >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    x = x ^ (x >> np.uint64(31))
+    return np.int64(x % np.uint64(n))
+
+
 @njit(cache=True)
 def _rand_below(rng, n):
     """splitmix64: a uniform integer in [0, n)."""
     x = rng[0] + np.uint64(0x9E3779B97F4A7C15)
     rng[0] = x
-    x = (x ^ (x >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
-    x = (x ^ (x >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
-    x = x ^ (x >> np.uint64(31))
-    return np.int64(x % np.uint64(n))
+    return _mix_below(x, n)
+
+
+@njit(cache=True)
+def _peek_below(rng, ahead, n):
+    """What the ``ahead``-th next ``_rand_below(rng, n)`` will draw (1: the next one),
+    without drawing it."""
+    return _mix_below(rng[0] + np.uint64(0x9E3779B97F4A7C15) * np.uint64(ahead), n)
 
 
 @njit(cache=True)
