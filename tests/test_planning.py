@@ -292,8 +292,8 @@ def test_the_active_set_caches_change_nothing_bit_for_bit(extra):
 def test_the_touch_log_keeps_only_active_sets_a_query_gives_back(extra):
     # a cached entry whose buckets a change stamped since: the touch log keeps it only if
     # fresh queries at s and s' give the same ids and weights, bit for bit
-    from navbot.learners.case_based_kernels import _untouched
     from navbot.learners.casebase_kernels import _query, _to_z, _weights
+    from navbot.learners.replay_kernels import _untouched
 
     w, L = car_learner({**PLAN, **extra}, seed=3)
     drive(w, L, 1500, seed=3)

@@ -68,9 +68,6 @@ from navbot.learners.case_based_kernels import (
     LearnParams,
     _greedy_fast,
     _learn_fast,
-    _plan_tick_b_fast,
-    _plan_tick_fast,
-    _replay_fast,
     _tick_b_fast,
     action_bundle,
     action_grid,
@@ -81,6 +78,7 @@ from navbot.learners.case_thinning import thin_cases
 from navbot.learners.casebase import CaseBase
 from navbot.learners.density import DensityController, density_for
 from navbot.learners.planning import PlanParams, TransitionMemory, check_budget, spend_budget
+from navbot.learners.replay_kernels import _plan_tick_b_fast, _plan_tick_fast, _replay_fast
 from navbot.learners.value_average import ValueAverage
 from navbot.spaces import Box, Discrete, check_array
 
