@@ -355,8 +355,7 @@ class CaseBasedLearner(CaseBasedInputs, Learner):
         an = self._anneal
         refined = an is not None and self.cases.meta_i[2] >= an.next and self._set_alpha()
         if self.average is not None:
-            mem = self.memory
-            self.average.tick(self.cases, mem.spread[2] + mem.spread[3] if mem else 0.0)
+            self.average.tick(self.cases, self.memory)
         if self._survival_at >= 0 and self.cases.meta_i[2] >= self._survival_at:
             self._survival_at = -1
             if self._signs == 1:
@@ -519,11 +518,12 @@ class CaseBasedLearner(CaseBasedInputs, Learner):
             self._tick_bundle()
         if mem is not None:
             f = getattr(_plan_tick_b_fast, "entry", None) or _plan_tick_b_fast
-            _delta, code, b = f(self._tb, s, an, reward, s2, False, True)
+            b = f(self._tb, s, an, reward, s2, False, True)
         else:
             f = getattr(_tick_b_fast, "entry", None) or _tick_b_fast
-            _delta, code, b = f(self._tb, s, an, reward, s2)
-        if self._after_learn(code, s, s2) or (not explore and self.average is not None):
+            b = f(self._tb, s, an, reward, s2)
+        adapted = self._after_learn(0 if b >= 0 else -b, s, s2)  # b < 0: minus the code
+        if adapted or (not explore and self.average is not None):
             # as learn() then act(): the greedy action at s' under the adapted geometry,
             # or from the averaged values
             idx, an, _ = self._greedy(s2[None], self._out1, not explore)

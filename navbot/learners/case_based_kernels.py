@@ -427,8 +427,10 @@ def _greedy_batch(ca, cp, ag, ap, lp, states, out_idx, out_an, out_q):
 
 @njit(cache=True)
 def _tick_b(tb, s, an, r, s2):
-    """``_tick`` on a TickBundle."""
-    return _tick(tb.ca, tb.cp, tb.ag, tb.ap, tb.lp, s, an, r, s2)
+    """``_tick`` on a TickBundle; returns the grid index, or minus the code (one int: a
+    tuple's boxing was a tenth of the call)."""
+    _delta, code, b = _tick(tb.ca, tb.cp, tb.ag, tb.ap, tb.lp, s, an, r, s2)
+    return b if code == 0 else -code
 
 
 _learn_fast = EntryPoint(_learn_step)

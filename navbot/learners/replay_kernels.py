@@ -263,9 +263,10 @@ def _plan_tick(ca, cp, ag, ap, lp, mem, pp, s, an, r, s2, terminal, want):
 
 @njit(cache=True)
 def _plan_tick_b(pb, s, an, r, s2, terminal, want):
-    """``_plan_tick`` on a PlanBundle."""
-    return _plan_tick(pb.ca, pb.cp, pb.ag, pb.ap, pb.lp, pb.mem, pb.pp, s, an, r, s2, terminal,
-                      want)  # fmt: skip
+    """``_plan_tick`` on a PlanBundle; returns ``b``, or minus the code (as ``_tick_b``)."""
+    _delta, code, b = _plan_tick(pb.ca, pb.cp, pb.ag, pb.ap, pb.lp, pb.mem, pb.pp, s, an, r,
+                                 s2, terminal, want)  # fmt: skip
+    return b if code == 0 else -code
 
 
 _plan_tick_b_fast = EntryPoint(_plan_tick_b)

@@ -60,13 +60,14 @@ class ValueAverage:
         self._bundle = None
 
     # -- the averaging step -----------------------------------------------------------
-    def tick(self, cases, changes: float) -> None:
-        """One learning step: every EVERY steps, average (``changes``: the planner's
-        shift + remap count; a new one restarts the average)."""
+    def tick(self, cases, memory=None) -> None:
+        """One learning step: every EVERY steps, average (``memory``: the planner's
+        ``TransitionMemory``, whose shift + remap count a new change restarts it)."""
         self.countdown -= 1
         if self.countdown > 0:
             return
         self.countdown = EVERY
+        changes = memory.spread[2] + memory.spread[3] if memory is not None else 0.0
         n = cases.n
         self._fit(cases)
         if changes != self.changes:
