@@ -96,3 +96,25 @@ def test_fit_keeps_the_greedy_values_closer_than_keep_and_keep_keeps_the_rows():
 def test_config_rejects_an_unknown_thin_mode():
     with pytest.raises(ValueError, match="thin"):
         CaseBasedConfig(thin="merge")
+
+
+def test_refit_keeps_the_function_through_a_change_of_the_weights():
+    from navbot.learners.case_thinning import function_at_centres, refit_values
+
+    a, b = _run(PLAN, steps=1500), _run(PLAN, steps=1500)
+    probe = a.cases.S[: a.cases.n : 5].copy()
+    before = a.q_values(probe)
+    w = np.array([2.0, 0.5, 1.0, 1.0])
+    snap = function_at_centres(a)
+    a.cases.set_state_weights(w)
+    b.cases.set_state_weights(w)
+    refit_values(a, snap)
+    assert (
+        np.abs(a.q_values(probe) - before).mean() < 0.5 * np.abs(b.q_values(probe) - before).mean()
+    )
+    # the config turns it on at the learner's own adaptations, deterministically
+    c, d = (
+        _run({**PLAN, "learn_weights": True, "refit": True}),
+        _run({**PLAN, "learn_weights": True, "refit": True}),
+    )
+    assert np.array_equal(c.cases.Q[: c.cases.n], d.cases.Q[: d.cases.n])

@@ -74,7 +74,7 @@ from navbot.learners.case_based_kernels import (
 )
 from navbot.learners.case_based_state import BOUND_EVERY, learner_state, restore_learner_state
 from navbot.learners.case_based_watch import CapWatch, raise_nonfinite
-from navbot.learners.case_thinning import thin_cases
+from navbot.learners.case_thinning import function_at_centres, refit_values, thin_cases
 from navbot.learners.casebase import CaseBase
 from navbot.learners.density import DensityController, density_for
 from navbot.learners.planning import PlanParams, TransitionMemory, check_budget, spend_budget
@@ -470,7 +470,11 @@ class CaseBasedLearner(CaseBasedInputs, Learner):
         t = int(cb.meta[0]["updates"])
         factor, weights = ctl.propose(t, cb)
         removed = 0
-        if factor != 1.0 and self.config.thin != "off":
+        thin = self.config.thin if factor != 1.0 else "off"
+        snap = None  # refit: the function before the change (thin="fit" does its own)
+        if self.config.refit and thin != "fit" and (factor != 1.0 or weights is not None):
+            snap = function_at_centres(self)
+        if thin != "off":
             w = cb.state_weights if weights is None else weights
             lengths = (cb.tau_s * factor, cb.delta_s * factor, cb.sigma_s * factor)
             removed = thin_cases(self, *lengths, w, self.config.thin)
@@ -479,6 +483,8 @@ class CaseBasedLearner(CaseBasedInputs, Learner):
                 cb.set_density(cb.tau_s * factor, cb.delta_s * factor, cb.sigma_s * factor)
             if weights is not None:
                 cb.set_state_weights(weights)
+        if snap is not None:
+            refit_values(self, snap)
         ctl.record(t, cb, removed)
         self._next_adapt = (t // ctl.adapt_every + 1) * ctl.adapt_every
 

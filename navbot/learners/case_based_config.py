@@ -86,6 +86,10 @@ class CaseBasedConfig:
     a removed case's remembered transitions going to its nearest kept case ("keep": kept
     cases keep their values; "smooth": they take the old interpolated values at their
     centres; "off": never; see navbot.learners.case_thinning)"""
+    refit: bool = False
+    """after every change of the geometry (learned weights, a widening), fit the case
+    values so the new geometry interpolates the old values at the case centres (the
+    greedy policy does not jump with the metric; see navbot.learners.case_thinning)"""
     learn_weights: bool | None = None
     """learn the state_weights from the inputs' extents and relevance to Q (None: on when
     the lengths come from the rule, state_weights is None and there are >= 3 inputs)"""

@@ -17,11 +17,14 @@ stored:
    changes), and its "last taken" clocks the latest of theirs.
 3. Values: ``"keep"`` leaves each kept case its own values; ``"fit"`` then fits them so
    that the new geometry's interpolation at every old centre matches the old geometry's
-   there (``FIT_SWEEPS`` sweeps of normalized least-mean-squares steps over the old
-   centres, in storage order), for the raw values and the greedy policy's averaged ones
-   (``value_average``) alike. (Smoothing the kept values with the old kernel first, then
-   interpolating with the wider new one, smooths twice: measured further from the old
-   function than "keep".)
+   there (a damped sparse least-squares correction, scipy's LSMR: deterministic), for
+   the raw values and the greedy policy's averaged ones (``value_average``) alike.
+   (Smoothing the kept values with the old kernel, then interpolating with the wider new
+   one, smooths twice: measured further from the old function than "keep".)
+
+``CaseBasedConfig.refit`` applies the same fit after every change of the geometry (the
+learned weights' updates too): a weight update every 1,000 steps flipped the greedy
+action at 1-13 % of the last 3,000 visited CartPole states, a widening at 8-20 %.
 
 The result goes through the learner's own ``get_state``/``set_state``: the same arrays a
 saved learner holds, so every index (hash grid, memory entries, active-set cache, the
@@ -32,15 +35,17 @@ random is involved: equal seeds give equal runs.
 from __future__ import annotations
 
 import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.linalg import lsmr
 
 from navbot.learners.casebase import CaseBase
 
-__all__ = ["THIN_MODES", "thin_cases"]
+__all__ = ["THIN_MODES", "function_at_centres", "refit_values", "thin_cases"]
 
 THIN_MODES = ("off", "keep", "fit")
-#: least-squares sweeps over the old centres (thin="fit") and their step
-FIT_SWEEPS = 4
-FIT_STEP = 0.5
+#: the refit's least-squares damping (a pull toward the current values) and iteration cap
+FIT_DAMP = 1e-2
+FIT_ITERS = 200
 
 
 def _select(cb: CaseBase, tau: float, delta: float, sigma: float, weights: np.ndarray):
@@ -75,16 +80,51 @@ def _interpolated(cb: CaseBase, values: np.ndarray) -> np.ndarray:
 
 
 def _fit(cb: CaseBase, S: np.ndarray, targets: list[np.ndarray], arrays: list[np.ndarray]):
-    """NLMS sweeps: each of ``arrays`` (the new base's rows) moves so that its
-    interpolation at the points ``S`` approaches the matching ``targets`` row."""
-    acts = [cb.activation(s) for s in S]
-    for _ in range(FIT_SWEEPS):
-        for i, (ids, w) in enumerate(acts):
-            if not ids.size:
-                continue
-            g = w / (w @ w)
-            for q, t in zip(arrays, targets):
-                q[ids] += FIT_STEP * np.outer(g, t[i] - w @ q[ids])
+    """Each of ``arrays`` (the case base's rows) moves by the damped least-squares
+    correction that makes its interpolation at the points ``S`` match ``targets``."""
+    n = cb.n
+    rows, cols, vals = [], [], []
+    for i, s in enumerate(S):
+        ids, w = cb.activation(s)
+        rows.append(np.full(ids.size, i))
+        cols.append(ids)
+        vals.append(w)
+    A = csr_matrix(
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(len(S), n)
+    )
+    for q, t in zip(arrays, targets):
+        r = t - A @ q[:n]
+        for j in range(q.shape[1]):
+            q[:n, j] += lsmr(A, r[:, j], damp=FIT_DAMP, maxiter=FIT_ITERS)[0]
+
+
+def function_at_centres(L) -> tuple[np.ndarray, list[np.ndarray]]:
+    """The learner's centres and its interpolated raw (and greedy, averaged) values there,
+    under the current geometry: what ``refit_values`` restores after a change."""
+    cb = L.cases
+    n = cb.n
+    q = cb.Q[:n]
+    targets = [_interpolated(cb, q)]
+    if L.average is not None:
+        greedy = L.average.arrays(cb).Q[:n]  # rows past its m show the raw values
+        targets.append(_interpolated(cb, greedy))
+    return cb.S[:n].copy(), targets
+
+
+def refit_values(L, snapshot: tuple[np.ndarray, list[np.ndarray]]) -> None:
+    """Fit the case values (raw and averaged) so that the current geometry interpolates
+    ``snapshot``'s values at its points (``function_at_centres`` before a change)."""
+    S, targets = snapshot
+    arrays = [L.cases.Q]
+    if L.average is not None:
+        n = L.cases.n
+        avg = L.average.arrays(L.cases).Q  # the averaged rows, raw ones past its m
+        arrays.append(avg)
+        _fit(L.cases, S, targets, arrays)
+        m = min(L.average.m, n)
+        L.average.Q[m:n] = L.cases.Q[m:n]  # rows it has not averaged yet stay raw
+        return
+    _fit(L.cases, S, targets, arrays)
 
 
 def _remap_memory(st: dict, kept, owner, n_actions: int, memory: int) -> None:
@@ -156,11 +196,7 @@ def thin_cases(L, tau: float, delta: float, sigma: float, weights: np.ndarray, m
         m = int(st["average_meta"][0])
         greedy = q.copy()
         greedy[:m] = st["average_q"]
-    S_old = cb.S[:n].copy()
-    if mode == "fit":  # the old function at the old centres (old geometry)
-        targets = [_interpolated(cb, q)] + (
-            [_interpolated(cb, greedy)] if greedy is not None else []
-        )
+    snapshot = function_at_centres(L) if mode == "fit" else None
     q_new = q[kept]
     g_new = greedy[kept] if greedy is not None else None
     meta = st["cases_meta"].copy()
@@ -183,11 +219,6 @@ def thin_cases(L, tau: float, delta: float, sigma: float, weights: np.ndarray, m
         st["average_s"] = st["average_s"][kept[:m_new]]
         st["average_meta"] = am
     L.set_state(st)
-    if mode == "fit":
-        arrays = [L.cases.Q]
-        if L.average is not None:  # its rows; rows past its m show the raw values
-            m_new = L.average.m
-            arrays.append(L.average.Q)
-            L.average.Q[m_new : L.cases.n] = L.cases.Q[m_new : L.cases.n]
-        _fit(L.cases, S_old, targets, arrays)
+    if snapshot is not None:
+        refit_values(L, snapshot)
     return int(n - kept.size)
