@@ -51,6 +51,7 @@ import math
 import numpy as np
 
 from navbot.learners.base import Learner
+from navbot.learners.case_based_adapt import adapt
 from navbot.learners.case_based_anneal import DONE, StepAnneal
 from navbot.learners.case_based_config import (
     DEFAULT_PRESET,
@@ -74,7 +75,6 @@ from navbot.learners.case_based_kernels import (
 )
 from navbot.learners.case_based_state import BOUND_EVERY, learner_state, restore_learner_state
 from navbot.learners.case_based_watch import CapWatch, raise_nonfinite
-from navbot.learners.case_thinning import function_at_centres, refit_values, thin_cases
 from navbot.learners.casebase import CaseBase
 from navbot.learners.density import DensityController, density_for
 from navbot.learners.planning import PlanParams, TransitionMemory, check_budget, spend_budget
@@ -460,33 +460,8 @@ class CaseBasedLearner(CaseBasedInputs, Learner):
         self._bound_in = BOUND_EVERY
 
     def _adapt(self) -> None:
-        """The density controller's periodic step: budget guard, then input weights.
-
-        Runs at every multiple of ``adapt_every`` updates (a count saved with the case
-        base, so a restored learner adapts at the same steps).
-        """
-        cb = self.cases
-        ctl = self.density
-        t = int(cb.meta[0]["updates"])
-        factor, weights = ctl.propose(t, cb)
-        removed = 0
-        thin = self.config.thin if factor != 1.0 else "off"
-        snap = None  # refit: the function before the change (thin="fit" does its own)
-        if self.config.refit and thin != "fit" and (factor != 1.0 or weights is not None):
-            snap = function_at_centres(self)
-        if thin != "off":
-            w = cb.state_weights if weights is None else weights
-            lengths = (cb.tau_s * factor, cb.delta_s * factor, cb.sigma_s * factor)
-            removed = thin_cases(self, *lengths, w, self.config.thin)
-        else:
-            if factor != 1.0:
-                cb.set_density(cb.tau_s * factor, cb.delta_s * factor, cb.sigma_s * factor)
-            if weights is not None:
-                cb.set_state_weights(weights)
-        if snap is not None:
-            refit_values(self, snap)
-        ctl.record(t, cb, removed)
-        self._next_adapt = (t // ctl.adapt_every + 1) * ctl.adapt_every
+        """The density controller's periodic step (navbot.learners.case_based_adapt)."""
+        self._next_adapt = adapt(self)
 
     def learn_act(self, state, action, reward, next_state, explore: bool = True):
         """``learn(state, action, reward, next_state, False)`` then ``act(next_state,
