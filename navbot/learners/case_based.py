@@ -52,7 +52,7 @@ import numpy as np
 
 from navbot.learners.base import Learner
 from navbot.learners.case_based_adapt import adapt
-from navbot.learners.case_based_anneal import DONE, StepAnneal
+from navbot.learners.case_based_anneal import apply_schedule, make_schedule
 from navbot.learners.case_based_config import (
     DEFAULT_PRESET,
     INITS,
@@ -176,16 +176,10 @@ class CaseBasedLearner(CaseBasedInputs, Learner):
             init=INITS.index(c.init),
             normalize=NORMALIZE_CODES.index(c.normalize),
         )
-        # a larger step while young (alpha_start): alpha follows the learning-step count;
-        # refine_at: finer lengths once the values are mature (the same schedule's event)
-        self._anneal = None
-        self._refine_at = int(c.refine_at) if c.refine < 1.0 else 0
-        if c.alpha_start > 0 or self._refine_at:
-            if c.alpha_start > 0:
-                self._anneal = StepAnneal(c.alpha_start, c.alpha, c.alpha_hold, c.alpha_ramp)
-            else:
-                self._anneal = StepAnneal(c.alpha, c.alpha, 0, 0)
-            self._set_alpha()
+        # alpha_start's young step and refine_at's finer lengths (None: neither)
+        self._anneal = make_schedule(c)
+        self._refine_at = int(c.refine_at)
+        self._set_alpha()
         self.action_params = ActionParams(
             inv2a2=inv2a2, refine=bool(c.frba and not self.discrete), iters=int(c.frba_iters)
         )
@@ -367,30 +361,9 @@ class CaseBasedLearner(CaseBasedInputs, Learner):
         return refined
 
     def _set_alpha(self) -> bool:
-        """alpha_start's schedule: the step size in force at the learning-step count; and
-        refine_at's finer lengths once it is reached (True: the geometry changed)."""
-        an = self._anneal
-        if an is None:
-            return False
-        t = int(self.cases.meta_i[2])
-        refined = 0 < self._refine_at <= t
-        if refined:
-            self._refine_at = 0
-            cb, f = self.cases, self.config.refine
-            cb.set_density(cb.tau_s * f, cb.delta_s * f, cb.sigma_s * f)
-        c = self.config
-        if (self._signs == 3 and c.shaped_gamma) or self._r_hi > (1.0 - c.gamma) * c.q_default:
-            # a shaped reward (shaped_gamma switched), or a reward above what Q = q_default
-            # assumes (the arena's progress, CartPole's +1; epsilon_when's "pessimistic"
-            # test): alpha from then on. With the young step the arena's default lost its
-            # quick pillars run and CartPole solved later (docs/notes/issue-11.md)
-            an.next, alpha = DONE, c.alpha
-        else:
-            alpha = an.at(t)
-        if self._refine_at > 0:
-            an.next = min(an.next, self._refine_at)
-        self.learn_params = self.learn_params._replace(alpha=alpha)
-        return refined
+        """alpha_start's step size and refine_at's lengths at the learning-step count (True:
+        the geometry changed); navbot.learners.case_based_anneal.apply."""
+        return self._anneal is not None and apply_schedule(self)
 
     def _grow(self) -> None:
         # the memory is indexed by case slot: it must cover the case base's capacity (which
