@@ -34,7 +34,7 @@ def test_grid_index_finds_exactly_the_cases_within_tau(d, cell):
 
 @pytest.mark.parametrize("tau", [0.02, 0.03, 0.05])
 def test_active_sets_of_every_size_come_sorted_by_id(tau):
-    """The query sorts its active set by insertion up to 64 cases, by quicksort above:
+    """The query sorts its active set by rank up to 64 cases, by quicksort above:
     both give the ids in order with their own distances (tau 0.02 / 0.03 / 0.05: about
     25 / 57 / 157 cases active)."""
     rng = np.random.default_rng(3)

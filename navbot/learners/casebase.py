@@ -93,7 +93,7 @@ META_DTYPE = np.dtype(
 CASE_ARRAYS = (
     "Z", "S", "Q", "last", "nxt", "head", "bmark", "stamp", "meta", "ib", "low", "factor",
     "ids", "d2", "w", "ids2", "d22", "w2", "z", "z2", "btime", "clock", "pids", "pd2", "pz",
-    "pmeta", "qwork", "pw", "pww", "tz", "tclk",
+    "pmeta", "qwork", "pw", "pww", "tz", "tclk", "sid", "sd2",
 )  # fmt: skip
 
 
@@ -121,6 +121,7 @@ class CaseArrays(structref.StructRefProxy):
     ``pw`` (cap,) / ``pww`` (1,) that active set's kernel weights and their squared norm.
     The touch log (not saved): ``tz`` (TOUCH_LOG, d) the z of the case stored or evicted
     at clock c in row ``c % TOUCH_LOG``, ``tclk`` (TOUCH_LOG,) that c (-1: none).
+    ``sid``/``sd2`` (64,) the query's sort scratch.
     The struct shares memory with the ``CaseBase`` attributes of the
     same names; ``CaseBase`` rebuilds it whenever it reallocates one of them.
     """
@@ -223,6 +224,8 @@ class CaseBase:
         self.pww = np.zeros(1)
         self.tz = np.zeros((TOUCH_LOG, d))  # never reallocated, as the clock
         self.tclk = np.full(TOUCH_LOG, -1, dtype=np.int64)
+        self.sid = np.zeros(64, dtype=np.int64)
+        self.sd2 = np.zeros(64)
         self.params = self._params()
         self._alloc(cap)
         self._rehash()

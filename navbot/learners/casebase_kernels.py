@@ -113,13 +113,29 @@ def _quick_by_id(ids, d2s, k):
 
 
 @njit(cache=True)
-def _sort_by_id(ids, d2s, k):
-    # insertion below 64: a query's order (cells in turn, each cell's cases newest first)
-    # sorts faster so than by the quicksort up to about 80 (31 cases: 0.25 against 0.38 us)
-    if k > 64:
+def _rank_by_id(ids, d2s, k, sid, sd2):
+    """Sort by id through the scratch ``sid``/``sd2`` (>= k): each id's place is the
+    count of smaller ids (they are distinct). k^2 compares, but they vectorize, where the
+    insertion sort's shifts wait on one another (a third of a 31-case query's time)."""
+    for p in range(k):
+        sid[p] = ids[p]
+        sd2[p] = d2s[p]
+    for p in range(k):
+        x = sid[p]
+        r = 0
+        for q in range(k):
+            r += 1 if sid[q] < x else 0
+        ids[r] = x
+        d2s[r] = sd2[p]
+
+
+@njit(cache=True)
+def _sort_by_id(ids, d2s, k, sid, sd2):
+    # by rank up to the scratch's size (64), by the quicksort above
+    if k > sid.size:
         _quick_by_id(ids, d2s, k)
     else:
-        _insertion_by_id(ids, d2s, 0, k - 1)
+        _rank_by_id(ids, d2s, k, sid, sd2)
 
 
 @njit(cache=True)
@@ -162,7 +178,7 @@ def _query(ca, cp, z, ids, d2s):  # noqa: C901 (numba kernel: one fused scan)
         if cp.max_active > 0 and k > cp.max_active:
             _keep_nearest(ids, d2s, k, cp.max_active)
             k = cp.max_active
-            _sort_by_id(ids, d2s, k)
+            _sort_by_id(ids, d2s, k, ca.sid, ca.sd2)
         return k
     tau = math.sqrt(tau2)
     ib = ca.ib
@@ -222,7 +238,7 @@ def _query(ca, cp, z, ids, d2s):  # noqa: C901 (numba kernel: one fused scan)
     if cp.max_active > 0 and k > cp.max_active:
         _keep_nearest(ids, d2s, k, cp.max_active)
         k = cp.max_active
-    _sort_by_id(ids, d2s, k)
+    _sort_by_id(ids, d2s, k, ca.sid, ca.sd2)
     return k
 
 
