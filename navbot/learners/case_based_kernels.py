@@ -21,7 +21,6 @@ from numba.experimental import structref
 from navbot.learners.casebase import make_bundle
 from navbot.learners.casebase_kernels import (
     _action_weights,
-    _best_action,
     _best_action_at,
     _grid_best,
     _qbar,
@@ -389,15 +388,21 @@ def _tick(ca, cp, ag, ap, lp, s, an, r, s2):
 @njit(cache=True)
 def _greedy_at(Q, ids, w, k, ag, ap, lp):
     """The greedy grid index from the k active cases ``ids`` with weights ``w`` (Q's
-    default when none is active); leaves its action and the grid's Q in the buffers."""
+    default when none is active); leaves its action and the grid's Q in the buffers.
+    Inlined helpers, the grid argmax without FRBA: the calls and their struct reads were
+    half of this."""
     buf = ag.buf
     qb = buf[2]
     if k > 0:
-        _qbar(Q, ids, w, k, qb)
+        _qbar_at(Q, ids, w, 0, k, qb)
     else:
         for j in range(qb.size):
             qb[j] = lp.q_default
-    b, _v = _best_action(qb, ag, ap, buf[3], buf[1], buf[_BEST], buf[6])
+    if ap.refine:
+        b, _v = _best_action_at(qb, ag.grid, ag.U, ag.spacing, ap, buf[3], buf[1], buf[_BEST],
+                                buf[6])  # fmt: skip
+    else:
+        b, _v = _grid_best(qb, ag.grid, ag.U, buf[3], buf[_BEST])
     return b
 
 
