@@ -47,8 +47,8 @@ from navbot.learners.planning_change import (
     _compare,
     _decay_shift,
     _drop,
-    _drop_aged,
     _maybe_shift,
+    _retire_aged,
 )
 
 __all__ = [
@@ -88,7 +88,8 @@ class PlanParams(NamedTuple):
     """Dyna-Q+ optimism: a replayed reward gains bonus * sqrt(transitions remembered since
     its case-action was last taken); 0: off"""
     max_age: int = 0
-    """entries remembered more than this many transitions ago are dropped; 0: never"""
+    """entries remembered more than this many transitions ago are no longer replayed
+    (retired: still compared, still counted for the effects); 0: never"""
 
 
 #: the memory's counters: filled entries, recent-ring cursor, stored, replays, dropped, clock
@@ -193,7 +194,7 @@ def _remember(ca, mem, pp, owner, j, s, an, r, s2, terminal):
     mm.clock += 1
     mem.stamp[e] = mm.clock
     if pp.max_age > 0 and mm.clock % AGE_EVERY == 0:
-        _drop_aged(mem, pp.max_age)  # the new entry e is the youngest: it stays
+        _retire_aged(mem, pp.max_age)  # the new entry e is the youngest: it stays
     L = mem.recent.size
     if L > 0:
         q = mm.rcur % L

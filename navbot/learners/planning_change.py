@@ -28,12 +28,15 @@ no longer goes, and a stronger engine makes actions better that the policy stopp
 transitions remembered since its case-action was last taken, so the optimism flows back
 through the replays until the action is taken again and re-measured.
 
-Age (``memory_age``): entries remembered more than ``max_age`` transitions ago are dropped
-(every ``AGE_EVERY`` remembered transitions). A slot the policy keeps visiting renews its
-entries long before that; what ages out are the actions it stopped taking. Under a slow
-drift their old transitions show no surprise (nothing new is compared with them), yet they
-describe an engine that is gone, and their replays also move the taken action's values at
-the neighbouring cases (a replay updates every active case) towards that old engine.
+Age (``memory_age``): entries remembered more than ``max_age`` transitions ago retire
+(every ``AGE_EVERY`` remembered transitions): they are no longer replayed. A slot the
+policy keeps visiting renews its entries long before that; what retires are the actions it
+stopped taking. Under a slow drift their old transitions show no surprise (nothing new is
+compared with them), yet they describe an engine that is gone, and their replays also move
+the taken action's values at the neighbouring cases (a replay updates every active case)
+towards that old engine. A retired entry is still compared with new transitions and still
+counts for the actions' effects: dropped outright, a reversal found no effects to remap by
+(80 steps at 100 episodes after the first flip, seed 0, against 52 before it).
 """
 
 from __future__ import annotations
@@ -58,19 +61,26 @@ AGE_EVERY = 1024  # remembered transitions between two sweeps for aged entries (
 
 @njit(cache=True)
 def _drop(mem, e):
-    """Empty entry ``e`` (swap-remove from the filled list)."""
+    """Empty entry ``e`` (swap-remove from the filled list; a retired entry is in none)."""
+    if mem.stamp[e] == 0:
+        return
+    _unlist(mem, e)
+    mem.stamp[e] = 0
+    mem.meta[0].dropped += 1
+
+
+@njit(cache=True)
+def _unlist(mem, e):
+    """Take entry ``e`` out of the filled list (the replays' draws); its data stay."""
     mm = mem.meta[0]
     p = mem.fpos[e]
-    if p < 0:
-        return
-    last = mem.filled[mm.nf - 1]
-    mem.filled[p] = last
-    mem.fpos[last] = p
-    mem.fpos[e] = -1
-    mm.nf -= 1
-    mem.stamp[e] = 0
+    if p >= 0:
+        last = mem.filled[mm.nf - 1]
+        mem.filled[p] = last
+        mem.fpos[last] = p
+        mem.fpos[e] = -1
+        mm.nf -= 1
     mem.CT[e] = -1
-    mm.dropped += 1
 
 
 @njit(cache=True)
@@ -173,6 +183,7 @@ def _maybe_shift(ca, mem, pp, j):
         for i in range(d):
             mem.TS2[e, i] += st[3 + i] / n / ca.factor[i]
         mem.CT[e] = -1
+    _drop_retired(mem, pp, N, j, t0)
     mem.spread[2] += 1.0
     _decay_shift(st, 0.0)
 
@@ -323,6 +334,8 @@ def _drop_old(mem, pp, N, j, jj, t0, t0_jj):
             _drop(mem, e)  # swap-removes: the filled list's last entry comes to q
         else:
             q += 1
+    _drop_retired(mem, pp, N, j, t0)
+    _drop_retired(mem, pp, N, jj, t0_jj)
 
 
 @njit(cache=True)
@@ -337,17 +350,31 @@ def _stale_reward(mem, e, m, bonus):
 
 
 @njit(cache=True)
-def _drop_aged(mem, max_age):
-    """Drop every entry remembered more than ``max_age`` transitions ago."""
+def _retire_aged(mem, max_age):
+    """Retire every entry remembered more than ``max_age`` transitions ago: it is no
+    longer replayed, yet it is still compared with new transitions and still counts for
+    the actions' effects (a remap needs them)."""
     mm = mem.meta[0]
     now = mm.clock
     q = 0
     while q < mm.nf:
         e = mem.filled[q]
         if now - mem.stamp[e] > max_age:
-            _drop(mem, e)  # swap-removes: the filled list's last entry comes to q
+            _unlist(mem, e)  # swap-removes: the filled list's last entry comes to q
         else:
             q += 1
+
+
+@njit(cache=True)
+def _drop_retired(mem, pp, N, j, t0):
+    """Drop action j's retired entries remembered before ``t0`` (after a detected change
+    of j: not replayed, they would only surprise again)."""
+    if pp.max_age <= 0:
+        return
+    m = pp.memory
+    for e in range(mem.stamp.size):
+        if mem.stamp[e] != 0 and mem.fpos[e] < 0 and mem.stamp[e] < t0 and (e // m) % N == j:
+            _drop(mem, e)
 
 
 @njit(cache=True)
