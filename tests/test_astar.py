@@ -128,3 +128,44 @@ def test_smoothing_keeps_endpoints_shortens_and_stays_clear():
     for a, b in zip(smooth, smooth[1:]):
         assert line_of_sight(grid, a, b)
     assert not line_of_sight(grid, grid.centre((6, 1)), grid.centre((6, 10)))
+
+
+def test_cell_costs_reroute_astar_and_fields_alike_and_block_the_sight():
+    blocked = np.zeros((9, 11), dtype=bool)
+    cost = np.ones((9, 11))
+    cost[1:8, 5] = 6.0  # a costly band across the middle, open at rows 0 and 8
+    grid = Grid(blocked, cost=cost)
+    path = astar(grid, (4, 1), (4, 9))
+    assert all(cost[c] == 1.0 for c in path)  # around the band, not through it
+    d = distance_field(grid, (4, 9))
+    fast = FieldSolver(grid).field((4, 9))
+    assert np.allclose(d, fast)
+    cost_of = sum(grid.move_cost(a, b, SQ2 if a[0] != b[0] and a[1] != b[1] else 1.0)
+                  for a, b in zip(path, path[1:]))  # fmt: skip
+    assert cost_of == pytest.approx(d[4, 1])
+    assert not line_of_sight(grid, grid.centre((4, 1)), grid.centre((4, 9)))
+    assert line_of_sight(Grid(blocked), Grid(blocked).centre((4, 1)), grid.centre((4, 9)))
+    for bad in (np.zeros((9, 11)), np.ones((3, 3)), np.full((9, 11), np.nan)):
+        with pytest.raises(ValueError, match="grid cost"):
+            Grid(blocked, cost=bad)
+
+
+def test_the_slopes_route_keeps_off_the_pit_with_steep_cost():
+    from navbot.worlds.arena import Arena
+
+    kw = {"layout": "slopes", "route_hint": True, "hint_sight": 3.0}
+    plain, steep = Arena(kw), Arena({**kw, "steep_cost": 4.0})
+    across = ((8.0, 3.5), (8.0, 8.5))  # straight over the pit at (8, 6)
+    pit = np.array([8.0, 6.0])
+
+    def nearest(w):  # the route's closest approach to the pit's centre
+        pts = w.shortest_path(*across)
+        dense = np.concatenate([np.linspace(a, b, 50) for a, b in zip(pts[:-1], pts[1:])])
+        return np.hypot(*(dense - pit).T).min()
+
+    assert nearest(plain) < 0.1  # the geometric route crosses the pit
+    assert nearest(steep) > 1.3  # off its steep flank (0.45-1.55 m from the centre)
+    assert steep.lower_bound(*across) > plain.lower_bound(*across)
+    assert plain.grid.cost is None and (steep.grid.cost > 1).any()
+    with pytest.raises(ValueError, match="steep_cost"):
+        Arena({**kw, "steep_cost": -1.0})

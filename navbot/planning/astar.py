@@ -2,7 +2,8 @@
 
 The grid is a boolean array ``blocked[row, col]`` over cell centres; cell ``(r, c)`` has its
 centre at ``origin + ((c + 0.5) * res, (r + 0.5) * res)``. Moves are 8-connected with
-octile costs (1 or sqrt 2 cells); a diagonal move may not cut a blocked corner. A* uses the
+octile costs (1 or sqrt 2 cells, times the mean of the two cells' ``cost`` factors when the
+grid has them); a diagonal move may not cut a blocked corner. A* uses the
 octile heuristic, which is admissible and consistent for these costs, so its paths are
 shortest on the grid. ``smooth_path`` then pulls the grid path taut with line-of-sight tests
 (string pulling), which removes most of the 8-direction zig-zag.
@@ -12,7 +13,7 @@ from __future__ import annotations
 
 import heapq
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -49,6 +50,12 @@ class Grid:
     """cell size in world units"""
     origin: tuple[float, float] = (0.0, 0.0)
     """world coordinates of the grid's lower-left corner"""
+    cost: np.ndarray | None = None
+    """per-cell cost factor >= 1 of moving through the cell (a move costs its length times
+    the mean of its two cells' factors); None: 1 everywhere (the geometric shortest path)"""
+    opaque: np.ndarray | None = field(default=None, repr=False)
+    """cells a line of sight may not cross: the blocked ones, and those whose cost exceeds 1
+    (a taut route does not cut across costly ground); set from blocked and cost"""
 
     def __post_init__(self) -> None:
         b = np.asarray(self.blocked)
@@ -57,6 +64,15 @@ class Grid:
         self.blocked = b.astype(bool)
         if not (self.res > 0 and math.isfinite(self.res)):
             raise ValueError(f"grid res must be a finite number > 0, got {self.res!r}")
+        if self.cost is not None:
+            k = np.asarray(self.cost, dtype=np.float64)
+            if k.shape != b.shape or not np.all(np.isfinite(k)) or k.min() < 1.0:
+                raise ValueError(
+                    f"grid cost must be finite factors >= 1 of shape {b.shape}, got shape "
+                    f"{k.shape}, min {np.min(k) if k.size else None}"
+                )
+            self.cost = k
+        self.opaque = self.blocked if self.cost is None else self.blocked | (self.cost > 1.0)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -82,9 +98,17 @@ class Grid:
         return 0 <= r < rows and 0 <= c < cols and not self.blocked[r, c]
 
     @classmethod
-    def from_clearance(cls, clearance: np.ndarray, inflate: float, res: float, origin=(0.0, 0.0)):
+    def from_clearance(
+        cls, clearance: np.ndarray, inflate: float, res: float, origin=(0.0, 0.0), cost=None
+    ):
         """Cells whose centre lies closer than ``inflate`` to an obstacle are blocked."""
-        return cls(np.asarray(clearance) < inflate, res, tuple(origin))
+        return cls(np.asarray(clearance) < inflate, res, tuple(origin), cost)
+
+    def move_cost(self, a, b, w: float) -> float:
+        """The cost of the move of length ``w`` (cells) from cell ``a`` to ``b``."""
+        if self.cost is None:
+            return w
+        return w * 0.5 * (float(self.cost[a]) + float(self.cost[b]))
 
 
 def _neighbours(blocked: np.ndarray, r: int, c: int):
@@ -142,7 +166,7 @@ def astar(grid: Grid, start, goal) -> list[tuple[int, int]] | None:
         closed.add(cell)
         for nr, nc, w in _neighbours(blocked, *cell):
             n = (nr, nc)
-            nc_cost = cost + w
+            nc_cost = cost + grid.move_cost(cell, n, w)
             if nc_cost < best.get(n, math.inf) - 1e-12:
                 best[n] = nc_cost
                 parent[n] = cell
@@ -163,7 +187,7 @@ def distance_field(grid: Grid, goal) -> np.ndarray:
         if d > dist[cell]:
             continue
         for nr, nc, w in _neighbours(blocked, *cell):
-            nd = d + w
+            nd = d + grid.move_cost(cell, (nr, nc), w)
             if nd < dist[nr, nc]:
                 dist[nr, nc] = nd
                 heapq.heappush(heap, (nd, (nr, nc)))
@@ -182,7 +206,7 @@ def line_of_sight(grid: Grid, a, b) -> bool:
     # cells bit for bit, and no array set-up for segments of a few samples
     step, res, ox, oy = 1.0 / n, grid.res, grid.origin[0], grid.origin[1]
     R, C = grid.shape
-    blocked = grid.blocked
+    blocked = grid.opaque
     floor = math.floor
     for k in range(n + 1):
         t = 1.0 if k == n else k * step
@@ -237,7 +261,11 @@ class FieldSolver:
                 ok &= ~blocked[r0 + dr : r1 + dr, c0:c1] & ~blocked[r0:r1, c0 + dc : c1 + dc]
             src.append(idx[r0:r1, c0:c1][ok])
             dst.append(idx[r0 + dr : r1 + dr, c0 + dc : c1 + dc][ok])
-            wts.append(np.full(int(ok.sum()), w))
+            if grid.cost is None:
+                wts.append(np.full(int(ok.sum()), w))
+            else:
+                k = grid.cost
+                wts.append(w * 0.5 * (k[r0:r1, c0:c1][ok] + k[r0 + dr : r1 + dr, c0 + dc : c1 + dc][ok]))
         n = rows * cols
         self.graph = csr_matrix(
             (np.concatenate(wts), (np.concatenate(src), np.concatenate(dst))), shape=(n, n)

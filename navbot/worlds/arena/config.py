@@ -80,6 +80,10 @@ class ArenaConfig:
     """planning-grid cell size (m)"""
     plan_margin: float = 0.05
     """extra inflation of the planning grid beyond the bot radius (m)"""
+    steep_cost: float = 0.0
+    """> 0: planning-grid cells where the ground's push exceeds the grip cost 1 + this times
+    their length in the route (distance field, hints, A*), and no taut route cuts across
+    them; 0: the route is geometric (obstacles only)"""
     spawn: list | None = None
     """bot start positions [[x, y], ...]; None samples free positions"""
     body: str = "disc"
@@ -193,7 +197,7 @@ class ArenaConfig:
             if isinstance(v, bool) or not isinstance(v, int | float) or not (0 < v < math.inf):
                 raise ValueError(f"arena {name} must be a finite number > 0, got {v!r}")
         nonneg = ("goal_min_dist", "plan_margin", "time_cost", "ray_spread_deg", "hint_sight",
-                  "shield_margin", "speed_scale")  # fmt: skip
+                  "shield_margin", "speed_scale", "steep_cost")  # fmt: skip
         for name in (*nonneg, "option_cost"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not (0 <= v < math.inf):

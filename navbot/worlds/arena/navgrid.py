@@ -2,7 +2,8 @@
 
 ``NavGrid`` rebuilds the planning grid from a layout (cells whose centre lies closer than
 the bot radius + ``plan_margin`` to an obstacle are blocked), labels its connected regions
-and caches one distance field per goal cell (scipy's C Dijkstra through ``FieldSolver``).
+(with ``steep_cost``, the cells whose ground push exceeds the grip cost more to cross,
+and the taut route does not cut across them) and caches one distance field per goal cell (scipy's C Dijkstra through ``FieldSolver``).
 Each field also stores, per cell, the cell ``hint_lookahead`` steps down its gradient: the
 route-hint waypoint. ``geodesic`` interpolates a field bilinearly; ``shortest_path``
 descends it and string-pulls the cells; ``lower_bound`` turns that length into seconds.
@@ -17,7 +18,7 @@ import numpy as np
 from navbot.planning.astar import FieldSolver, Grid, line_of_sight, path_length, smooth_path
 from navbot.worlds.arena_layouts import clearance
 
-__all__ = ["NavGrid", "components"]
+__all__ = ["NavGrid", "components", "steep_cost"]
 
 NEIGH = ((-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1))
 
@@ -43,8 +44,10 @@ class NavGrid:
         xs = (np.arange(cols) + 0.5) * res
         ys = (np.arange(rows) + 0.5) * res
         X, Y = np.meshgrid(xs, ys)
-        cl = clearance(layout, np.stack([X.ravel(), Y.ravel()], axis=1)).reshape(rows, cols)
-        self.grid = Grid.from_clearance(cl, c.bot_radius + c.plan_margin, res)
+        pts = np.stack([X.ravel(), Y.ravel()], axis=1)
+        cl = clearance(layout, pts).reshape(rows, cols)
+        cost = steep_cost(layout, pts, c).reshape(rows, cols) if c.steep_cost > 0 else None
+        self.grid = Grid.from_clearance(cl, c.bot_radius + c.plan_margin, res, cost=cost)
         self.solver = FieldSolver(self.grid)
         self.labels = components(self.grid.blocked)
         self.fields.clear()
@@ -240,6 +243,17 @@ class NavGrid:
         if path is None:
             return math.inf
         return max(path_length(path) - self.config.goal_radius, 0.0) / speed
+
+
+def steep_cost(layout: dict, pts: np.ndarray, config) -> np.ndarray:
+    """Per point: ``1 + config.steep_cost`` where the ground pushes harder than the grip there
+    can hold (a bot cannot stand or turn on it: the pit's flanks), else 1."""
+    from navbot.worlds.arena.terrain import Terrain
+
+    t = Terrain(layout.get("terrain"))
+    push = np.hypot(*t.slope_accel(pts).T) if t.has_hills else np.zeros(len(pts))
+    grip = config.max_accel * t.surface_at(pts)[0]
+    return np.where(push > grip, 1.0 + config.steep_cost, 1.0)
 
 
 def components(blocked: np.ndarray) -> np.ndarray:
