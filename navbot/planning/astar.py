@@ -265,7 +265,8 @@ class FieldSolver:
                 wts.append(np.full(int(ok.sum()), w))
             else:
                 k = grid.cost
-                wts.append(w * 0.5 * (k[r0:r1, c0:c1][ok] + k[r0 + dr : r1 + dr, c0 + dc : c1 + dc][ok]))
+                k_src, k_dst = k[r0:r1, c0:c1][ok], k[r0 + dr : r1 + dr, c0 + dc : c1 + dc][ok]
+                wts.append(w * 0.5 * (k_src + k_dst))
         n = rows * cols
         self.graph = csr_matrix(
             (np.concatenate(wts), (np.concatenate(src), np.concatenate(dst))), shape=(n, n)

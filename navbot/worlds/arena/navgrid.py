@@ -1,9 +1,10 @@
 """The arena's navigation grid: inflated occupancy, connected regions and geodesic distances.
 
 ``NavGrid`` rebuilds the planning grid from a layout (cells whose centre lies closer than
-the bot radius + ``plan_margin`` to an obstacle are blocked), labels its connected regions
-(with ``steep_cost``, the cells whose ground push exceeds the grip cost more to cross,
-and the taut route does not cut across them) and caches one distance field per goal cell (scipy's C Dijkstra through ``FieldSolver``).
+the bot radius + ``plan_margin`` to an obstacle are blocked; with ``steep_cost`` the cells
+whose ground push exceeds the grip cost more to cross, and no taut route cuts across them),
+labels its connected regions and caches one distance field per goal cell (scipy's C
+Dijkstra through ``FieldSolver``).
 Each field also stores, per cell, the cell ``hint_lookahead`` steps down its gradient: the
 route-hint waypoint. ``geodesic`` interpolates a field bilinearly; ``shortest_path``
 descends it and string-pulls the cells; ``lower_bound`` turns that length into seconds.
