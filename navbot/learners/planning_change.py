@@ -35,11 +35,8 @@ stopped taking. Under a slow drift their old transitions show no surprise (nothi
 compared with them), yet they describe an engine that is gone, and their replays also move
 the taken action's values at the neighbouring cases (a replay updates every active case)
 towards that old engine. A retired entry is still compared with new transitions and still
-counts for the actions' effects, and a detected shift brings every retired entry back
-(ageing waits ``REMAP_WINDOW`` after it): the shift and the remap were built for the whole
-memory. Dropped outright, a reversal found no effects to remap by (80 steps 100 episodes
-after the first flip, seed 0, against 52 before it); retired but left out of the shift, the
-second flip of seed 0 was not recovered within 200 episodes.
+counts for the actions' effects: dropped outright, a reversal found no effects to remap by
+(80 steps at 100 episodes after the first flip, seed 0, against 52 before it).
 """
 
 from __future__ import annotations
@@ -168,8 +165,6 @@ def _maybe_shift(ca, mem, pp, j):
     if var > 0.25 * mean2 or mean2 <= pp.surprise2 * mem.spread[0]:
         _decay_shift(st, 0.0)  # a local change: surprise drops its entries, no shift
         return
-    if pp.max_age > 0:
-        _unretire(mem)  # the shift and the remap work on the whole memory
     m = pp.memory
     N = ca.Q.shape[1]
     t0 = _change_start(mem.sring[j])
@@ -188,6 +183,7 @@ def _maybe_shift(ca, mem, pp, j):
         for i in range(d):
             mem.TS2[e, i] += st[3 + i] / n / ca.factor[i]
         mem.CT[e] = -1
+    _drop_retired(mem, pp, N, j, t0)
     mem.spread[2] += 1.0
     _decay_shift(st, 0.0)
 
@@ -338,6 +334,8 @@ def _drop_old(mem, pp, N, j, jj, t0, t0_jj):
             _drop(mem, e)  # swap-removes: the filled list's last entry comes to q
         else:
             q += 1
+    _drop_retired(mem, pp, N, j, t0)
+    _drop_retired(mem, pp, N, jj, t0_jj)
 
 
 @njit(cache=True)
@@ -355,12 +353,9 @@ def _stale_reward(mem, e, m, bonus):
 def _retire_aged(mem, max_age):
     """Retire every entry remembered more than ``max_age`` transitions ago: it is no
     longer replayed, yet it is still compared with new transitions and still counts for
-    the actions' effects. Not while a detected change is being tracked (``REMAP_WINDOW``
-    after its first shift): the shifts and the remap then work on the whole memory."""
+    the actions' effects (a remap needs them)."""
     mm = mem.meta[0]
     now = mm.clock
-    if now - mem.remap_t[mem.remap_t.shape[0] - 1, 0] <= REMAP_WINDOW:
-        return
     q = 0
     while q < mm.nf:
         e = mem.filled[q]
@@ -371,14 +366,15 @@ def _retire_aged(mem, max_age):
 
 
 @njit(cache=True)
-def _unretire(mem):
-    """Every retired entry back in the filled list (a change was detected)."""
-    mm = mem.meta[0]
+def _drop_retired(mem, pp, N, j, t0):
+    """Drop action j's retired entries remembered before ``t0`` (after a detected change
+    of j: not replayed, they would only surprise again)."""
+    if pp.max_age <= 0:
+        return
+    m = pp.memory
     for e in range(mem.stamp.size):
-        if mem.stamp[e] != 0 and mem.fpos[e] < 0:
-            mem.filled[mm.nf] = e
-            mem.fpos[e] = mm.nf
-            mm.nf += 1
+        if mem.stamp[e] != 0 and mem.fpos[e] < 0 and mem.stamp[e] < t0 and (e // m) % N == j:
+            _drop(mem, e)
 
 
 @njit(cache=True)
