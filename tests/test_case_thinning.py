@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from drivers import walk4
 
 from navbot.learners.case_based import CaseBasedConfig, CaseBasedLearner
 from navbot.spaces import Box, Discrete
@@ -10,20 +11,7 @@ PLAN = {"preset": "planning", "replay": 5, "case_budget": 100, "learn_weights": 
 
 
 def _run(config, steps=2500, seed=0):
-    """A 4-D random walk whose reward depends on inputs 0 and 1 only."""
-    obs = Box(np.zeros(4), np.ones(4))
-    L = CaseBasedLearner(obs, Discrete(2), CaseBasedConfig(**config), seed)
-    rng = np.random.default_rng(seed)
-    s = rng.uniform(0, 1, 4)
-    for t in range(steps):
-        a = L.act(s)
-        s2 = np.clip(s + rng.normal(0, 0.05, 4), 0, 1)
-        r = float(np.sin(6 * s[0]) + s[1] * (1 if a else -1))
-        L.learn(s, a, r, s2, t % 200 == 199)
-        if t % 200 == 199:
-            L.end_episode()
-        s = s2
-    return L
+    return walk4(config, steps, seed, episode=200)
 
 
 def _min_gap(L) -> float:

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from drivers import walk4
 
 from navbot.learners.case_based import CaseBasedConfig, CaseBasedLearner
 from navbot.learners.density import allowed_cases, density_for, input_weights, relevance
@@ -48,18 +49,7 @@ def test_relevance_finds_the_input_q_varies_along():
 
 
 def _run(config, steps=6000, seed=0, learner=None):
-    """A 4-D task whose reward depends on inputs 0 and 1 only."""
-    obs = Box(np.zeros(4), np.ones(4))
-    L = learner or CaseBasedLearner(obs, Discrete(2), CaseBasedConfig(**config), seed)
-    rng = np.random.default_rng(seed)
-    s = rng.uniform(0, 1, 4)
-    for _ in range(steps):
-        a = L.act(s)
-        s2 = np.clip(s + rng.normal(0, 0.05, 4), 0, 1)
-        r = float(np.sin(6 * s[0]) + s[1] * (1 if a else -1))
-        L.learn(s, a, r, s2, False)
-        s = s2
-    return L
+    return walk4(config, steps, seed, learner)
 
 
 def test_auto_mode_learns_weights_that_favour_relevant_inputs():
