@@ -164,3 +164,23 @@ def test_refine_is_validated():
         CaseBasedConfig(refine=0.5)  # no step
     with pytest.raises(ValueError, match="refine"):
         CaseBasedConfig(refine_at=100, refine=1.5)
+
+
+def test_a_shaped_learner_restored_past_refine_at_keeps_its_refined_lengths():
+    # the restore's shaped_gamma switch applies the schedule: it must not refine again
+    cfg = {**PLAN, "refine_at": 100, "refine": 0.5, "shaped_gamma": 0.9}
+    _, a = car_learner(cfg)
+    tau = a.cases.tau_s
+    s = np.array([-0.5, 0.0])
+    for i in range(150):
+        s2 = s + np.array([0.0015, 0.0004 * (-1) ** (i // 9)])
+        a.learn(s, i % 3, 0.2 * (-1) ** (i // 5), s2, False)  # both signs: shaped
+        s = s2
+    assert a.learn_params.gamma == 0.9 and a.cases.tau_s == tau / 2
+    _, b = car_learner(cfg)
+    b.set_state(a.get_state())
+    assert (b.cases.tau_s, b.cases.delta_s, b.cases.sigma_s) == (
+        a.cases.tau_s,
+        a.cases.delta_s,
+        a.cases.sigma_s,
+    )

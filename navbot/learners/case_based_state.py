@@ -52,6 +52,10 @@ def restore_learner_state(L, state) -> None:
             L.memory.set_state(mem, L.cases.n, L.cases.capacity)
         except KeyError as exc:
             raise ValueError(f"saved planning memory lacks {exc}") from exc
+    if L.config.refine < 1.0:  # refined before it was saved: its lengths are the saved ones
+        # (before _restore_discount, whose shaped_gamma switch applies the schedule)
+        done = L.cases.counters()["updates"] >= L.config.refine_at
+        L._refine_at = 0 if done else int(L.config.refine_at)
     _restore_discount(L, int(np.asarray(state.get("reward_signs", [0])).reshape(-1)[0]))
     if "value_bound" in state:
         vb = np.asarray(state["value_bound"], dtype=np.float64)
@@ -70,9 +74,6 @@ def restore_learner_state(L, state) -> None:
     for r in (r_lo, r_hi):
         if math.isfinite(r):
             L._widen(r)
-    if L.config.refine < 1.0:  # refined before it was saved: its lengths are the saved ones
-        done = L.cases.counters()["updates"] >= L.config.refine_at
-        L._refine_at = 0 if done else int(L.config.refine_at)
     L._set_alpha()  # alpha_start: the step size at the restored step count and rewards
     L.rng = rng_from_state_array(state["rng"])
     if L.average is not None:  # saved without one: restart from the raw values
