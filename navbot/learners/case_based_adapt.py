@@ -27,13 +27,13 @@ def adapt(L) -> int:
     snap = None  # refit: the function before the change (thin="fit" does its own)
     if c.refit and thin != "fit" and (factor != 1.0 or weights is not None):
         snap = function_at_centres(L)
+    lengths = (cb.tau_s * factor, cb.delta_s * factor, cb.sigma_s * factor)
     if thin != "off":
         w = cb.state_weights if weights is None else weights
-        lengths = (cb.tau_s * factor, cb.delta_s * factor, cb.sigma_s * factor)
         removed = thin_cases(L, *lengths, w, thin)
     else:
         if factor != 1.0:
-            cb.set_density(cb.tau_s * factor, cb.delta_s * factor, cb.sigma_s * factor)
+            cb.set_density(*lengths)
         if weights is not None:
             cb.set_state_weights(weights)
     if snap is not None:
