@@ -142,7 +142,7 @@ def test_gym_note_when_set_fields_drop_the_default_preset():
     from navbot.commands.gym import _brain_config, _preset_note
 
     def note(overrides, env="MountainCar-v0"):
-        return _preset_note(_brain_config(env, overrides), overrides)
+        return _preset_note(env, _brain_config(env, overrides), overrides)
 
     text = note({"gamma": 0.9})
     assert "gamma" in text and "--set preset=planning" in text
@@ -150,3 +150,5 @@ def test_gym_note_when_set_fields_drop_the_default_preset():
     assert note({"preset": "planning", "gamma": 0.9}) == ""
     assert note({"preset": "", "gamma": 0.9}) == ""  # the field defaults, asked for
     assert note({"learner": "tabular", "bins": 20}) == ""  # not the case-based learner
+    # its env config already starts from the field defaults: --set drops no preset
+    assert note({"gamma": 0.9}, env="MountainCarContinuous-v0") == ""

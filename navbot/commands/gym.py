@@ -111,18 +111,23 @@ def _brain_config(env_id: str, overrides: dict) -> dict:
     return cfg
 
 
-def _preset_note(cfg: dict, overrides: dict) -> str:
+def _preset_note(env_id: str, cfg: dict, overrides: dict) -> str:
     """A note when ``--set`` fields replace NavBrain's default preset without saying so.
 
     A case-based learner config with fields and no ``preset`` starts from the field
-    defaults (NavBrain's rule for a non-empty config), so ``--set gamma=0.9`` alone also
-    drops the default preset's other fields: easy to miss, and it changes every figure.
+    defaults (NavBrain's rule for a non-empty config, ``with_default_preset``), so ``--set
+    gamma=0.9`` alone also drops the default preset's other fields: easy to miss, and it
+    changes every figure. No note where the env's own config already had no preset.
     """
-    from navbot.learners.case_based_config import DEFAULT_PRESET
+    from navbot.gym_brain import default_config
+    from navbot.learners.case_based_config import DEFAULT_PRESET, with_default_preset
 
-    fields = [k for k in overrides if k not in _BRAIN_KEYS]
-    if cfg["learner"] != "case-based" or not fields or "preset" in overrides:
+    if cfg["learner"] != "case-based" or "preset" in overrides:
         return ""
+    before = with_default_preset(default_config(env_id)["learner_config"])["preset"]
+    if with_default_preset(cfg["learner_config"])["preset"] != "" or before == "":
+        return ""
+    fields = [k for k in overrides if k not in _BRAIN_KEYS]
     return (
         f"navbot gym: note: --set {', '.join(fields)} without preset: the learner starts "
         f"from the field defaults, not NavBrain's default preset {DEFAULT_PRESET!r}; add "
@@ -352,7 +357,7 @@ def run(args) -> int:
         raise ValueError("--resume / --report-only need --out DIR (an earlier run's folder)")
     overrides = parse_overrides(args.set)
     cfg = _brain_config(args.env_id, overrides)
-    note = _preset_note(cfg, overrides)
+    note = _preset_note(args.env_id, cfg, overrides)
     if note:
         print(note, file=sys.stderr)
     bounds = _parse_bounds(args.obs_bounds)
