@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from navbot.worlds.arena import Arena
-from navbot.worlds.arena.options import contact_margin, option_actions
+from navbot.worlds.arena.options import _contact_margin, option_actions
 
 # a wall across the way on ice: the route turns over its top, so a bot coming fast along
 # +x at the wall's height overshoots into it unless it brakes in time
@@ -20,6 +20,11 @@ def world(shield, layout=WALL, spawn=(2.0, 3.0), goal=(10.0, 2.0), v=(3.0, 0.0),
     w.set_goal(0, list(goal))
     w.bots[0].body.velocity = v
     return w
+
+
+def contact_margin(w, pos, vel):
+    """The shield's margin and velocity at the braking the grip under ``pos`` allows."""
+    return _contact_margin(w, pos, vel, w.terrain.braking(w.terrain.surface_at(pos)[0], 12.0))
 
 
 def contacts(w, option, steps=60):
@@ -120,3 +125,51 @@ def test_the_stop_and_waypoint_inputs_and_the_speed_scale():
     assert fast.observe()[0][names.index("v_x")] == pytest.approx(4.0 / 4.8)
     with pytest.raises(ValueError, match="speed_scale"):
         world(False, speed_scale=-1.0)
+
+
+def test_arena_fixed_drives_the_runs_own_pairs_and_evaluation_arena():
+    from navbot.experiments.arena_fixed import fixed_policies
+    from navbot.experiments.arena_train import ArenaRun, train_arena
+
+    cfg = {"layout": "ice", "n_bots": 2, "route_hint": True, "hint_sight": 3.0,
+           "control": "options", "options": ["arrive", "chase"], "shield": True}  # fmt: skip
+    lc = {"tau_s": 0.6, "delta_s": 0.3, "sigma_s": 0.3}
+    run = ArenaRun(world=cfg, learner_config=lc, minutes=0.02, eval_every=0.02, eval_goals=3,
+                   eval_bots=3, traces=False)  # fmt: skip
+    first = train_arena(run, seed=3)["rows"][0]  # before any training: option 0 everywhere
+    fixed = fixed_policies(cfg, ["arrive+shield", "astar"], [3], eval_goals=3, eval_bots=3)
+    assert first["mean_time"] == fixed["arrive+shield"][0]["mean_time"]
+    assert first["shielded"] == fixed["arrive+shield"][0]["shielded"]
+    assert first["astar_mean_time"] == fixed["astar"][0]["mean_time"]
+    assert first["astar_collisions_per_min"] == fixed["astar"][0]["collisions_per_min"]
+
+
+def test_arena_fixed_reads_the_scenario_through_the_loader(tmp_path, capsys):
+    from navbot.experiments.arena_fixed import main
+
+    text = """kind = "arena"
+eval_goals = 2
+eval_bots = 2
+[world]
+layout = "ice"
+route_hint = true
+control = "options"
+options = ["arrive", "chase"]
+[learners.a]
+learner = "case-based"
+[learners.b]
+learner = "case-based"
+world = { options = ["chase", "ease"] }
+"""
+    good = tmp_path / "s.toml"
+    good.write_text(text)
+    assert main([str(good), "--seeds", "1", "--policies", "ease", "--label", "b"]) == 0
+    assert "(b), 1 seeds" in capsys.readouterr().out
+    with pytest.raises(SystemExit, match="not one of the world's options"):
+        main([str(good), "--seeds", "1", "--policies", "ease"])  # label a has no ease
+    with pytest.raises(SystemExit, match="not a learner label"):
+        main([str(good), "--seeds", "1", "--label", "c"])
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text.replace("route_hint = true", "route_hnit = true"))
+    with pytest.raises(SystemExit, match="route_hnit"):
+        main([str(bad), "--seeds", "1"])

@@ -148,6 +148,9 @@ def test_cell_costs_reroute_astar_and_fields_alike_and_block_the_sight():
     for bad in (np.zeros((9, 11)), np.ones((3, 3)), np.full((9, 11), np.nan)):
         with pytest.raises(ValueError, match="grid cost"):
             Grid(blocked, cost=bad)
+    assert np.array_equal(grid.opaque, cost > 1.0) and not Grid(blocked).opaque.any()
+    with pytest.raises(TypeError):
+        Grid(blocked, opaque=blocked)  # derived from blocked and cost, never given
 
 
 def test_the_slopes_route_keeps_off_the_pit_with_steep_cost():

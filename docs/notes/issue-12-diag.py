@@ -69,9 +69,9 @@ _orig = O_._shield
 shlog = []
 
 
-def _sh(world, out, pos, ex, top):
+def _sh(world, out, *args):
     before = int(world.shield_stats[0])
-    _orig(world, out, pos, ex, top)
+    _orig(world, out, *args)
     shlog.append(int(world.shield_stats[0]) - before)
 
 

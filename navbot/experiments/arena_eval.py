@@ -24,6 +24,7 @@ __all__ = [
     "evaluate",
     "goal_metrics",
     "random_policy",
+    "shielded_share",
 ]
 
 #: changes of the ground or the engine: evaluated on the same pairs before and after
@@ -173,8 +174,7 @@ def evaluate(
                 elif first[i] is not None:
                     paths[i].append([round(float(p[0]), 3), round(float(p[1]), 3)])
     out = goal_metrics(world.records, world.config.timeout_factor)
-    over, decisions = (int(x) for x in world.shield_stats)
-    out["shielded"] = over / decisions if decisions else None  # None: no shield decisions
+    out["shielded"] = shielded_share(world.shield_stats)
     if paths is not None:
         done = {(r["bot"], r["goal_id"]): r["reached"] for r in world.records}
         first = goal_ids
@@ -188,6 +188,13 @@ def evaluate(
             for i in range(len(world.bots))
         ]
     return out
+
+
+def shielded_share(stats) -> float | None:
+    """The share of decisions the shield overrode, from ``Arena.shield_stats`` (overridden,
+    decisions); None when there were no shield decisions."""
+    over, decisions = (int(x) for x in stats)
+    return over / decisions if decisions else None
 
 
 def random_policy(seed: int):

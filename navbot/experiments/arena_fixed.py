@@ -7,10 +7,14 @@ seed and evaluation seed), so their figures sit beside the learner's::
     python3 -m navbot.experiments.arena_fixed scenarios/arena-ice.toml --seeds 10 \\
         --policies arrive,arrive+shield,chase,chase+shield,astar --out runs/ice-fixed.json
 
-A policy is an option name of the scenario's world (``+shield``: with the shield on), or
-``astar`` (fixed gains) or ``straight`` (waypoint chasing). Prints the medians over seeds
-(min-max) of success, mean time (s), collisions per minute, efficiency and, with the
-shield, the share of decisions it overrode; ``--out`` writes every seed's figures as JSON.
+The scenario is read by the harness's loader (``load_scenario``: unknown keys and bad
+``[world]`` fields are named as ``navbot run`` names them); the world is the one
+``train_arena`` runs for the learner label ``--label`` (default: the first), with that
+label's own ``world`` overrides. A policy is an option name of that world (``+shield``: with
+the shield on), or ``astar`` (fixed gains) or ``straight`` (waypoint chasing). Prints the
+medians over seeds (min-max) of success, mean time (s), collisions per minute, efficiency
+and, with the shield, the share of decisions it overrode; ``--out`` writes every seed's
+figures as JSON.
 """
 
 from __future__ import annotations
@@ -18,7 +22,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +29,7 @@ import numpy as np
 from navbot.experiments.arena_eval import eval_pairs, evaluate
 from navbot.experiments.arena_train import run_seeds
 from navbot.worlds.arena import Arena
+from navbot.worlds.arena.options import DEFAULT_OPTIONS
 
 __all__ = ["fixed_policies", "main"]
 
@@ -39,9 +43,8 @@ def _policy(world_cfg: dict, name: str):
     option, _, extra = name.partition("+")
     if extra not in ("", "shield"):
         raise ValueError(f"policy {name!r}: expected an option name, optionally +shield")
-    options = world_cfg.get("options")
     cfg = {**world_cfg, "shield": extra == "shield"}
-    names = Arena(dict(cfg), seed=0).config.options if options is None else options
+    names = list(world_cfg.get("options", DEFAULT_OPTIONS))
     if option not in names:
         raise ValueError(f"policy {name!r}: {option!r} is not one of the world's options {names}")
     k = list(names).index(option)
@@ -77,31 +80,38 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=10, help="seeds 0..N-1 (default 10)")
     ap.add_argument("--policies", default="chase,chase+shield,astar",
                     help="comma-separated policy names (see the module notes)")  # fmt: skip
+    ap.add_argument("--label", help="the learner label whose world is driven (default: the first)")
     ap.add_argument("--out", help="write every seed's figures to this JSON file")
     args = ap.parse_args(argv)
+    from navbot.experiments.scenario import ScenarioError, load_scenario
+
     path = Path(args.scenario)
-    try:
-        raw = tomllib.loads(path.read_text())
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise SystemExit(f"{path}: cannot read the scenario ({exc})") from exc
-    if raw.get("kind") != "arena" or not isinstance(raw.get("world"), dict):
-        raise SystemExit(f"{path}: kind = 'arena' with a [world] table expected")
     if args.seeds < 1:
         raise SystemExit(f"--seeds must be >= 1, got {args.seeds}")
-    policies = [p for p in args.policies.split(",") if p]
-    goals, bots = int(raw.get("eval_goals", 40)), int(raw.get("eval_bots", 8))
     try:
-        res = fixed_policies(raw["world"], policies, list(range(args.seeds)), goals, bots)
+        scen = load_scenario(path)
+    except ScenarioError as exc:
+        raise SystemExit(str(exc)) from exc
+    if scen.kind != "arena":
+        raise SystemExit(f"{path}: kind = 'arena' expected, got {scen.kind!r}")
+    label = args.label or scen.labels[0]
+    if label not in scen.labels:
+        raise SystemExit(f"--label {label!r}: not a learner label of {path} ({scen.labels})")
+    world = scen.spec["learners"][label]["world"]
+    policies = [p for p in args.policies.split(",") if p]
+    goals, bots = scen.spec["eval_goals"], scen.spec["eval_bots"]
+    try:
+        res = fixed_policies(world, policies, list(range(args.seeds)), goals, bots)
     except ValueError as exc:
         raise SystemExit(f"{path}: {exc}") from exc
-    print(f"{path.name}, {args.seeds} seeds, medians (min-max)")
+    print(f"{path.name} ({label}), {args.seeds} seeds, medians (min-max)")
     print("policy | " + " | ".join(FIELDS))
     for p, rows in res.items():
         print(f"{p} | " + " | ".join(_fmt([r[k] for r in rows]) for k in FIELDS))
     if args.out:
         from navbot.io import atomic_write_bytes
 
-        doc = {"scenario": str(path), "seeds": args.seeds, "policies": res}
+        doc = {"scenario": str(path), "label": label, "seeds": args.seeds, "policies": res}
         atomic_write_bytes(Path(args.out), json.dumps(doc, indent=1).encode())
     return 0
 

@@ -42,6 +42,7 @@ from navbot.experiments.arena_eval import (
     evaluate,
     goal_metrics,
     random_policy,
+    shielded_share,
 )
 from navbot.worlds.arena import Arena, ArenaConfig
 
@@ -190,7 +191,7 @@ def train_arena(run: ArenaRun, seed: int, report: Callable[[float], None] | None
             traces["layout"] = copy.deepcopy(world.layout)
             traces["learner"] = res.pop("traces")
             traces["astar"] = evaluate(
-                run.world, world.layout, epairs, "astar", run.eval_bots, trace=True
+                run.world, world.layout, epairs, "astar", run.eval_bots, eval_seed, trace=True
             )["traces"]
         if run.baselines and phase not in baselines:
             baselines[phase] = _baselines(run, world.layout, epairs, eval_seed)
@@ -215,7 +216,7 @@ def train_arena(run: ArenaRun, seed: int, report: Callable[[float], None] | None
                 "tuned_mean_time": baselines.get(phase, {}).get("astar_tuned", {}).get("mean_time"),
                 "items": int(_items(brain.stats())),
                 "shielded": res["shielded"],
-                "train_shielded": _share(world.shield_stats),
+                "train_shielded": shielded_share(world.shield_stats),
             }
         )
 
@@ -304,26 +305,22 @@ def ratio(a, b):
 
 
 def _baselines(run: ArenaRun, layout: dict, pairs: list, seed: int) -> dict:
-    """A*+steering with fixed gains (and re-tuned on these pairs), waypoint chasing, random."""
+    """A*+steering with fixed gains (and re-tuned on these pairs), waypoint chasing, random,
+    each in an evaluation arena of the learner's ``seed`` (as ``arena_fixed`` drives them)."""
     out = {
-        "astar": evaluate(run.world, layout, pairs, "astar", run.eval_bots),
-        "straight": evaluate(run.world, layout, pairs, "straight", run.eval_bots),
-        "random": evaluate(run.world, layout, pairs, random_policy(seed), run.eval_bots),
+        "astar": evaluate(run.world, layout, pairs, "astar", run.eval_bots, seed),
+        "straight": evaluate(run.world, layout, pairs, "straight", run.eval_bots, seed),
+        "random": evaluate(run.world, layout, pairs, random_policy(seed), run.eval_bots, seed),
     }
     if run.tuned_baseline:
         from navbot.planning.tuning import grid_for, tune
 
         def score(gains: dict) -> dict:
-            return evaluate(run.world, layout, pairs, "astar", run.eval_bots, steering=gains)
+            return evaluate(run.world, layout, pairs, "astar", run.eval_bots, seed, steering=gains)
 
         gains, best, _ = tune(score, grid_for(run.world.get("body", "disc")))
         out["astar_tuned"] = {**best, "gains": gains}
     return out
-
-
-def _share(stats) -> float | None:
-    over, decisions = (int(x) for x in stats)
-    return over / decisions if decisions else None
 
 
 def _items(stats: dict) -> int:

@@ -53,9 +53,9 @@ class Grid:
     cost: np.ndarray | None = None
     """per-cell cost factor >= 1 of moving through the cell (a move costs its length times
     the mean of its two cells' factors); None: 1 everywhere (the geometric shortest path)"""
-    opaque: np.ndarray | None = field(default=None, repr=False)
+    opaque: np.ndarray = field(init=False, repr=False)
     """cells a line of sight may not cross: the blocked ones, and those whose cost exceeds 1
-    (a taut route does not cut across costly ground); set from blocked and cost"""
+    (a taut route does not cut across costly ground); derived from blocked and cost"""
 
     def __post_init__(self) -> None:
         b = np.asarray(self.blocked)
@@ -148,6 +148,7 @@ def astar(grid: Grid, start, goal) -> list[tuple[int, int]] | None:
     s = _check_cell(grid, start, "A* start")
     g = _check_cell(grid, goal, "A* goal")
     blocked = grid.blocked
+    plain = grid.cost is None  # a move costs its length: skip the per-neighbour call
     best = {s: 0.0}
     parent: dict[tuple[int, int], tuple[int, int]] = {}
     heap = [(_octile(s, g), 0, 0.0, s)]
@@ -166,7 +167,7 @@ def astar(grid: Grid, start, goal) -> list[tuple[int, int]] | None:
         closed.add(cell)
         for nr, nc, w in _neighbours(blocked, *cell):
             n = (nr, nc)
-            nc_cost = cost + grid.move_cost(cell, n, w)
+            nc_cost = cost + (w if plain else grid.move_cost(cell, n, w))
             if nc_cost < best.get(n, math.inf) - 1e-12:
                 best[n] = nc_cost
                 parent[n] = cell
@@ -179,6 +180,7 @@ def distance_field(grid: Grid, goal) -> np.ndarray:
     """Grid distance (in cells) from every cell to ``goal``; inf where unreachable or blocked."""
     g = _check_cell(grid, goal, "distance-field goal")
     blocked = grid.blocked
+    plain = grid.cost is None
     dist = np.full(grid.shape, np.inf)
     dist[g] = 0.0
     heap = [(0.0, g)]
@@ -187,7 +189,7 @@ def distance_field(grid: Grid, goal) -> np.ndarray:
         if d > dist[cell]:
             continue
         for nr, nc, w in _neighbours(blocked, *cell):
-            nd = d + grid.move_cost(cell, (nr, nc), w)
+            nd = d + (w if plain else grid.move_cost(cell, (nr, nc), w))
             if nd < dist[nr, nc]:
                 dist[nr, nc] = nd
                 heapq.heappush(heap, (nd, (nr, nc)))

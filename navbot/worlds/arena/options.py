@@ -49,7 +49,7 @@ import numpy as np
 from navbot.spaces import check_array
 from navbot.worlds.arena.sensors import sweep
 
-__all__ = ["DEFAULT_OPTIONS", "OPTIONS", "body_actions", "contact_margin", "option_actions"]
+__all__ = ["DEFAULT_OPTIONS", "OPTIONS", "body_actions", "option_actions"]
 
 OPTIONS = ("chase", "corner", "ease", "hold", "brake", "avoid", "arrive", "rush")
 CHASE, CORNER, EASE, HOLD, BRAKE, AVOID, ARRIVE, RUSH = range(len(OPTIONS))
@@ -90,37 +90,28 @@ def option_actions(world, options: np.ndarray) -> np.ndarray:
     d = tgt - pos
     norm = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)
     ex = d / norm[:, None]
-    _, top = world.terrain.surface_at(pos)
-    top = top * world.terrain.engine
+    t = world.terrain
+    ground = t.surface_at(pos)  # (grip, top-speed factor), once for the options and the shield
+    top = ground[1] * t.engine
+    brake = t.braking(ground[0], world.config.max_accel)
     code = np.array([OPTIONS.index(o) for o in world.config.options])[options]
     if world.config.body == "car":
-        out = _car_actions(world, code, pos, tgt, ex, norm, top)
+        out = _car_actions(world, code, pos, tgt, ex, norm, ground, brake)
     else:
-        out = _disc_actions(world, code, pos, tgt, ex, norm, top)
+        out = _disc_actions(world, code, pos, tgt, ex, norm, top, ground, brake)
     if world.config.shield:
-        _shield(world, out, pos, ex, top)
+        _shield(world, out, pos, ex, top, brake)
     return np.clip(out, -1.0, 1.0)
 
 
-def contact_margin(world, pos: np.ndarray, vel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _contact_margin(world, pos, vel, b) -> tuple[np.ndarray, np.ndarray]:
     """Per bot: (the normal gap to a wall its velocity ``vel`` sweeps into minus what it
     needs to stop short of it, in m (inf: no such wall), and the shield's velocity: ``vel``
     without its components into the walls it cannot stop for). "Needs to stop": one more
-    decision accelerating into the wall at the grip under it, then braking at that grip.
-    Two sweeps: along the velocity, then along it without its component into the first
-    wall (the slide along the first wall would meet a second one the first hit hides)."""
-    return _contact_margin(world, pos, vel, _grip_brake(world, pos))
-
-
-def _grip_brake(world, pos: np.ndarray) -> np.ndarray:
-    """Per bot: the braking (m/s^2) the grip under it allows at the engine in force."""
-    t = world.terrain
-    grip, _ = t.surface_at(pos)
-    return world.config.max_accel * grip * t.engine
-
-
-def _contact_margin(world, pos, vel, b) -> tuple[np.ndarray, np.ndarray]:
-    """``contact_margin`` at the braking ``b`` (``_grip_brake``) under the bots."""
+    decision accelerating into the wall at the braking ``b`` the grip under it allows, then
+    braking at ``b``. Two sweeps: along the velocity, then along it without its component
+    into the first wall (the slide along the first wall would meet a second one the first
+    hit hides)."""
     m1, n1 = _sweep_margin(world, pos, vel, b)
     u = np.where(np.isfinite(m1)[:, None], _along_wall(vel, n1), vel)
     m2, n2 = _sweep_margin(world, pos, u, b)
@@ -155,11 +146,11 @@ def _sweep_margin(world, pos, vel, b) -> tuple[np.ndarray, np.ndarray]:
     return margin, nrm
 
 
-def _shield(world, out: np.ndarray, pos: np.ndarray, ex: np.ndarray, top: np.ndarray) -> None:
-    """Override ``out`` (in place) for the bots the shield stops (see the module notes)."""
+def _shield(world, out, pos, ex, top, b) -> None:
+    """Override ``out`` (in place) for the bots the shield stops (see the module notes);
+    ``b``: the braking the grip under each bot allows."""
     c = world.config
     vel = world.velocities()
-    b = _grip_brake(world, pos)
     margin, safe = _contact_margin(world, pos, vel, b)
     live = np.array([not b.idle for b in world.bots])
     # the velocity the chosen command reaches in one decision: into a wall the velocity misses?
@@ -183,7 +174,7 @@ def _shield(world, out: np.ndarray, pos: np.ndarray, ex: np.ndarray, top: np.nda
     out[hit, 1] = (u[:, 1] * ex[:, 0] - u[:, 0] * ex[:, 1])[hit]
 
 
-def _disc_actions(world, code, pos, tgt, ex, norm, top) -> np.ndarray:
+def _disc_actions(world, code, pos, tgt, ex, norm, top, ground, brake) -> np.ndarray:
     """Disc options as actions in the waypoint frame, vectorized except ``corner``."""
     vmax = world.config.max_speed
     out = np.zeros((len(code), 2))
@@ -195,10 +186,11 @@ def _disc_actions(world, code, pos, tgt, ex, norm, top) -> np.ndarray:
         out[i, 0] = max(float(vel[i] @ ex[i]) / (vmax * float(top[i])), 0.0)
     for i in np.flatnonzero((code == ARRIVE) | (code == RUSH)).tolist():
         f = RUSH_BRAKE if code[i] == RUSH else 1.0
-        v = _arrive_speed(world, pos[i], float(norm[i]), f)
+        v = _arrive_speed(float(brake[i]), float(norm[i]), f)
         out[i, 0] = min(v / (vmax * top[i]), 1.0)
     for i in np.flatnonzero(code == CORNER).tolist():
-        out[i, 0] = _corner_speed(world, i, pos[i], tgt[i], float(norm[i])) / (vmax * top[i])
+        v = _corner_speed(world, i, pos[i], tgt[i], float(norm[i]), ground)
+        out[i, 0] = v / (vmax * top[i])
     avoid = np.flatnonzero(code == AVOID)
     if avoid.size:
         e = ex[avoid]
@@ -208,7 +200,7 @@ def _disc_actions(world, code, pos, tgt, ex, norm, top) -> np.ndarray:
     return out
 
 
-def _car_actions(world, code, pos, tgt, ex, norm, top) -> np.ndarray:
+def _car_actions(world, code, pos, tgt, ex, norm, ground, brake) -> np.ndarray:
     """Car options as (throttle, steer) from ``car_controls``, one bot at a time."""
     from navbot.planning.steering import car_controls
 
@@ -224,12 +216,12 @@ def _car_actions(world, code, pos, tgt, ex, norm, top) -> np.ndarray:
             push = pushes[int(np.searchsorted(avoid, i))]
             out[i] = car_controls(world, i, e * vmax + push * vmax, 2.0)
         elif k == CORNER:
-            v = _corner_speed(world, i, pos[i], tgt[i], float(norm[i]))
+            v = _corner_speed(world, i, pos[i], tgt[i], float(norm[i]), ground)
             out[i] = car_controls(world, i, e * v, 2.0)
         elif k == EASE:
             out[i] = car_controls(world, i, e * vmax * 0.5, 2.0)
         elif k in (ARRIVE, RUSH):
-            v = _arrive_speed(world, pos[i], float(norm[i]), RUSH_BRAKE if k == RUSH else 1.0)
+            v = _arrive_speed(float(brake[i]), float(norm[i]), RUSH_BRAKE if k == RUSH else 1.0)
             out[i] = car_controls(world, i, e * v, 2.0)
         else:
             steer = car_controls(world, i, e * vmax, 2.0)[1]
@@ -249,10 +241,11 @@ def _pushes(world, rays: np.ndarray, ex: np.ndarray) -> np.ndarray:
     return push
 
 
-def _corner_speed(world, i: int, pos: np.ndarray, way: np.ndarray, dist: float) -> float:
-    """The corner option's speed (m/s) for bot ``i`` at ``pos`` heading for ``way``."""
+def _corner_speed(world, i: int, pos, way, dist: float, ground) -> float:
+    """The corner option's speed (m/s) for bot ``i`` at ``pos`` heading for ``way``;
+    ``ground``: ``surface_at``'s (grip, top-speed factor) of every bot."""
     b = world.bots[i]
-    grip, top = (float(x[0]) for x in world.terrain.surface_at(pos[None]))
+    grip, top = float(ground[0][i]), float(ground[1][i])
     eng = world.terrain.engine
     vtop = world.config.max_speed * top * eng
     brake = CORNER_BRAKE * world.config.max_accel * grip * eng
@@ -274,8 +267,8 @@ def _along_wall(vel: np.ndarray, nrm: np.ndarray) -> np.ndarray:
     return vel + vn[:, None] * nrm
 
 
-def _arrive_speed(world, pos: np.ndarray, dist: float, factor: float = 1.0) -> float:
+def _arrive_speed(brake: float, dist: float, factor: float = 1.0) -> float:
     """The arrive option's speed (m/s): able to stop within ``dist`` braking at
-    ``ARRIVE_BRAKE`` of the grip under ``pos`` (times ``factor``: rush)."""
-    b = factor * ARRIVE_BRAKE * float(_grip_brake(world, pos[None])[0])
+    ``ARRIVE_BRAKE`` of the braking ``brake`` the grip allows (times ``factor``: rush)."""
+    b = factor * ARRIVE_BRAKE * brake
     return math.sqrt(2.0 * b * dist)

@@ -211,7 +211,7 @@ def observe(world, idx: list[int]) -> np.ndarray:
             dw = np.hypot(*(world._targets(idx) - pos).T)
             if ch == "stop":  # room left at the waypoint after braking at the grip under the bot
                 v = np.maximum(np.sum(vel * ex, axis=1), 0.0)
-                b = c.max_accel * t.surface_at(pos)[0] * t.engine
+                b = t.braking(t.surface_at(pos)[0], c.max_accel)
                 dw = dw - v * v / (2 * b)
             out[:, j] = np.clip(dw / c.distance_scale, _low(ch), 1.0)
         elif ch == "ahead":

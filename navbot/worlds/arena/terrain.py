@@ -151,6 +151,10 @@ class Terrain:
             speed = np.where(inside, SURFACES[p["surface"]]["speed"], speed)
         return grip, speed
 
+    def braking(self, grip: np.ndarray, max_accel: float) -> np.ndarray:
+        """The braking (m/s^2) a ``grip`` (from ``surface_at``) allows at the engine in force."""
+        return max_accel * grip * self.engine
+
     def height(self, pos: np.ndarray) -> np.ndarray:
         """Height of the ground (m) at points ``pos``."""
         out = np.zeros(len(pos))
