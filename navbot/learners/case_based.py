@@ -77,7 +77,14 @@ from navbot.learners.case_based_state import BOUND_EVERY, learner_state, restore
 from navbot.learners.case_based_watch import CapWatch, raise_nonfinite
 from navbot.learners.casebase import CaseBase
 from navbot.learners.density import DensityController, density_for
-from navbot.learners.planning import PlanParams, TransitionMemory, check_budget, spend_budget
+from navbot.learners.planning import (
+    PlanParams,
+    TransitionMemory,
+    check_budget,
+    spend_budget,
+    with_replays,
+)
+from navbot.learners.replay_budget import ReplayBudget
 from navbot.learners.replay_kernels import _plan_tick_b_fast, _plan_tick_fast, _replay_fast
 from navbot.learners.value_average import ValueAverage
 from navbot.spaces import Box, Discrete, check_array
@@ -199,6 +206,10 @@ class CaseBasedLearner(CaseBasedInputs, Learner):
                 remap=bool(c.remap), work=int(c.replay_work), bonus=float(c.replay_bonus),
                 max_age=int(c.memory_age),
             )  # fmt: skip
+        # the tick's replays from the values' drift (navbot.learners.replay_budget)
+        self.budget = None
+        if self.memory is not None and c.replay_budget > 0:
+            self.budget = ReplayBudget(c.replay_budget, c.replay_min, c.replay, c.replay_settle)
         # the greedy policy's values: a Polyak average of Q (navbot.learners.value_average)
         self.average = ValueAverage(self.cases, c.value_average) if c.value_average else None
         self._rows = list(self.grid)  # the grid actions' rows, without a view per call
@@ -350,6 +361,8 @@ class CaseBasedLearner(CaseBasedInputs, Learner):
         refined = an is not None and self.cases.meta_i[2] >= an.next and self._set_alpha()
         if self.average is not None:
             self.average.tick(self.cases, self.memory)
+        if self.budget is not None and self.budget.tick(self.cases, self.memory):
+            self._set_replays()
         if self._survival_at >= 0 and self.cases.meta_i[2] >= self._survival_at:
             self._survival_at = -1
             if self._signs == 1:
@@ -359,6 +372,11 @@ class CaseBasedLearner(CaseBasedInputs, Learner):
             self._adapt()
             return True
         return refined
+
+    def _set_replays(self) -> None:
+        """The replay budget's count into the tick's parameters (and its bundle)."""
+        self.plan_params = with_replays(self.plan_params, self.budget.replays)
+        self._tb_key = (None, None, None, None)
 
     def _set_alpha(self) -> bool:
         """alpha_start's step size and refine_at's lengths at the learning-step count (True:
@@ -556,6 +574,8 @@ class CaseBasedLearner(CaseBasedInputs, Learner):
             out["remembered"] = mm["nf"]
             out["replays"] = mm["replays"]
             out["dropped"] = mm["dropped"]
+        if self.budget is not None:
+            out["replay_budget"] = self.budget.replays
         return out
 
     def get_state(self) -> dict[str, np.ndarray]:

@@ -171,6 +171,15 @@ class CaseBasedConfig:
     `replay` bounds them"""
     replay_recent: int = setting(0, lo=0)
     """planning: of those, the trajectory's previous transitions, newest first"""
+    replay_budget: int = setting(0, lo=0)
+    """planning: every this many learning steps, set the tick's replays from the values'
+    drift: `replay` while they move, down to `replay_min` as they settle (0: off, always
+    `replay`; see navbot.learners.replay_budget)"""
+    replay_min: int = setting(2, lo=0)
+    """planning: the tick's replays once the values have settled (with replay_budget)"""
+    replay_settle: float = setting(0.25, lo=1e-6, hi=1.0)
+    """planning: the share of its peak below which the drift lowers the budget (with
+    replay_budget)"""
     memory: int = setting(4, lo=1)
     """planning: real transitions remembered per case and grid action (newest kept)"""
     surprise: float = setting(0.0, lo=0.0)
@@ -268,6 +277,11 @@ def _check_relations(c: CaseBasedConfig) -> None:
         raise ValueError(
             f"case-based replay_recent ({c.replay_recent}) must not exceed replay "
             f"({c.replay}): the recent replays are part of the tick's budget"
+        )
+    if c.replay_budget > 0 and c.replay_min > c.replay:
+        raise ValueError(
+            f"case-based replay_min ({c.replay_min}) must not exceed replay ({c.replay}): "
+            "the budget falls from replay to replay_min"
         )
     if c.alpha_start > 0 and c.alpha_hold + c.alpha_ramp <= ANNEAL_WAIT:
         raise ValueError(

@@ -29,6 +29,8 @@ def learner_state(L) -> dict[str, np.ndarray]:
     st["reward_signs"] = np.array([L._signs | (4 if L.survival else 0)], dtype=np.int64)
     if L.average is not None:
         st.update({f"average_{k}": v for k, v in L.average.get_state().items()})
+    if L.budget is not None:
+        st.update({f"budget_{k}": v for k, v in L.budget.get_state().items()})
     return st
 
 
@@ -79,6 +81,9 @@ def restore_learner_state(L, state) -> None:
     if L.average is not None:  # saved without one: restart from the raw values
         avg = {k[8:]: v for k, v in state.items() if k.startswith("average_")}
         L.average.set_state(avg, L.cases)
+    if L.budget is not None:  # saved without one: start over at the full budget
+        L.budget.set_state({k[7:]: v for k, v in state.items() if k.startswith("budget_")}, L.cases)
+        L._set_replays()
     if L.config.survival_gamma:  # decided once SURVIVAL_AFTER updates were learned
         L._survival_at = -1 if L.cases.counters()["updates"] >= SURVIVAL_AFTER else SURVIVAL_AFTER
     if L.density is not None:

@@ -58,6 +58,7 @@ __all__ = [
     "TransitionMemory",
     "check_budget",
     "spend_budget",
+    "with_replays",
 ]
 
 
@@ -90,6 +91,12 @@ class PlanParams(NamedTuple):
     max_age: int = 0
     """entries remembered more than this many transitions ago are no longer replayed
     (retired: still compared, still counted for the effects); 0: never"""
+
+
+def with_replays(pp: PlanParams, replays: int) -> PlanParams:
+    """``pp`` with a tick budget of ``replays`` (the recent ones capped by it): the hook of
+    a budget that changes between ticks (navbot.learners.replay_budget)."""
+    return pp._replace(replay=int(replays), recent=min(pp.recent, int(replays)))
 
 
 #: the memory's counters: filled entries, recent-ring cursor, stored, replays, dropped, clock

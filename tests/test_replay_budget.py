@@ -1,0 +1,82 @@
+"""The replay budget (replay_budget): the tick's replays follow the values' drift, within
+the config's bounds; deterministic, saved and restored; off by default."""
+
+import numpy as np
+import pytest
+from drivers import car_learner, drive
+
+from navbot.learners.case_based import CaseBasedConfig
+from navbot.learners.replay_budget import ReplayBudget
+
+PLAN = {"preset": "planning", "replay": 12, "replay_budget": 200, "replay_min": 1,
+        "replay_settle": 0.5}  # fmt: skip
+
+
+def test_the_budget_falls_as_the_values_settle_and_the_tick_spends_it():
+    w, L = car_learner(PLAN)
+    drive(w, L, 3000, seed=3)
+    B = L.budget
+    assert 1 <= B.replays < 12 and B.level < B.peak
+    assert L.stats()["replay_budget"] == B.replays == L.plan_params.replay
+    # the fused tick spends exactly the budget's count (no recent replays in the preset)
+    left = B.countdown - 1  # ticks before the next decision
+    r0 = L.memory.counters()["replays"]
+    drive(w, L, left, seed=4)
+    assert L.memory.counters()["replays"] - r0 == left * B.replays
+
+
+def test_moving_values_bring_the_full_budget_back():
+    w, L = car_learner(PLAN)
+    drive(w, L, 3000, seed=3)
+    low = L.budget.replays
+    assert low < 12
+    # values that move again (a changed world would): the next window sees a large drift
+    drive(w, L, L.budget.countdown - 1, seed=4)  # the next tick decides
+    rng = np.random.default_rng(0)
+    n = L.cases.n
+    L.budget.snap[:n] += rng.normal(0.0, 1.0, L.budget.snap[:n].shape) * np.abs(L.budget.snap[:n])
+    drive(w, L, 1, seed=5)
+    assert L.budget.replays == 12 and L.plan_params.replay == 12
+
+
+def test_a_restored_budget_continues_bit_for_bit():
+    w0, A = car_learner(PLAN)
+    drive(w0, A, 1700, seed=3)
+    w1, B = car_learner(PLAN)
+    B.set_state(A.get_state())
+    assert B.budget.replays == A.budget.replays == B.plan_params.replay
+    drive(w0, A, 900, seed=8)
+    drive(w1, B, 900, seed=8)
+    n = A.cases.n
+    assert B.cases.n == n and np.array_equal(A.cases.Q[:n], B.cases.Q[:n])
+    assert A.budget.get_state()["meta"].tolist() == B.budget.get_state()["meta"].tolist()
+    # saved without a budget: a learner with one starts over at the full budget
+    st = {k: v for k, v in A.get_state().items() if not k.startswith("budget_")}
+    B.set_state(st)
+    assert B.budget.replays == 12 and B.budget.level == -1.0
+
+
+def test_bad_budgets_are_refused():
+    with pytest.raises(ValueError, match="replay_min"):
+        CaseBasedConfig(**{**PLAN, "replay_min": 13})
+    with pytest.raises(ValueError, match="replay_settle"):
+        CaseBasedConfig(**{**PLAN, "replay_settle": 0.0})
+    with pytest.raises(ValueError, match="replay budget"):
+        ReplayBudget(0, 1, 12, 0.5)
+    w, L = car_learner(PLAN)
+    drive(w, L, 500, seed=3)
+    st = L.get_state()
+    for key, bad in (
+        ("budget_meta", np.array([1, 99, 0])),
+        ("budget_drift", np.array([np.nan, 1.0])),
+    ):
+        with pytest.raises(ValueError, match="replay budget"):
+            L.set_state({**st, key: bad})
+
+
+def test_off_by_default():
+    w, L = car_learner({"preset": "planning"})
+    drive(w, L, 300, seed=3)
+    assert L.budget is None and "replay_budget" not in L.stats()
+    assert not any(k.startswith("budget_") for k in L.get_state())
+    assert L.plan_params.replay == 30
