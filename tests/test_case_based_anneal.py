@@ -174,7 +174,8 @@ def test_a_shaped_learner_restored_past_refine_at_keeps_its_refined_lengths():
     s = np.array([-0.5, 0.0])
     for i in range(150):
         s2 = s + np.array([0.0015, 0.0004 * (-1) ** (i // 9)])
-        a.learn(s, i % 3, 0.2 * (-1) ** (i // 5), s2, False)  # both signs: shaped
+        # -1 up to the refine at 100, then both signs: shaped after it
+        a.learn(s, i % 3, -1.0 if i < 120 else 0.2 * (-1) ** (i // 5), s2, False)
         s = s2
     assert a.learn_params.gamma == 0.9 and a.cases.tau_s == tau / 2
     _, b = car_learner(cfg)
@@ -184,3 +185,85 @@ def test_a_shaped_learner_restored_past_refine_at_keeps_its_refined_lengths():
         a.cases.delta_s,
         a.cases.sigma_s,
     )
+
+
+def test_refine_stand_waits_for_the_values_to_stand():
+    # refine_at 600: the values are looked at from step 100 on, every STAND_EVERY (500)
+    base = {**PLAN, "refine_at": 600, "refine": 0.5}
+    tau = car_learner(base)[1].cases.tau_s
+    w, a = car_learner({**base, "refine_stand": 1.0})  # any change below the values' size
+    drive(w, a, 599, seed=3, fused=False)
+    assert a.cases.tau_s == tau  # not before refine_at
+    drive(w, a, 1, seed=4, fused=False)
+    assert a.cases.tau_s == tau / 2
+    w, b = car_learner({**base, "refine_stand": 1e-9})  # values still move: it waits
+    drive(w, b, 2000, seed=3)
+    assert b.cases.tau_s == tau and b._refine_at == 2100  # the next look
+    # the same run without the wait refines at refine_at: the curves part there
+    w, c = car_learner(base)
+    drive(w, c, 2000, seed=3)
+    assert c.cases.tau_s < tau
+
+
+def test_refine_stand_restored_mid_wait_continues_bit_for_bit():
+    cfg = {**PLAN, "refine_at": 600, "refine": 0.5, "refine_stand": 0.2}
+    w, a = car_learner(cfg)
+    drive(w, a, 1000, seed=3, fused=False)
+    assert a._refine_q is not None  # between two looks
+    _, b = car_learner(cfg)
+    b.set_state(a.get_state())
+    assert b._refine_at == a._refine_at and np.array_equal(b._refine_q, a._refine_q)
+    s = np.array([-0.5, 0.01])
+    for L in (a, b):
+        for i in range(3000):  # a fixed walk, through the next looks
+            s2 = s + np.array([0.0001 * (-1) ** (i // 50), 0.0003 * (-1) ** (i // 7)])
+            L.learn(s, i % 3, -1.0, s2, False)
+            s = s2
+        s = np.array([-0.5, 0.01])
+    assert a.cases.tau_s == b.cases.tau_s < car_learner(cfg)[1].cases.tau_s  # refined
+    assert np.array_equal(a.cases.Q[: a.cases.n], b.cases.Q[: b.cases.n])
+    st = a.get_state()
+    assert "refine_q" not in st and st["refine_next"][0] == 0  # refined: nothing left
+
+
+def test_refine_stand_is_validated():
+    with pytest.raises(ValueError, match="refine_stand"):
+        CaseBasedConfig(refine_stand=0.05)  # no refine_at
+    with pytest.raises(ValueError, match="refine_stand"):
+        CaseBasedConfig(refine_at=100, refine=0.5, refine_stand=1.5)
+    cfg = {**PLAN, "refine_at": 600, "refine": 0.5, "refine_stand": 0.05}
+    w, a = car_learner(cfg)
+    drive(w, a, 700, seed=3, fused=False)
+    st = a.get_state()
+    _, b = car_learner(cfg)
+    with pytest.raises(ValueError, match="refine_q"):
+        b.set_state({**st, "refine_q": st["refine_q"][:, :2]})
+    with pytest.raises(ValueError, match="refine_next"):
+        b.set_state({**st, "refine_next": np.array([-1])})
+
+
+def test_refine_never_comes_with_a_shaped_or_a_positive_reward():
+    cfg = {**PLAN, "refine_at": 100, "refine": 0.5, "shaped_gamma": 0.9}
+    for rewards in ((0.2, -0.2), (1.0, 1.0)):  # the arena's progress, CartPole's +1
+        _, a = car_learner(cfg)
+        tau = a.cases.tau_s
+        s = np.array([-0.5, 0.0])
+        for i in range(300):
+            s2 = s + np.array([0.0015, 0.0004 * (-1) ** (i // 9)])
+            a.learn(s, i % 3, rewards[(i // 5) % 2], s2, False)
+            s = s2
+        assert a.cases.tau_s == tau and a._refine_at == 0  # never, not later either
+
+
+def test_refine_fit_keeps_the_greedy_function_through_the_refine():
+    base = {**PLAN, "refine_at": 1000, "refine": 0.6}
+    err = {}
+    for fit in (False, True):
+        w, a = car_learner({**base, "refine_fit": fit})
+        drive(w, a, 999, seed=3, fused=False)
+        S = a.cases.S[: a.cases.n].copy()
+        before = a.q_values(S)
+        drive(w, a, 1, seed=4, fused=False)
+        assert a.cases.tau_s < car_learner(base)[1].cases.tau_s  # refined
+        err[fit] = np.abs(a.q_values(S) - before).mean()
+    assert err[True] < 0.5 * err[False]

@@ -52,7 +52,7 @@ import numpy as np
 
 from navbot.learners.base import Learner
 from navbot.learners.case_based_adapt import adapt
-from navbot.learners.case_based_anneal import apply_schedule, make_schedule
+from navbot.learners.case_based_anneal import apply_schedule, first_refine_step, make_schedule
 from navbot.learners.case_based_config import (
     DEFAULT_PRESET,
     INITS,
@@ -185,7 +185,8 @@ class CaseBasedLearner(CaseBasedInputs, Learner):
         )
         # alpha_start's young step and refine_at's finer lengths (None: neither)
         self._anneal = make_schedule(c)
-        self._refine_at = int(c.refine_at)
+        self._refine_at = first_refine_step(c)  # the next look at refining (0: done, never)
+        self._refine_q = None  # refine_stand: the case values at the last look
         self._set_alpha()
         self.action_params = ActionParams(
             inv2a2=inv2a2, refine=bool(c.frba and not self.discrete), iters=int(c.frba_iters)

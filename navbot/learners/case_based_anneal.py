@@ -23,16 +23,38 @@ CartPole then solved later (issue 11 note, session 6).
 ``CaseBasedConfig.refine_at`` / ``refine`` (the same schedule's one event): at that
 learning step tau_s, Delta_s and sigma_s shrink by ``refine``; the stored cases stay and
 new ones fill in at the finer Delta_s. The lengths are saved with the case base, so a
-restored learner past ``refine_at`` does not shrink them again.
+restored learner past ``refine_at`` does not shrink them again. With ``refine_stand`` the
+refine waits, from ``refine_at`` on, for the values to stand: it comes at the first check
+(every ``STAND_EVERY`` learning steps) where the case values moved, since the check before,
+by less than ``refine_stand`` times their mean magnitude (mean absolute change over the
+cases present at both checks). ``refine_fit``: at the refine the case values are fitted
+so the finer geometry interpolates the function before it at the case centres (as
+``refit`` does at a widening): without it the greedy policy jumps with the kernel, and
+Gymnasium's MountainCar-v0 lost its first solves to that jump. Like the young step, a
+refine never happens in a world with a shaped reward or a reward above what Q = q_default
+assumes (the arena, CartPole): it is measured only where the values fall from an
+optimistic start (Mountain-Car, Acrobot).
 """
 
 from __future__ import annotations
 
-__all__ = ["DONE", "EVERY", "WAIT", "StepAnneal", "apply_schedule", "make_schedule"]
+import numpy as np
+
+__all__ = [
+    "DONE",
+    "EVERY",
+    "STAND_EVERY",
+    "WAIT",
+    "StepAnneal",
+    "apply_schedule",
+    "first_refine_step",
+    "make_schedule",
+]
 
 EVERY = 32  # learning steps between two step-size changes while annealing
 WAIT = 2 * EVERY  # learning steps at alpha before the young step begins
 DONE = 2**62  # the next change of a finished schedule: never
+STAND_EVERY = 500  # learning steps between two looks at the values (refine_stand)
 
 
 class StepAnneal:
@@ -72,20 +94,60 @@ def make_schedule(c) -> StepAnneal | None:
     return None
 
 
+def first_refine_step(c) -> int:
+    """The learning step at which a CaseBasedConfig ``c``'s schedule first looks at
+    refining (0: never): refine_at, or with refine_stand the values' first look, one
+    STAND_EVERY before it."""
+    if c.refine_at <= 0:
+        return 0
+    return max(1, c.refine_at - STAND_EVERY) if c.refine_stand > 0 else int(c.refine_at)
+
+
+def _refine_due(L, t: int) -> bool:
+    """At a look (``L._refine_at`` reached): True to refine now. With refine_stand, keeps
+    the values for the next look and sets it, unless they stood since the last one."""
+    c = L.config
+    if c.refine_stand <= 0:
+        return True
+    n = L.cases.n
+    q, prev = L.cases.Q[:n], L._refine_q
+    if prev is not None and t >= c.refine_at:
+        m = min(len(prev), n)
+        if m and np.abs(q[:m] - prev[:m]).mean() < c.refine_stand * np.abs(q[:m]).mean():
+            return True
+    L._refine_q = q.copy()
+    L._refine_at = t + STAND_EVERY
+    return False
+
+
+def _refine(L) -> None:
+    """refine_at's finer lengths; with refine_fit the values are fitted so the finer
+    geometry interpolates the function before it at the case centres."""
+    from navbot.learners.case_thinning import function_at_centres, refit_values
+
+    cb, f = L.cases, L.config.refine
+    snap = function_at_centres(L) if L.config.refine_fit else None
+    cb.set_density(cb.tau_s * f, cb.delta_s * f, cb.sigma_s * f)
+    if snap is not None:
+        refit_values(L, snap)
+
+
 def apply_schedule(L) -> bool:
     """The case-based learner ``L``'s step size at its learning-step count, and refine_at's
     lengths once reached (True then: the geometry changed). ``L._refine_at`` is the step
     still to refine at (0: done or never)."""
     an, c = L._anneal, L.config
     t = int(L.cases.meta_i[2])
-    refined = 0 < L._refine_at <= t
+    # a shaped reward (shaped_gamma switched), or a reward above what Q = q_default
+    # assumes (epsilon_when's "pessimistic" test): alpha from then on, and no refine
+    gated = (L._signs == 3 and c.shaped_gamma) or L._r_hi > (1.0 - c.gamma) * c.q_default
+    if gated and 0 < L._refine_at <= t:
+        L._refine_at, L._refine_q = 0, None
+    refined = 0 < L._refine_at <= t and _refine_due(L, t)
     if refined:
-        L._refine_at = 0
-        cb, f = L.cases, c.refine
-        cb.set_density(cb.tau_s * f, cb.delta_s * f, cb.sigma_s * f)
-    if (L._signs == 3 and c.shaped_gamma) or L._r_hi > (1.0 - c.gamma) * c.q_default:
-        # a shaped reward (shaped_gamma switched), or a reward above what Q = q_default
-        # assumes (epsilon_when's "pessimistic" test): alpha from then on
+        L._refine_at, L._refine_q = 0, None
+        _refine(L)
+    if gated:
         an.next, alpha = DONE, c.alpha
     else:
         alpha = an.at(t)

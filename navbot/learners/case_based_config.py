@@ -112,9 +112,18 @@ class CaseBasedConfig:
     refine_at: int = setting(0, lo=0, hi=10**12)
     """learning step at which tau_s, Delta_s and sigma_s shrink by the factor refine: a
     finer case base once the values are mature (new cases fill in at the finer Delta_s;
-    0: never; see navbot.learners.case_based_anneal)"""
+    never in a world with a shaped reward or one above (1 - gamma) q_default, as
+    alpha_start; 0: never; see navbot.learners.case_based_anneal)"""
     refine: float = setting(1.0, lo=0.0, lo_open=True, hi=1.0)
     """the factor refine_at applies to the three lengths (1: none)"""
+    refine_stand: float = setting(0.0, lo=0.0, hi=1.0)
+    """with refine_at: refine, from refine_at on, once the case values stand: at the first
+    look (every 500 learning steps) where their mean absolute change since the last look is
+    below this fraction of their mean magnitude (0: at refine_at itself)"""
+    refine_fit: bool = False
+    """with refine_at: at the refine, fit the case values so the finer geometry interpolates
+    the values before it at the case centres (the greedy policy does not jump with the
+    kernel; see navbot.learners.case_thinning)"""
     alpha_decay: float = setting(0.0, lo=0.0)
     """harmonic step decay alpha / (1 + t / alpha_decay), t = updates so far (0: constant;
     keep 0 for non-stationary worlds)"""
@@ -293,6 +302,11 @@ def _check_relations(c: CaseBasedConfig) -> None:
         raise ValueError(
             f"case-based refine_at = {c.refine_at!r} and refine = {c.refine!r}: give both "
             "(a learning step > 0 and a factor < 1) or neither"
+        )
+    if (c.refine_stand > 0 or c.refine_fit) and c.refine_at <= 0:
+        raise ValueError(
+            f"case-based refine_stand = {c.refine_stand!r} / refine_fit = {c.refine_fit!r} "
+            "need refine_at and refine (the earliest learning step and the factor)"
         )
     if c.index_cell != 0 and c.index_cell < 1e-3:  # 0: the default cell
         raise ValueError(

@@ -9,6 +9,7 @@ import math
 import numpy as np
 
 from navbot.learners.base import rng_from_state_array, rng_state_array
+from navbot.learners.case_based_anneal import first_refine_step
 from navbot.learners.case_based_config import SURVIVAL_AFTER
 
 __all__ = ["BOUND_EVERY", "learner_state", "restore_learner_state"]
@@ -31,6 +32,10 @@ def learner_state(L) -> dict[str, np.ndarray]:
         st.update({f"average_{k}": v for k, v in L.average.get_state().items()})
     if L.budget is not None:
         st.update({f"budget_{k}": v for k, v in L.budget.get_state().items()})
+    if L.config.refine_stand > 0:  # the next look at refining and the values of the last
+        st["refine_next"] = np.array([L._refine_at], dtype=np.int64)
+        if L._refine_q is not None:
+            st["refine_q"] = L._refine_q.copy()
     return st
 
 
@@ -56,8 +61,7 @@ def restore_learner_state(L, state) -> None:
             raise ValueError(f"saved planning memory lacks {exc}") from exc
     if L.config.refine < 1.0:  # refined before it was saved: its lengths are the saved ones
         # (before _restore_discount, whose shaped_gamma switch applies the schedule)
-        done = L.cases.counters()["updates"] >= L.config.refine_at
-        L._refine_at = 0 if done else int(L.config.refine_at)
+        _restore_refine(L, state)
     _restore_discount(L, int(np.asarray(state.get("reward_signs", [0])).reshape(-1)[0]))
     if "value_bound" in state:
         vb = np.asarray(state["value_bound"], dtype=np.float64)
@@ -89,6 +93,30 @@ def restore_learner_state(L, state) -> None:
     if L.density is not None:
         every = L.density.adapt_every
         L._next_adapt = (L.cases.counters()["updates"] // every + 1) * every
+
+
+def _restore_refine(L, state) -> None:
+    """refine_at's next look (and refine_stand's values at the last one) when saved."""
+    L._refine_q = None
+    if L.config.refine_stand > 0 and "refine_next" in state:
+        nxt = np.asarray(state["refine_next"]).reshape(-1)
+        if nxt.shape != (1,) or nxt.dtype.kind not in "iu" or nxt[0] < 0:
+            raise ValueError(f"saved refine_next must be one step count >= 0, got {nxt}")
+        L._refine_at = int(nxt[0])
+        if "refine_q" in state:
+            q = np.asarray(state["refine_q"], dtype=np.float64)
+            if q.ndim != 2 or q.shape[1] != L.n_actions or len(q) > L.cases.n:
+                raise ValueError(
+                    f"saved refine_q must be (at most {L.cases.n} cases, {L.n_actions}), "
+                    f"got {q.shape}"
+                )
+            if not np.isfinite(q).all():
+                raise ValueError("saved refine_q has non-finite values")
+            L._refine_q = q.copy()
+        return
+    # saved without them: refined once the updates passed refine_at
+    done = L.cases.counters()["updates"] >= L.config.refine_at
+    L._refine_at = 0 if done else first_refine_step(L.config)
 
 
 def _restore_discount(L, signs: int) -> None:
