@@ -22,7 +22,6 @@ from navbot.learners.casebase import make_bundle
 from navbot.learners.casebase_kernels import (
     _action_weights,
     _best_action_at,
-    _grid_best,
     _qbar,
     _qbar_at,
     _query,
@@ -315,10 +314,7 @@ def _update(Q, last, m, grid, U, spacing, buf, ap, lp, I, W, off, k, ww, I2, W2,
     if not terminal:
         if k2 > 0:
             _qbar_at(Q, I2, W2, off2, k2, qb)
-            if ap.refine:
-                _b, boot = _best_action_at(qb, grid, U, spacing, ap, qg, u2, an2, trial)
-            else:
-                _b, boot = _grid_best(qb, grid, U, qg, an2)
+            _b, boot = _best_action_at(qb, grid, U, spacing, ap, qg, u2, an2, trial)
             if c != 0.0 or lp.normalize == 2:  # only the residual terms use u'
                 uu2 = _action_weights(an2, grid, ap.inv2a2, u2)
         else:
@@ -389,20 +385,16 @@ def _tick(ca, cp, ag, ap, lp, s, an, r, s2):
 def _greedy_at(Q, ids, w, k, ag, ap, lp):
     """The greedy grid index from the k active cases ``ids`` with weights ``w`` (Q's
     default when none is active); leaves its action and the grid's Q in the buffers.
-    Inlined helpers, the grid argmax without FRBA: the calls and their struct reads were
-    half of this."""
+    Its helpers are inlined: the calls and their struct reads were half of this."""
     buf = ag.buf
     qb = buf[2]
     if k > 0:
-        _qbar_at(Q, ids, w, 0, k, qb)
+        _qbar(Q, ids, w, k, qb)
     else:
         for j in range(qb.size):
             qb[j] = lp.q_default
-    if ap.refine:
-        b, _v = _best_action_at(qb, ag.grid, ag.U, ag.spacing, ap, buf[3], buf[1], buf[_BEST],
-                                buf[6])  # fmt: skip
-    else:
-        b, _v = _grid_best(qb, ag.grid, ag.U, buf[3], buf[_BEST])
+    b, _v = _best_action_at(qb, ag.grid, ag.U, ag.spacing, ap, buf[3], buf[1], buf[_BEST],
+                            buf[6])  # fmt: skip
     return b
 
 

@@ -293,7 +293,7 @@ def _qbar_at(Q, ids, w, off, k, out):
             out[j] += wp * Q[i, j]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _qbar(Q, ids, w, k, out):
     """``out_j = sum_i w_i q_ij``: the state-interpolated case values."""
     _qbar_at(Q, ids, w, 0, k, out)
@@ -356,32 +356,34 @@ def _grid_best(qbar, grid, U, qg, an):
     return b, qg[b]
 
 
-@njit(cache=True)
-def _best_action(qbar, ag, ap, qg, u, an, trial):
-    """Best action at a state with interpolated case values ``qbar``: ``_best_action_at``
-    of the action grid's arrays ``ag`` (``grid``, ``U``, ``spacing``)."""
-    return _best_action_at(qbar, ag.grid, ag.U, ag.spacing, ap, qg, u, an, trial)
-
-
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _best_action_at(qbar, grid, U, spacing, ap, qg, u, an, trial):
     """Best action at a state with interpolated case values ``qbar``.
 
     ``grid``, ``U``, ``spacing`` are the action grid's arrays, ``ap`` its constants
-    (``inv2a2``, ``refine``, ``iters``). Grid argmax first (N^2 multiply-adds through U).
-    With ``refine`` (continuous actions), coordinate-wise golden-section search on
-    ``Q(s, a) = sum_j u_j(a) qbar_j`` inside one grid spacing of the best grid point (one
-    sweep in 1-D, two above); each evaluation costs N kernel terms, so the refinement costs
-    about ``sweeps * k * (iters + 2) * N`` of them (k = action dimensions).
-    The refined point is kept only if it beats the grid point. Writes the normalized
-    action into ``an``; returns ``(grid index, value)``.
+    (``inv2a2``, ``refine``, ``iters``). Grid argmax first (N^2 multiply-adds through U);
+    with ``refine`` (continuous actions), ``_refine_best`` around the best grid point.
+    Writes the normalized action into ``an``; returns ``(grid index, value)``. Inlined:
+    without refine the call and its reads cost about as much as the argmax.
+    """
+    b, best = _grid_best(qbar, grid, U, qg, an)
+    if not ap.refine:
+        return b, best
+    return b, _refine_best(qbar, grid, spacing, ap, u, an, trial, b, best)
+
+
+@njit(cache=True)
+def _refine_best(qbar, grid, spacing, ap, u, an, trial, b, best):
+    """FRBA's refinement of the best grid point ``b`` (value ``best``, normalized action
+    in ``an``): coordinate-wise golden-section search on ``Q(s, a) = sum_j u_j(a) qbar_j``
+    inside one grid spacing of it (one sweep in 1-D, two above); each evaluation costs N
+    kernel terms, so it costs about ``sweeps * k * (iters + 2) * N`` of them (k = action
+    dimensions). The refined point replaces ``an`` only if it beats the grid point.
+    Returns the value of the action left in ``an``.
     """
     inv2a2 = ap.inv2a2
     iters = ap.iters
-    b, best = _grid_best(qbar, grid, U, qg, an)
     ka = grid.shape[1]
-    if not ap.refine:
-        return b, best
     gr = 0.6180339887498949
     for t in range(ka):
         trial[t] = an[t]
@@ -416,7 +418,7 @@ def _best_action_at(qbar, grid, U, spacing, ap, qg, u, an, trial):
         best = f
         for t in range(ka):
             an[t] = trial[t]
-    return b, best
+    return best
 
 
 @njit(cache=True)
