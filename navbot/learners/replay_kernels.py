@@ -133,29 +133,32 @@ def _sum_sq(w, k):
     return ss
 
 
-@njit(cache=True)
-def _prefetch_draw(mem, ahead, nf, arena):
-    """Prefetch hints for the uniform draw ``ahead`` places on (no effect on results):
-    its entry's record, or (``arena``; the record is there by then) its cached run."""
-    e = mem.filled[_peek_below(mem.rng, ahead, nf)]
-    if not arena:
-        prefetch(mem.COFF, e)  # the cache row
-        prefetch(mem.TR, e)
-        prefetch(mem.TT, e)
-        prefetch(mem.TA.reshape(mem.TA.size), e * mem.TA.shape[1])
+@njit(cache=True, inline="always")
+def _prefetch_record(COFF, TR, TT, TAf, na, e):
+    """Prefetch hints for entry e's record (no effect on results); ``TAf`` is ``TA``
+    flat, ``na`` its row length."""
+    prefetch(COFF, e)  # the cache row
+    prefetch(TR, e)
+    prefetch(TT, e)
+    prefetch(TAf, e * na)
+
+
+@njit(cache=True, inline="always")
+def _prefetch_run(CT, COFF, CK, AI, AW, e):
+    """Prefetch hints for entry e's cached run in the arena (no effect on results; its
+    record should be there by then)."""
+    A = AI.size
+    if A == 0 or CT[e] < 0:
         return
-    A = mem.AI.size
-    if A == 0 or mem.CT[e] < 0:
-        return
-    o = mem.COFF[e] % A
-    end = min(o + mem.CK[e, 0] + mem.CK[e, 1], A)
+    o = COFF[e] % A
+    end = min(o + CK[e, 0] + CK[e, 1], A)
     for p in range(o, end, 16):  # 64-byte lines
-        prefetch(mem.AI, p)
+        prefetch(AI, p)
     for p in range(o, end, 8):
-        prefetch(mem.AW, p)
+        prefetch(AW, p)
     if end > o:
-        prefetch(mem.AI, end - 1)
-        prefetch(mem.AW, end - 1)
+        prefetch(AI, end - 1)
+        prefetch(AW, end - 1)
 
 
 @njit(cache=True)
@@ -180,8 +183,10 @@ def _replay(ca, cp, ag, ap, lp, mem, pp, n_recent, n_random, work):
     clock, btime = ca.clock, ca.btime
     recent, recent_stamp, stamp, filled, rng = (mem.recent, mem.recent_stamp, mem.stamp,
                                                 mem.filled, mem.rng)  # fmt: skip
+    TAf, na = TA.reshape(TA.size), TA.shape[1]
     A = AI.size
     bonus, slot = pp.bonus, pp.memory
+    e1 = e2 = 0  # the entries the next draw and the one after will draw
     exact = pp.work == 0  # a work bound counts a miss's queries: hits stay as they were
     for t in range(n_rec + n_random):
         if t < n_rec:  # the trajectory's previous transitions, newest first
@@ -195,17 +200,22 @@ def _replay(ca, cp, ag, ap, lp, mem, pp, n_recent, n_random, work):
             if mm.nf == 0 or (work > 0 and rows + qwork[0] - q0 >= work):
                 break
             # the draws wait on memory one after another: start the next ones' loads
-            # (the record two draws on, the cached run of the next)
+            # (the record two draws on, the cached run of the next). Replays leave the
+            # filled list as it is: the draw peeked two on is the next draw's next one
             u = t - n_rec
+            nf = mm.nf
             if u == 0:
-                _prefetch_draw(mem, 1, mm.nf, False)
+                _prefetch_record(COFF, TR, TT, TAf, na, filled[_peek_below(rng, 1, nf)])
                 if n_random > 1:
-                    _prefetch_draw(mem, 2, mm.nf, False)
+                    e1 = filled[_peek_below(rng, 2, nf)]
+                    _prefetch_record(COFF, TR, TT, TAf, na, e1)
             if u + 2 < n_random:
-                _prefetch_draw(mem, 3, mm.nf, False)
+                e2 = filled[_peek_below(rng, 3, nf)]
+                _prefetch_record(COFF, TR, TT, TAf, na, e2)
             if u + 1 < n_random:
-                _prefetch_draw(mem, 2, mm.nf, True)
-            e = filled[_rand_below(rng, mm.nf)]
+                _prefetch_run(CT, COFF, CK, AI, AW, e1)
+            e = filled[_rand_below(rng, nf)]
+            e1 = e2
         # replay e with its active sets at s and s' from the cache while no case was
         # stored or evicted within tau_s of either since they were cached (the case base's
         # change clock): the cached ids and weights are the ones a query would give, so
