@@ -372,3 +372,13 @@ def test_fused_tick_rejects_a_nonfinite_next_state():
     L = filled()
     with pytest.raises(ValueError, match="next_state must be finite"):
         L.learn_act(np.full(2, 0.5), 0, -1.0, np.array([0.5, np.nan]))
+
+
+def test_q_default_is_optimistic_until_a_reward_above_what_it_assumes():
+    from navbot.learners.case_based_config import CaseBasedConfig
+
+    c = CaseBasedConfig(q_default=-2.0, gamma=0.5)  # Q = -2 assumes -1 a step
+    assert c.q_default_optimistic(-5.0) and c.q_default_optimistic(-1.0)
+    assert not c.q_default_optimistic(-0.9)
+    when = CaseBasedConfig(q_default=-2.0, gamma=0.5, epsilon=0.2, epsilon_when="pessimistic")
+    assert when.epsilon_at(10, -1.0) == 0.0 and when.epsilon_at(10, -0.9) == 0.2

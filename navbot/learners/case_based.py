@@ -269,7 +269,7 @@ class CaseBasedLearner(CaseBasedInputs, Learner):
             if c.epsilon_decay == 0.0:
                 return c.epsilon  # what epsilon_at gives, without reading the counters
         elif not self._r_hi > (1.0 - c.gamma) * c.q_default:
-            return 0.0  # epsilon_at's pessimistic wait, without its call
+            return 0.0  # epsilon_at's pessimistic wait (q_default_optimistic), no call
         return c.epsilon_at(int(self.cases.meta_i[2]), self._r_hi)
 
     # -- the Learner interface --------------------------------------------------------

@@ -140,7 +140,7 @@ def apply_schedule(L) -> bool:
     t = int(L.cases.meta_i[2])
     # a shaped reward (shaped_gamma switched), or a reward above what Q = q_default
     # assumes (epsilon_when's "pessimistic" test): alpha from then on, and no refine
-    gated = (L._signs == 3 and c.shaped_gamma) or L._r_hi > (1.0 - c.gamma) * c.q_default
+    gated = (L._signs == 3 and c.shaped_gamma) or not c.q_default_optimistic(L._r_hi)
     if gated and 0 < L._refine_at <= t:
         L._refine_at, L._refine_q = 0, None
     refined = 0 < L._refine_at <= t and _refine_due(L, t)

@@ -250,11 +250,18 @@ class CaseBasedConfig:
         0 while epsilon_when="pessimistic" and Q = q_default is still optimistic (no reward
         above (1 - gamma) q_default yet: Mountain-Car's -1 rewards never switch it on,
         CartPole's +1 do), then epsilon / (1 + updates / epsilon_decay)."""
-        if self.epsilon_when == "pessimistic" and not r_max > (1.0 - self.gamma) * self.q_default:
+        if self.epsilon_when == "pessimistic" and self.q_default_optimistic(r_max):
             return 0.0
         if self.epsilon_decay > 0.0:
             return self.epsilon / (1.0 + updates / self.epsilon_decay)
         return self.epsilon
+
+    def q_default_optimistic(self, r_max: float) -> bool:
+        """True while Q = q_default is still optimistic: ``r_max``, the largest reward seen,
+        is not above (1 - gamma) q_default, the reward per step that Q = q_default assumes.
+        epsilon_when="pessimistic", the young step size and refine (case_based_anneal) wait
+        on it."""
+        return not r_max > (1.0 - self.gamma) * self.q_default
 
     def check_sizes(self, dim: int, n_grid: int) -> None:
         """Refuse sizes that would make one query visit too many index cells, or the action
