@@ -132,3 +132,30 @@ def test_an_unseen_state_takes_option_0(preset):
     L.learn(obs[0], 3, 1.0, obs[0], False)  # option 3 is now better where it was taken
     assert int(L.act(obs[0], explore=False)) == 3
     assert int(L.act(far, explore=False)) == 0
+
+
+def test_a_held_option_spans_its_control_steps_and_sums_their_rewards():
+    kw = {"options": ["chase", "ease"], "option_cost": 0.1}
+    held, plain = world(option_hold=3, **kw), world(**kw)
+    assert held.decision_dt == pytest.approx(3 * plain.control_dt)
+    _, r, *_ = held.step(np.array([1]))
+    rs = [plain.step(np.array([1]))[1][0] for _ in range(3)]
+    assert held.frame == plain.frame == 3 * plain.config.control_every
+    assert np.array_equal(held.positions(), plain.positions())
+    assert r[0] == pytest.approx(sum(rs)) and r[0] < 0.5 * 3  # ease: half the progress, less cost
+
+
+def test_a_goal_that_ends_mid_hold_returns_its_outcome_then_option_0_drives_on():
+    kw = {"options": ["chase", "ease"], "goal": (1.6, 4.0)}
+    held, plain = world(option_hold=4, **kw), world(**kw)
+    for w in (held, plain):
+        w.bots[0].body.velocity = (3.0, 0.0)
+    _, r, term, trunc, info = held.step(np.array([1]))
+    first = plain.step(np.array([1]))
+    assert first[2][0] and term[0] and not trunc[0]  # reached in the first control step
+    assert r[0] == pytest.approx(first[1][0]) and len(info["events"]) == 1
+    for _ in range(3):  # the rest of the hold: option 0 on the next goal, rewarded to nobody
+        plain.step(np.array([0]))
+    assert np.array_equal(held.positions(), plain.positions())
+    with pytest.raises(ValueError, match="option_hold must be an integer >= 1"):
+        world(option_hold=0)

@@ -164,7 +164,7 @@ def train_arena(run: ArenaRun, seed: int, report: Callable[[float], None] | None
     )
     n = len(world.bots)
     ids = list(range(n))
-    steps_per_min = int(round(60.0 / world.control_dt))
+    steps_per_min = int(round(60.0 / world.decision_dt))
     total = int(round(run.minutes * steps_per_min))
     eval_steps, change_step = _schedule(run, total, steps_per_min)
     pairs = eval_pairs(world, run.eval_goals, eval_seed)

@@ -97,6 +97,9 @@ class ArenaConfig:
     option_cost: float = 0.0
     """options: reward subtracted for each decision that picks an option other than 0 (a
     deliberation cost: deviate from chasing only where the learned gain pays for it)"""
+    option_hold: int = 1
+    """options: each chosen option is held for this many control steps (the learner decides
+    once per hold; the option's rule and the shield still act every control step)"""
     shield: bool = False
     """options, discs: a hand-written safety layer overrides the chosen option where the bot
     could no longer stop short of the wall its velocity sweeps into (see ``options``)"""
@@ -172,7 +175,8 @@ class ArenaConfig:
 
     def _check_numbers(self) -> None:
         """The integer, positive, non-negative and finite fields."""
-        for name in ("n_bots", "physics_hz", "control_every", "n_rays", "hint_lookahead"):
+        ints = ("n_bots", "physics_hz", "control_every", "n_rays", "hint_lookahead", "option_hold")
+        for name in ints:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"arena {name} must be an integer >= 1, got {v!r}")

@@ -95,6 +95,8 @@ class Arena(LayoutChanges):
         self.ray_angles = ray_angles(c.n_rays, c.ray_spread_deg)
         self.dt = 1.0 / c.physics_hz
         self.control_dt = c.control_every * self.dt
+        # simulated seconds one ``step`` of option indices spans (a held option's k steps)
+        self.decision_dt = self.control_dt * (c.option_hold if c.control == "options" else 1)
         self.goal_provider: Callable | None = None
         self.seed = int(seed)
         self.reset(seed)
@@ -471,7 +473,43 @@ class Arena(LayoutChanges):
         its goal (a new one is in ``obs[i]``); ``truncated[i]``: its goal timed out and moved,
         or the layout change made it unreachable. ``info["events"]`` lists finished goals;
         ``info["final_obs"][i]`` is bot ``i``'s observation of its old goal when truncated.
+
+        With ``option_hold = k > 1``, option indices are held for ``k`` control steps (each
+        re-runs the option's rule and the shield): the rewards are summed over them, and a
+        bot whose goal ends mid-hold returns that goal's outcome and drives option 0 on its
+        next goal for the rest of the hold (those steps are rewarded to no decision).
         """
+        c = self.config
+        if c.option_hold > 1 and c.control == "options" and np.ndim(actions) == 1:
+            return self._held(actions, c.option_hold)
+        rewards, terminated, truncated, events, final_obs = self._control_step(actions)
+        info = {"events": events, "final_obs": final_obs}
+        return self.observe(), rewards, terminated, truncated, info
+
+    def _held(self, actions, k: int):
+        """``step`` with the options ``actions`` held for ``k`` control steps."""
+        n = len(self.bots)
+        opts = np.asarray(actions)
+        rewards = np.zeros(n)
+        terminated = np.zeros(n, dtype=bool)
+        truncated = np.zeros(n, dtype=bool)
+        final_obs = np.zeros((n, self.observation_space.dim))
+        events: list[dict] = []
+        ended = np.zeros(n, dtype=bool)
+        for _ in range(k):
+            r, te, tr, ev, fo = self._control_step(np.where(ended, 0, opts))
+            rewards += np.where(ended, 0.0, r)
+            new_tr = tr & ~ended
+            final_obs[new_tr] = fo[new_tr]
+            terminated |= te & ~ended
+            truncated |= new_tr
+            events += ev
+            ended |= te | tr
+        info = {"events": events, "final_obs": final_obs}
+        return self.observe(), rewards, terminated, truncated, info
+
+    def _control_step(self, actions):
+        """One control step: (rewards, terminated, truncated, events, final_obs)."""
         c = self.config
         n = len(self.bots)
         acts, chosen = body_actions(self, actions)
@@ -534,8 +572,7 @@ class Arena(LayoutChanges):
             rewards[i] = r
         if chosen is not None and c.option_cost > 0:  # not for idle bots
             rewards -= c.option_cost * ((chosen != 0) & ~np.array([b.idle for b in self.bots]))
-        info = {"events": events, "final_obs": final_obs}
-        return self.observe(), rewards, terminated, truncated, info
+        return rewards, terminated, truncated, events, final_obs
 
     def _record(self, i: int, reached: bool, elapsed: float) -> dict:
         b = self.bots[i]
