@@ -80,3 +80,43 @@ def test_off_by_default():
     assert L.budget is None and "replay_budget" not in L.stats()
     assert not any(k.startswith("budget_") for k in L.get_state())
     assert L.plan_params.replay == 30
+
+
+# -- the step that falls as the greedy policy stands (alpha_agree) ----------------------
+AGREE = {"preset": "planning", "replay": 4, "alpha_agree": 256, "alpha_flips": 1.0,
+         "alpha_floor": 0.2}  # fmt: skip
+
+
+def test_the_step_follows_the_greedy_policys_flip_rate():
+    w, L = car_learner(AGREE)
+    drive(w, L, 256 * 6, seed=3)
+    A = L.agree
+    assert 0.0 <= A.level <= 1.0 and A.actions.size == 256
+    assert A.factor == max(0.2, A.level) < 1.0  # not every greedy action flips
+    assert L.learn_params.alpha == pytest.approx(0.1 * A.factor)
+    # a policy that changes everywhere brings the full step back: the next window's end
+    # compares against actions no greedy policy gives
+    drive(w, L, 256 - A.t - 1, seed=4)
+    A.actions[:] = L.n_actions  # an action outside the grid: every state "flips"
+    level, factor = A.level, A.factor
+    drive(w, L, 1, seed=5)
+    assert A.level == pytest.approx(0.5 * level + 0.5) and A.factor > factor
+    assert L.learn_params.alpha == pytest.approx(0.1 * A.factor)
+
+
+def test_a_restored_agreement_continues_bit_for_bit():
+    w0, A = car_learner(AGREE)
+    drive(w0, A, 900, seed=3)
+    w1, B = car_learner(AGREE)
+    B.set_state(A.get_state())
+    assert B.learn_params.alpha == A.learn_params.alpha
+    drive(w0, A, 700, seed=8)
+    drive(w1, B, 700, seed=8)
+    n = A.cases.n
+    assert B.cases.n == n and np.array_equal(A.cases.Q[:n], B.cases.Q[:n])
+    assert B.agree.factor == A.agree.factor and B.learn_params.alpha == A.learn_params.alpha
+    st = A.get_state()
+    with pytest.raises(ValueError, match="policy agreement"):
+        B.set_state({**st, "agree_actions": st["agree_actions"][:-1]})
+    with pytest.raises(ValueError, match="alpha_agree"):
+        CaseBasedConfig(**{**AGREE, "alpha_agree": 100})

@@ -84,6 +84,7 @@ from navbot.learners.planning import (
     spend_budget,
     with_replays,
 )
+from navbot.learners.policy_agreement import PolicyAgreement
 from navbot.learners.replay_budget import ReplayBudget
 from navbot.learners.replay_kernels import _plan_tick_b_fast, _plan_tick_fast, _replay_fast
 from navbot.learners.value_average import ValueAverage
@@ -185,6 +186,10 @@ class CaseBasedLearner(CaseBasedInputs, Learner):
         )
         # alpha_start's young step and refine_at's finer lengths (None: neither)
         self._anneal = make_schedule(c)
+        # the step falls as the greedy policy stands (navbot.learners.policy_agreement)
+        self.agree = None
+        if c.alpha_agree:
+            self.agree = PolicyAgreement(c.alpha_agree, c.alpha_floor, c.alpha_flips, d)
         self._refine_at = first_refine_step(c)  # the next look at refining (0: done, never)
         self._refine_q = None  # refine_stand: the case values at the last look
         self._set_alpha()
@@ -364,6 +369,9 @@ class CaseBasedLearner(CaseBasedInputs, Learner):
             self.average.tick(self.cases, self.memory)
         if self.budget is not None and self.budget.tick(self.cases, self.memory):
             self._set_replays()
+        if self.agree is not None and self.agree.tick(self, s):
+            self._set_alpha()
+            refined = True  # the greedy queries used the scratch the fused tick reads
         if self._survival_at >= 0 and self.cases.meta_i[2] >= self._survival_at:
             self._survival_at = -1
             if self._signs == 1:
@@ -382,7 +390,11 @@ class CaseBasedLearner(CaseBasedInputs, Learner):
     def _set_alpha(self) -> bool:
         """alpha_start's step size and refine_at's lengths at the learning-step count (True:
         the geometry changed); navbot.learners.case_based_anneal.apply."""
-        return self._anneal is not None and apply_schedule(self)
+        refined = self._anneal is not None and apply_schedule(self)
+        if self.agree is not None:  # the schedule's (or the config's) step, scaled
+            base = self.learn_params.alpha if self._anneal is not None else self.config.alpha
+            self.learn_params = self.learn_params._replace(alpha=base * self.agree.factor)
+        return refined
 
     def _grow(self) -> None:
         # the memory is indexed by case slot: it must cover the case base's capacity (which

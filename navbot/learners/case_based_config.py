@@ -17,6 +17,7 @@ from navbot.learners.case_based_anneal import WAIT as ANNEAL_WAIT
 from navbot.learners.case_thinning import THIN_MODES
 from navbot.learners.casebase import EVICTIONS, INDEXES
 from navbot.learners.density import DEFAULT_BUDGET
+from navbot.learners.policy_agreement import SAMPLE as AGREE_SAMPLE
 
 __all__ = ["DEFAULT_PRESET", "PRESETS", "CaseBasedConfig", "with_default_preset"]
 
@@ -124,6 +125,15 @@ class CaseBasedConfig:
     """with refine_at: at the refine, fit the case values so the finer geometry interpolates
     the values before it at the case centres (the greedy policy does not jump with the
     kernel; see navbot.learners.case_thinning)"""
+    alpha_agree: int = setting(0, lo=0, hi=10**9)
+    """every this many learning steps, scale the step by how much the greedy policy still
+    changes on sampled visited states: alpha while alpha_flips of their greedy actions
+    flip per window, down to alpha_floor x alpha as it stands (0: off; see
+    navbot.learners.policy_agreement)"""
+    alpha_floor: float = setting(0.1, lo=0.0, lo_open=True, hi=1.0)
+    """the smallest share of alpha alpha_agree leaves"""
+    alpha_flips: float = setting(0.1, lo=0.0, lo_open=True, hi=1.0)
+    """the flip rate per window at or above which alpha_agree keeps the full step"""
     alpha_decay: float = setting(0.0, lo=0.0)
     """harmonic step decay alpha / (1 + t / alpha_decay), t = updates so far (0: constant;
     keep 0 for non-stationary worlds)"""
@@ -298,6 +308,11 @@ def _check_relations(c: CaseBasedConfig) -> None:
         raise ValueError(
             f"case-based replay_min ({c.replay_min}) must not exceed replay ({c.replay}): "
             "the budget falls from replay to replay_min"
+        )
+    if c.alpha_agree and c.alpha_agree < AGREE_SAMPLE:
+        raise ValueError(
+            f"case-based alpha_agree = {c.alpha_agree!r}: the window must be 0 (off) or at "
+            f"least {AGREE_SAMPLE} learning steps (one sampled state per step at most)"
         )
     if c.alpha_start > 0 and c.alpha_hold + c.alpha_ramp <= ANNEAL_WAIT:
         raise ValueError(

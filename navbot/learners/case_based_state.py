@@ -30,6 +30,8 @@ def learner_state(L) -> dict[str, np.ndarray]:
     st["reward_signs"] = np.array([L._signs | (4 if L.survival else 0)], dtype=np.int64)
     if L.average is not None:
         st.update({f"average_{k}": v for k, v in L.average.get_state().items()})
+    if L.agree is not None:
+        st.update({f"agree_{k}": v for k, v in L.agree.get_state().items()})
     if L.budget is not None:
         st.update({f"budget_{k}": v for k, v in L.budget.get_state().items()})
     if L.config.refine_stand > 0:  # the next look at refining and the values of the last
@@ -80,14 +82,12 @@ def restore_learner_state(L, state) -> None:
     for r in (r_lo, r_hi):
         if math.isfinite(r):
             L._widen(r)
+    _restore_rules(L, state)
     L._set_alpha()  # alpha_start: the step size at the restored step count and rewards
     L.rng = rng_from_state_array(state["rng"])
     if L.average is not None:  # saved without one: restart from the raw values
         avg = {k[8:]: v for k, v in state.items() if k.startswith("average_")}
         L.average.set_state(avg, L.cases)
-    if L.budget is not None:  # saved without one: start over at the full budget
-        L.budget.set_state({k[7:]: v for k, v in state.items() if k.startswith("budget_")}, L.cases)
-        L._set_replays()
     if L.config.survival_gamma:  # decided once SURVIVAL_AFTER updates were learned
         L._survival_at = -1 if L.cases.counters()["updates"] >= SURVIVAL_AFTER else SURVIVAL_AFTER
     if L.density is not None:
@@ -117,6 +117,18 @@ def _restore_refine(L, state) -> None:
     # saved without them: refined once the updates passed refine_at
     done = L.cases.counters()["updates"] >= L.config.refine_at
     L._refine_at = 0 if done else first_refine_step(L.config)
+
+
+def _restore_rules(L, state) -> None:
+    """The opt-in rules' state (policy agreement, replay budget); a save without one
+    starts it over (the full step, the full budget)."""
+    if L.agree is not None:
+        agree = {k[6:]: v for k, v in state.items() if k.startswith("agree_")}
+        L.agree.set_state(agree, L.n_actions)
+    if L.budget is not None:
+        budget = {k[7:]: v for k, v in state.items() if k.startswith("budget_")}
+        L.budget.set_state(budget, L.cases)
+        L._set_replays()
 
 
 def _restore_discount(L, signs: int) -> None:
