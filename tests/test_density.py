@@ -214,3 +214,22 @@ def test_survival_rewards_lengthen_the_horizon_after_the_first_updates_and_it_is
         off.set_state(L.get_state())
     with pytest.raises(ValueError, match="survival_gamma"):
         CaseBasedConfig(preset="planning", survival_gamma=1.5)
+
+
+def test_frozen_weights_stand_and_are_restored():
+    # a bound no update reaches: every update moves the weights and none freezes them
+    free = _run({"weights_freeze": 1e-9})
+    assert not free.density.frozen
+    rows = free.density.history
+    assert rows[-1]["weights"] != rows[-2]["weights"]
+    # a bound the first update meets: it applies, then the weights stand
+    L = _run({"weights_freeze": 1.0})
+    assert L.density.frozen
+    rows = L.density.history
+    first = next(r["weights"] for r in rows if r["weights"] != [1.0] * 4)
+    assert rows[-1]["weights"] == first == L.cases.state_weights.tolist()
+    M = _run({"weights_freeze": 1.0}, steps=10)
+    M.set_state(L.get_state())
+    assert M.density.frozen
+    with pytest.raises(ValueError, match="density_frozen"):
+        M.set_state({**L.get_state(), "density_frozen": np.array([2])})

@@ -157,8 +157,9 @@ class CaseBasedLearner(CaseBasedInputs, Learner):
         self.density = None
         if guard or weights:
             self.density = DensityController(
-                d, c.case_budget, guard=bool(guard), learn_weights=bool(weights)
-            )
+                d, c.case_budget, guard=bool(guard), learn_weights=bool(weights),
+                freeze=float(c.weights_freeze),
+            )  # fmt: skip
         self._next_adapt = self.density.adapt_every if self.density else 0
         self.cases = CaseBase(
             observation_space.low,

@@ -94,6 +94,10 @@ class CaseBasedConfig:
     learn_weights: bool | None = None
     """learn the state_weights from the inputs' extents and relevance to Q (None: on when
     the lengths come from the rule, state_weights is None and there are >= 3 inputs)"""
+    weights_freeze: float = setting(0.0, lo=0.0, hi=1.0)
+    """the learned state_weights stop changing once an update moves none of them by more
+    than this (|ln(w_new / w_old)|; 0.02: 2 %): the metric stands, so it no longer flips
+    greedy actions (0: they keep learning)"""
     sigma_a: float = setting(0.2, lo=WIDTHS[0], hi=WIDTHS[1])
     """width of the Gaussian action kernel K^a (normalized action units, actions in [0, 1])"""
     state_weights: list[float] | None = setting(None, lo=WIDTHS[0], hi=WIDTHS[1])

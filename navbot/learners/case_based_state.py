@@ -30,6 +30,8 @@ def learner_state(L) -> dict[str, np.ndarray]:
     st["reward_signs"] = np.array([L._signs | (4 if L.survival else 0)], dtype=np.int64)
     if L.average is not None:
         st.update({f"average_{k}": v for k, v in L.average.get_state().items()})
+    if L.density is not None and L.density.freeze > 0:
+        st["density_frozen"] = np.array([int(L.density.frozen)], dtype=np.int64)
     if L.agree is not None:
         st.update({f"agree_{k}": v for k, v in L.agree.get_state().items()})
     if L.budget is not None:
@@ -120,8 +122,13 @@ def _restore_refine(L, state) -> None:
 
 
 def _restore_rules(L, state) -> None:
-    """The opt-in rules' state (policy agreement, replay budget); a save without one
-    starts it over (the full step, the full budget)."""
+    """The opt-in rules' state (frozen weights, policy agreement, replay budget); a save
+    without one starts it over (learning weights, the full step, the full budget)."""
+    if L.density is not None and L.density.freeze > 0:  # saved without: not frozen yet
+        frozen = np.asarray(state.get("density_frozen", [0])).reshape(-1)
+        if frozen.shape != (1,) or frozen[0] not in (0, 1):
+            raise ValueError(f"saved density_frozen must be [0] or [1], got {frozen.tolist()}")
+        L.density.frozen = bool(frozen[0])
     if L.agree is not None:
         agree = {k[6:]: v for k, v in state.items() if k.startswith("agree_")}
         L.agree.set_state(agree, L.n_actions)

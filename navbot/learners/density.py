@@ -41,9 +41,10 @@ Input weights (:func:`input_weights`, on from 3 inputs)
     velocities, CartPole's cart position under a good policy) is stretched. The weights
     are normalized to a geometric mean of 1 (the density rule stays calibrated), clipped
     to ``[1/64, 64]``, and each update moves them half-way (geometric mean of old and
-    new). Changing them rescales every stored centre and rebuilds the index
-    (``CaseBase.set_state_weights``); nothing random is involved, so equal seeds give
-    equal runs.
+    new). With ``freeze`` (``CaseBasedConfig.weights_freeze``) they stop once an update
+    moves none of them by more than that factor in log. Changing them rescales every
+    stored centre and rebuilds the index (``CaseBase.set_state_weights``); nothing random
+    is involved, so equal seeds give equal runs.
 """
 
 from __future__ import annotations
@@ -166,10 +167,12 @@ class DensityController:
     weights_from: int = 2000
     rel_power: float = 0.5
     max_ratio: float = 8.0
+    freeze: float = 0.0
 
     def __post_init__(self) -> None:
         self.history: list[dict] = []
         self._inserted = 0
+        self.frozen = False  # freeze: the weights stand (an update moved none by > freeze)
 
     def record(self, steps: int, cb, removed: int = 0) -> None:
         self.history.append(
@@ -205,7 +208,12 @@ class DensityController:
             factor = min(factor, MAX_DELTA / cb.delta_s)
             factor = max(factor, 1.0)
         weights = None
-        if self.learn_weights and steps >= self.weights_from and n >= 4 * self.dim:
+        if (
+            self.learn_weights
+            and not self.frozen
+            and steps >= self.weights_from
+            and n >= 4 * self.dim
+        ):
             S = cb.S[:n]
             ext = S.std(axis=0) / (cb.high - cb.low) * math.sqrt(12.0)
             slope, used = relevance(S, cb.Q[:n], cb.low, cb.high, cb.state_weights, cb.tau_s)
@@ -213,4 +221,7 @@ class DensityController:
                 new = input_weights(ext, slope, self.rel_power, self.max_ratio)
                 weights = np.sqrt(new * cb.state_weights)  # half-way (geometric)
                 weights = weights / math.exp(np.mean(np.log(weights)))
+                if self.freeze > 0:  # this update still applies, the next ones do not
+                    moved = float(np.max(np.abs(np.log(weights / cb.state_weights))))
+                    self.frozen = moved <= self.freeze
         return factor, weights
