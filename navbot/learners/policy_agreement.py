@@ -59,11 +59,11 @@ class PolicyAgreement:
             return False
         self.t = 0
         if self.actions.size:
-            now = L._greedy(self.probe)[0]
+            now = L._greedy(self.probe, None, True)[0]
             flips = float(np.mean(now != self.actions))
             self.level = flips if self.level < 0 else KEEP * self.level + (1 - KEEP) * flips
         self.probe = self.ring.copy()
-        self.actions = L._greedy(self.probe)[0].copy()
+        self.actions = L._greedy(self.probe, None, True)[0].copy()
         if self.level >= 0:
             self.factor = max(self.floor, min(1.0, self.level / self.flips))
         return True
