@@ -211,14 +211,18 @@ class CaseBasedLearner(CaseBasedInputs, Learner):
                 surprise2=float(c.surprise) ** 2, surprise_reward=float(c.surprise_reward),
                 surprise_case=c.surprise_scope == "case", shift_min=int(c.shift_min),
                 remap=bool(c.remap), work=int(c.replay_work), bonus=float(c.replay_bonus),
-                max_age=int(c.memory_age),
+                max_age=int(c.memory_age), since_change=bool(c.since_change),
             )  # fmt: skip
         # the tick's replays from the values' drift (navbot.learners.replay_budget)
         self.budget = None
         if self.memory is not None and c.replay_budget > 0:
             self.budget = ReplayBudget(c.replay_budget, c.replay_min, c.replay, c.replay_settle)
         # the greedy policy's values: a Polyak average of Q (navbot.learners.value_average)
-        self.average = ValueAverage(self.cases, c.value_average) if c.value_average else None
+        self.average = (
+            ValueAverage(self.cases, c.value_average, swap=c.since_change)
+            if c.value_average
+            else None
+        )
         self._rows = list(self.grid)  # the grid actions' rows, without a view per call
         self._tb_key: tuple = (None, None, None, None)  # learn_act's bundle struct, built lazily
         self._tb = None

@@ -91,6 +91,9 @@ class PlanParams(NamedTuple):
     max_age: int = 0
     """entries remembered more than this many transitions ago are no longer replayed
     (retired: still compared, still counted for the effects); 0: never"""
+    since_change: bool = False
+    """a shift, its remap and a swap's partner judge only the surprises since the change
+    began (``svec``), and a swap at the first shift names its pair for the value average"""
 
 
 def with_replays(pp: PlanParams, replays: int) -> PlanParams:
@@ -108,7 +111,7 @@ MEMORY_META_DTYPE = np.dtype(
 MEMORY_ARRAYS = (
     "TS", "TS2", "TA", "TR", "TT", "stamp", "cursor", "filled", "fpos", "recent",
     "recent_stamp", "meta", "rng", "spread", "shift", "dsum", "effects", "qsnap", "remap_t",
-    "sring", "slot_t", "CT", "COFF", "CK", "CB", "CW", "AI", "AW", "ahead",
+    "sring", "svec", "slot_t", "CT", "COFF", "CK", "CB", "CW", "AI", "AW", "ahead",
 )  # fmt: skip
 #: the active-set cache's arrays (not saved: it is exact, so it is simply rebuilt)
 CACHE_ARRAYS = ("CT", "COFF", "CK", "CB", "CW", "AI", "AW", "ahead")
@@ -248,6 +251,8 @@ class TransitionMemory:
         self.dsum = np.zeros(self.dim)  # scratch
         # per action: the clocks of its last SURPRISE_RING surprises, then the write count
         self.sring = np.zeros((self.n_actions, SURPRISE_RING + 1), dtype=np.int64)
+        # beside each clock, that surprise's mean mismatch (written with since_change only)
+        self.svec = np.zeros((self.n_actions, SURPRISE_RING, self.dim))
         ss = np.random.SeedSequence([int(seed), 0x504C414E])  # "PLAN"
         self.rng = ss.generate_state(1, dtype=np.uint64)
         self.case_capacity = 0
@@ -328,7 +333,20 @@ class TransitionMemory:
             "remap_t": self.remap_t.copy(),
             "qsnap": self.qsnap[:n_cases].copy(),
             "sring": self.sring.copy(),
+            "svec": self.svec.copy(),
         }
+
+    def _set_svec(self, state: dict) -> None:
+        """The surprises' mean mismatches (absent in saves before since_change: zeros)."""
+        self.svec[:] = 0.0
+        if "svec" in state:
+            svec = np.asarray(state["svec"], dtype=np.float64)
+            if svec.shape != self.svec.shape or not np.all(np.isfinite(svec)):
+                raise ValueError(
+                    f"saved planning memory svec has shape {svec.shape} (expected "
+                    f"{self.svec.shape}) or non-finite values"
+                )
+            self.svec[:] = svec
 
     def set_state(self, state: dict, n_cases: int, case_capacity: int) -> None:
         M = n_cases * self.n_actions * self.memory
@@ -401,6 +419,7 @@ class TransitionMemory:
         self.remap_t[:] = -(10**12)
         self.remap_t[:, 1] = -1
         self.sring[:] = 0
+        self._set_svec(state)
         if "spread" in state:  # absent in saves before the relative surprise
             self.spread[:] = spread
             self.shift[:] = shift

@@ -37,6 +37,18 @@ the taken action's values at the neighbouring cases (a replay updates every acti
 towards that old engine. A retired entry is still compared with new transitions and still
 counts for the actions' effects: dropped outright, a reversal found no effects to remap by
 (80 steps at 100 episodes after the first flip, seed 0, against 52 before it).
+
+Since the change (``since_change``): the shift statistics decay over about 500 remembered
+transitions, so a few surprises from before the change (a wall's velocity reset: three
+times an engine reversal's mismatch) bend their mean. Then the partner of a reversal does
+not agree, the swap waits for its own shift, and may never come (seed 0's second flip
+with memory_age: 420 steps for 90 episodes). With ``since_change`` each surprise's mean
+mismatch is kept in a ring beside its clock (``svec``), and a shift, its remap and the
+partner's agreement judge only the surprises since the change began (the newest dense
+run), by their median (a dense run can still hold a few unrelated ones). A swap at the
+first shift then also swaps the greedy policy's averaged values (``value_average``) in
+place of restarting them: the swapped average is the policy from before the change,
+relabelled (``remap_t[N, 1:]`` name the pair and the change count).
 """
 
 from __future__ import annotations
@@ -137,12 +149,15 @@ def _compare(ca, mem, pp, base, j, s, r, s2, terminal):
         st[1] += 1.0
         ring = mem.sring[j]
         R = ring.size - 1
-        ring[ring[R] % R] = mem.meta[0].clock  # the clocks of the last R surprises
+        p = ring[R] % R
+        ring[p] = mem.meta[0].clock  # the clocks of the last R surprises
         ring[R] += 1
         for i in range(d):
             mu = dsum[i] / moved
             st[3 + i] += mu
             st[3 + d + i] += mu * mu
+            if pp.since_change:
+                mem.svec[j, p, i] = mu
     return surprised
 
 
@@ -156,23 +171,29 @@ def _maybe_shift(ca, mem, pp, j):
     if pp.shift_min <= 0 or n < pp.shift_min or n < SHIFT_SHARE * st[0]:
         return
     d = ca.factor.size
+    t0 = _change_start(mem.sring[j])
+    mu = np.empty(d)
     mean2 = 0.0
     var = 0.0
-    for i in range(d):
-        mu = st[3 + i] / n
-        mean2 += mu * mu
-        var += st[3 + d + i] / n - mu * mu
+    if pp.since_change:
+        _k, var = _since(mem, j, t0, mu)
+        for i in range(d):
+            mean2 += mu[i] * mu[i]
+    else:
+        for i in range(d):
+            mu[i] = st[3 + i] / n
+            mean2 += mu[i] * mu[i]
+            var += st[3 + d + i] / n - mu[i] * mu[i]
     if var > 0.25 * mean2 or mean2 <= pp.surprise2 * mem.spread[0]:
         _decay_shift(st, 0.0)  # a local change: surprise drops its entries, no shift
         return
     m = pp.memory
     N = ca.Q.shape[1]
-    t0 = _change_start(mem.sring[j])
     now = mem.meta[0].clock
     if now - mem.remap_t[N, 0] > REMAP_WINDOW:  # a new change: the actions' old effects
         _old_effects(ca, mem, pp, t0)
         mem.remap_t[N, 0] = now
-    if pp.remap and _remap(ca, mem, pp, j, n, now, t0):
+    if pp.remap and _remap(ca, mem, pp, j, mu, now, t0):
         mem.spread[2] += 1.0
         _decay_shift(st, 0.0)
         return
@@ -181,7 +202,7 @@ def _maybe_shift(ca, mem, pp, j):
         if (e // m) % N != j or mem.TT[e] or mem.stamp[e] >= t0 or mem.slot_t[e // m] >= t0:
             continue  # new, or in a slot whose old entries a surprise dropped: new
         for i in range(d):
-            mem.TS2[e, i] += st[3 + i] / n / ca.factor[i]
+            mem.TS2[e, i] += mu[i] / ca.factor[i]
         mem.CT[e] = -1
     _drop_retired(mem, pp, N, j, t0)
     mem.spread[2] += 1.0
@@ -201,6 +222,33 @@ def _change_start(ring):
             break
         t0 = t
     return t0
+
+
+@njit(cache=True)
+def _since(mem, j, t0, out):
+    """The median (per coordinate) of action j's surprise samples (``svec``) remembered at
+    or after clock ``t0`` into ``out``: robust to the few unrelated surprises a dense run
+    can still hold. Returns how many samples there were and the median of their squared
+    distances to it (a robust variance)."""
+    ring = mem.sring[j]
+    R = ring.size - 1
+    d = out.size
+    k = 0
+    while k < min(ring[R], R) and ring[(ring[R] - k - 1) % R] >= t0:
+        k += 1
+    out[:] = 0.0
+    if k == 0:
+        return 0, 0.0
+    v = np.empty((k, d))
+    for q in range(k):
+        v[q] = mem.svec[j, (ring[R] - q - 1) % R]
+    for i in range(d):
+        out[i] = np.median(v[:, i])
+    dd = np.zeros(k)
+    for q in range(k):
+        for i in range(d):
+            dd[q] += (v[q, i] - out[i]) ** 2
+    return k, np.median(dd)
 
 
 @njit(cache=True)
@@ -245,13 +293,12 @@ def _old_effects(ca, mem, pp, t0):  # noqa: C901 numba kernel
 
 
 @njit(cache=True)
-def _remap(ca, mem, pp, j, n, now, t0):
+def _remap(ca, mem, pp, j, mu, now, t0):
     """If action j's consistent mismatch is what another action j' used to do differently
     (j now acts as j' did) and j' shifted just before the other way, the two swapped
     (inverted controls): they swap the values they had at j''s shift, and their entries
     from before the change are dropped (the swapped values carry what they taught; kept,
     they would replay the old policy's actions). Returns True when they swapped."""
-    st = mem.shift[j]
     N = ca.Q.shape[1]
     d = ca.factor.size
     best = -1
@@ -261,7 +308,7 @@ def _remap(ca, mem, pp, j, n, now, t0):
             continue
         dd = 0.0
         for i in range(d):
-            diff = st[3 + i] / n - mem.effects[j, jj, i]
+            diff = mu[i] - mem.effects[j, jj, i]
             dd += diff * diff
         if dd <= bd:
             bd = dd
@@ -281,14 +328,18 @@ def _remap(ca, mem, pp, j, n, now, t0):
         _drop_old(mem, pp, N, j, best, t0, rt[best, 2])
         mem.spread[3] += 1.0
         return True
-    if _partner_agrees(mem, j, best, d):
+    t0_best = min(t0, _change_start(mem.sring[best]))
+    if _partner_agrees(mem, pp, j, best, d, t0_best):
         # j' already shows the mirrored change (its surprises are too few for its own
         # shift): the actions swapped, swap their values now
         for c in range(nc):
             v = Q[c, j]
             Q[c, j] = Q[c, best]
             Q[c, best] = v
-        _drop_old(mem, pp, N, j, best, min(t0, _change_start(mem.sring[best])), t0)
+        if pp.since_change:  # the pair and the change count after it, for the average
+            rt[N, 1] = j * N + best
+            rt[N, 2] = np.int64(mem.spread[2] + mem.spread[3]) + 2
+        _drop_old(mem, pp, N, j, best, t0_best, t0)
         _decay_shift(mem.shift[best], 0.0)
         rt[best, 1] = -1
         rt[j, 1] = -1
@@ -305,18 +356,25 @@ def _remap(ca, mem, pp, j, n, now, t0):
 
 
 @njit(cache=True)
-def _partner_agrees(mem, j, jj, d):
-    """Do the surprises of jj (``SWAP_EVIDENCE`` of them at least) agree, on average, with
-    the mirror of j's change, i.e. does jj now do what j did (``effects[jj, j]``)?"""
-    sp = mem.shift[jj]
-    n = sp[1]
+def _partner_agrees(mem, pp, j, jj, d, t0):
+    """Do the surprises of jj (``SWAP_EVIDENCE`` of them at least; with ``since_change``
+    those since clock ``t0``) agree, on average, with the mirror of j's change, i.e. does
+    jj now do what j did (``effects[jj, j]``)?"""
+    mu = np.empty(d)
+    if pp.since_change:
+        n = float(_since(mem, jj, t0, mu)[0])
+    else:
+        sp = mem.shift[jj]
+        n = sp[1]
+        for i in range(d):
+            mu[i] = sp[3 + i] / max(n, TINY)
     if n < SWAP_EVIDENCE:
         return False
     dd = 0.0
     ee = 0.0
     for i in range(d):
         want = mem.effects[jj, j, i]
-        diff = sp[3 + i] / n - want
+        diff = mu[i] - want
         dd += diff * diff
         ee += want * want
     return ee > 0.0 and dd <= SWAP_AGREE * ee

@@ -21,8 +21,11 @@ A case stored since the last step enters with its raw values; a slot that LRU ev
 gave to a new case restarts there; a change the planner's change
 tracking detected (an action's shift or a remap, ``navbot.learners.planning_change``)
 restarts the whole average from ``Q``, so a reversed engine is not hidden behind ``T``
-steps of the old values. Between two steps the greedy policy never changes the average
-(a query stays a pure query). Saved with the learner (``average_*`` arrays).
+steps of the old values. With ``since_change``, a swap of two actions at the first shift
+(swapped controls: their values swapped too) swaps the average's columns instead: the
+averaged policy from before the change, relabelled, is the policy after it. Between two
+steps the greedy policy never changes the average (a query stays a pure query). Saved
+with the learner (``average_*`` arrays).
 """
 
 from __future__ import annotations
@@ -42,13 +45,14 @@ AGE_FRACTION = 1.0  # the horizon grows as this share of the steps since the (re
 class ValueAverage:
     """``Qbar`` over a ``CaseBase``'s rows, with time constant ``horizon`` learning steps."""
 
-    def __init__(self, cases, horizon: float, fraction: float = AGE_FRACTION):
+    def __init__(self, cases, horizon: float, fraction: float = AGE_FRACTION, swap: bool = False):
         if not horizon >= 1.0:
             raise ValueError(
                 f"value_average must be 0 (off) or >= 1 (learning steps), got {horizon!r}"
             )
         self.horizon = float(horizon)
         self.fraction = float(fraction)
+        self.swap = bool(swap)  # a swap the planner names swaps the average's columns
         self.age = 0  # learning steps since the average (re)started
         self.Q = np.zeros((0, cases.n_actions))
         self.S = np.zeros((0, cases.dim))
@@ -71,13 +75,29 @@ class ValueAverage:
         n = cases.n
         self._fit(cases)
         if changes != self.changes:
+            pair = self._swapped(memory, changes)
             self.changes = changes
-            self.m = self.age = 0  # a detected change in the world: restart from Q
+            if pair is None:
+                self.m = self.age = 0  # a detected change in the world: restart from Q
+            else:  # two actions swapped their effects (and values): so does the average
+                q = self.Q[: self.m]
+                q[:, list(pair)] = q[:, list(pair[::-1])]
         self._fresh(cases, n)
         self.age += EVERY
         h = max(1.0, min(self.horizon, self.fraction * self.age))
         q = self.Q[: self.m]
         q += (1.0 - (1.0 - 1.0 / h) ** EVERY) * (cases.Q[: self.m] - q)
+
+    def _swapped(self, memory, changes: float):
+        """The pair of actions whose swap is the only change since the last step (the
+        planner names it with ``since_change``: ``remap_t[N, 1:]``), or None."""
+        if not self.swap:
+            return None
+        rt = memory.remap_t[-1]
+        if changes - self.changes != 2.0 or rt[2] != changes or rt[1] < 0:
+            return None
+        N = memory.n_actions
+        return int(rt[1]) // N, int(rt[1]) % N
 
     def _fit(self, cases) -> None:
         cap = cases.capacity
