@@ -52,6 +52,14 @@ def add_arguments(p) -> None:
         help="only run NavBrain (DQN's CPU from an earlier --out file: pair them by hand)",
     )
     p.add_argument("--out", default=None, help="write the curves and summary here (JSON)")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=None,
+        metavar="KEY=VALUE",
+        help="NavBrain config override, as navbot gym's --set (default: none, NavBrain's "
+        "defaults); add preset=planning to keep the default preset",
+    )
 
 
 def _first_and_share(curve: list[dict], threshold: float) -> tuple[int | None, float | None]:
@@ -106,15 +114,18 @@ def train_dqn(env_id: str, steps: int, seed: int, eval_every: int, eval_episodes
     return curve, cpu
 
 
-def train_navbot(env_id: str, steps: int, seed: int, eval_every: int, eval_episodes: int):
-    """NavBrain with ``navbot gym``'s defaults; returns (curve rows, training CPU seconds)."""
-    from navbot.gym_brain import default_config, train_gym
+def train_navbot(env_id: str, steps: int, seed: int, eval_every: int, eval_episodes: int,
+                 overrides: dict | None = None):  # fmt: skip
+    """NavBrain with ``navbot gym``'s defaults (and ``overrides``, as its ``--set``);
+    returns (curve rows, training CPU seconds)."""
+    from navbot.commands.gym import _brain_config
+    from navbot.gym_brain import train_gym
 
     bounds = "auto" if env_id == "CartPole-v1" else None
     c0 = time.process_time()
     run = train_gym(
         env_id, steps, seed=seed, eval_every=eval_every, eval_episodes=eval_episodes,
-        config=default_config(env_id), obs_bounds=bounds,
+        config=_brain_config(env_id, dict(overrides or {})), obs_bounds=bounds,
     )  # fmt: skip
     cpu = time.process_time() - c0
     # train_gym's evaluations cost CPU too; count training only, as for DQN
@@ -133,6 +144,7 @@ def run(args) -> int:
         return 2
     import gymnasium as gym
 
+    from navbot.commands.common import parse_overrides
     from navbot.io import atomic_write_json
 
     if args.env not in ZOO:
@@ -144,11 +156,12 @@ def run(args) -> int:
     results: dict[str, list[dict]] = {"navbot": [], "dqn": []}
     if args.skip_navbot and args.skip_dqn:
         raise ValueError("--skip-navbot and --skip-dqn leave nothing to run")
+    overrides = parse_overrides(getattr(args, "set", None))
     learners = ("dqn",) if args.skip_navbot else ("navbot",) if args.skip_dqn else ("navbot", "dqn")
     for seed in range(args.seeds):
         for name in learners:
-            fn = train_navbot if name == "navbot" else train_dqn
-            curve, cpu = fn(args.env, steps, seed, args.eval_every, args.eval_episodes)
+            a = (args.env, steps, seed, args.eval_every, args.eval_episodes)
+            curve, cpu = train_navbot(*a, overrides) if name == "navbot" else train_dqn(*a)
             first, share = _first_and_share(curve, threshold)
             res = {"seed": seed, "first": first, "share_after": share, "cpu": cpu, "curve": curve}
             results[name].append(res)
@@ -170,7 +183,14 @@ def run(args) -> int:
         print(f"CPU ratio navbot / DQN: {med['navbot'] / med['dqn']:.3f} (machine loaded: ratio)")
     if args.out:
         atomic_write_json(
-            args.out, {"env_id": args.env, "steps": steps, "threshold": threshold, **results}
+            args.out,
+            {
+                "env_id": args.env,
+                "steps": steps,
+                "threshold": threshold,
+                "navbot_set": overrides,
+                **results,
+            },  # fmt: skip
         )
         print(f"wrote {args.out}")
     return 0
