@@ -426,13 +426,16 @@ def _retire_aged(mem, max_age):
 @njit(cache=True)
 def _drop_retired(mem, pp, N, j, t0):
     """Drop action j's retired entries remembered before ``t0`` (after a detected change
-    of j: not replayed, they would only surprise again)."""
+    of j: not replayed, they would only surprise again). Only j's slots are visited: the
+    m entries of each case-action owner * N + j, in the order of e."""
     if pp.max_age <= 0:
         return
     m = pp.memory
-    for e in range(mem.stamp.size):
-        if mem.stamp[e] != 0 and mem.fpos[e] < 0 and mem.stamp[e] < t0 and (e // m) % N == j:
-            _drop(mem, e)
+    stamp, fpos = mem.stamp, mem.fpos
+    for cj in range(j, stamp.size // m, N):
+        for e in range(cj * m, cj * m + m):
+            if stamp[e] != 0 and fpos[e] < 0 and stamp[e] < t0:
+                _drop(mem, e)
 
 
 @njit(cache=True)
