@@ -12,14 +12,35 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pymunk
 
 from navbot.spaces import check_array
+from navbot.worlds.arena.bodies import CAT_WALL, WALL_TYPE
 
 __all__ = ["LayoutChanges"]
 
 
 class LayoutChanges:
     """Mid-run layout edits for ``Arena`` (uses its layout, static shapes and grid)."""
+
+    def _box_shape(self, rect) -> pymunk.Poly:
+        x0, y0, x1, y1 = rect
+        verts = [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]
+        return pymunk.Poly(self.space.static_body, verts)
+
+    def _circle_shape(self, item) -> pymunk.Circle:
+        return pymunk.Circle(self.space.static_body, item["radius"], tuple(item["center"]))
+
+    def _add_static(self, name: str, shapes: list) -> None:
+        for s in self._static.pop(name, []):
+            self.space.remove(s)
+        for s in shapes:
+            s.collision_type = WALL_TYPE
+            s.filter = pymunk.ShapeFilter(categories=CAT_WALL)
+            s.friction = 0.0
+            s.elasticity = 0.0
+            self.space.add(s)
+        self._static[name] = shapes
 
     def set_door(self, name: str, open_: bool) -> None:
         """Open or close the door ``name``; the planning grid follows."""

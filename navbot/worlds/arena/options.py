@@ -49,7 +49,7 @@ import numpy as np
 from navbot.spaces import check_array
 from navbot.worlds.arena.sensors import sweep
 
-__all__ = ["DEFAULT_OPTIONS", "OPTIONS", "body_actions", "option_actions"]
+__all__ = ["DEFAULT_OPTIONS", "OPTIONS", "body_actions", "held_steps", "option_actions"]
 
 OPTIONS = ("chase", "corner", "ease", "hold", "brake", "avoid", "arrive", "rush")
 CHASE, CORNER, EASE, HOLD, BRAKE, AVOID, ARRIVE, RUSH = range(len(OPTIONS))
@@ -80,6 +80,32 @@ def body_actions(world, actions) -> tuple[np.ndarray, np.ndarray | None]:
     if acts.shape != (n, 2):
         raise ValueError(f"actions must have shape ({n}, 2), got {acts.shape}")
     return acts, chosen
+
+
+def held_steps(world, options, k: int):
+    """``k`` control steps of ``world`` with the option indices ``options`` held (each step
+    re-runs the option's rule and the shield; ``option_hold``): (rewards summed over them,
+    terminated, truncated, events, final_obs). A bot whose goal ends mid-hold returns that
+    goal's outcome and drives option 0 on its next goal for the rest of the hold (those steps
+    are rewarded to no decision)."""
+    n = len(world.bots)
+    opts = np.asarray(options)
+    rewards = np.zeros(n)
+    terminated = np.zeros(n, dtype=bool)
+    truncated = np.zeros(n, dtype=bool)
+    final_obs = np.zeros((n, world.observation_space.dim))
+    events: list[dict] = []
+    ended = np.zeros(n, dtype=bool)
+    for _ in range(k):
+        r, te, tr, ev, fo = world._control_step(np.where(ended, 0, opts))
+        rewards += np.where(ended, 0.0, r)
+        new_tr = tr & ~ended
+        final_obs[new_tr] = fo[new_tr]
+        terminated |= te & ~ended
+        truncated |= new_tr
+        events += ev
+        ended |= te | tr
+    return rewards, terminated, truncated, events, final_obs
 
 
 def option_actions(world, options: np.ndarray) -> np.ndarray:

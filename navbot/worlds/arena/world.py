@@ -55,7 +55,7 @@ from navbot.worlds.arena.bodies import (
 from navbot.worlds.arena.changes import LayoutChanges
 from navbot.worlds.arena.config import ArenaConfig
 from navbot.worlds.arena.navgrid import NavGrid
-from navbot.worlds.arena.options import body_actions
+from navbot.worlds.arena.options import body_actions, held_steps
 from navbot.worlds.arena.sensors import (
     basis,
     cast_rays,
@@ -147,25 +147,6 @@ class Arena(LayoutChanges):
         for i in range(c.n_bots):
             self._new_goal(i)
         return self.observe()
-
-    def _box_shape(self, rect) -> pymunk.Poly:
-        x0, y0, x1, y1 = rect
-        verts = [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]
-        return pymunk.Poly(self.space.static_body, verts)
-
-    def _circle_shape(self, item) -> pymunk.Circle:
-        return pymunk.Circle(self.space.static_body, item["radius"], tuple(item["center"]))
-
-    def _add_static(self, name: str, shapes: list) -> None:
-        for s in self._static.pop(name, []):
-            self.space.remove(s)
-        for s in shapes:
-            s.collision_type = WALL_TYPE
-            s.filter = pymunk.ShapeFilter(categories=CAT_WALL)
-            s.friction = 0.0
-            s.elasticity = 0.0
-            self.space.add(s)
-        self._static[name] = shapes
 
     def _make_bot(self, i: int, pos) -> Bot:
         c = self.config
@@ -474,37 +455,15 @@ class Arena(LayoutChanges):
         or the layout change made it unreachable. ``info["events"]`` lists finished goals;
         ``info["final_obs"][i]`` is bot ``i``'s observation of its old goal when truncated.
 
-        With ``option_hold = k > 1``, option indices are held for ``k`` control steps (each
-        re-runs the option's rule and the shield): the rewards are summed over them, and a
-        bot whose goal ends mid-hold returns that goal's outcome and drives option 0 on its
-        next goal for the rest of the hold (those steps are rewarded to no decision).
+        With ``option_hold = k > 1``, option indices are held for ``k`` control steps
+        (``options.held_steps``).
         """
         c = self.config
         if c.option_hold > 1 and c.control == "options" and np.ndim(actions) == 1:
-            return self._held(actions, c.option_hold)
-        rewards, terminated, truncated, events, final_obs = self._control_step(actions)
-        info = {"events": events, "final_obs": final_obs}
-        return self.observe(), rewards, terminated, truncated, info
-
-    def _held(self, actions, k: int):
-        """``step`` with the options ``actions`` held for ``k`` control steps."""
-        n = len(self.bots)
-        opts = np.asarray(actions)
-        rewards = np.zeros(n)
-        terminated = np.zeros(n, dtype=bool)
-        truncated = np.zeros(n, dtype=bool)
-        final_obs = np.zeros((n, self.observation_space.dim))
-        events: list[dict] = []
-        ended = np.zeros(n, dtype=bool)
-        for _ in range(k):
-            r, te, tr, ev, fo = self._control_step(np.where(ended, 0, opts))
-            rewards += np.where(ended, 0.0, r)
-            new_tr = tr & ~ended
-            final_obs[new_tr] = fo[new_tr]
-            terminated |= te & ~ended
-            truncated |= new_tr
-            events += ev
-            ended |= te | tr
+            out = held_steps(self, actions, c.option_hold)
+        else:
+            out = self._control_step(actions)
+        rewards, terminated, truncated, events, final_obs = out
         info = {"events": events, "final_obs": final_obs}
         return self.observe(), rewards, terminated, truncated, info
 
