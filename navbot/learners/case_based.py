@@ -191,8 +191,7 @@ class CaseBasedLearner(CaseBasedInputs, Learner):
         self.agree = None
         if c.alpha_agree:
             self.agree = PolicyAgreement(c.alpha_agree, c.alpha_floor, c.alpha_flips, d)
-        self._refine_at = first_refine_step(c)  # the next look at refining (0: done, never)
-        self._refine_q = None  # refine_stand: the case values at the last look
+        self._refine_at, self._refine_q = first_refine_step(c), None  # next look, values there
         self._set_alpha()
         self.action_params = ActionParams(
             inv2a2=inv2a2, refine=bool(c.frba and not self.discrete), iters=int(c.frba_iters)
