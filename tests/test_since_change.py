@@ -9,11 +9,12 @@ from navbot.learners.planning_change import SURPRISE_GAP
 BASE = {"preset": "planning", "replay": 8, "surprise": 3.0, "value_average": 1000.0}
 
 
-def reversal(config):
+def reversal(config, wait=False):
     """Left (0) and right (2) remembered everywhere; then a few of right's transitions with
     a wrong displacement (a wall's), a quiet spell, and the engine reverses. Returns the
     learner, the averaged values just before the reversal and (shifts, swaps) at the first
-    shift."""
+    shift. ``wait``: right is not taken until left shifted ("swap": then it is, until the
+    two swapped)."""
     _, L = car_learner({**BASE, **config})
     rng = np.random.default_rng(0)
     states = np.column_stack([rng.uniform(-1.1, 0.3, 120), rng.uniform(-0.05, 0.05, 120)])
@@ -34,10 +35,14 @@ def reversal(config):
     before = L.average.Q[: L.cases.n].copy()
     shifts = []
     for i, s in enumerate(states):  # the engine reverses (right is taken less); stop at
-        visit(-1.0, actions=(0, 2) if i % 3 == 0 else (0,), rows=[s])  # the first shift
-        if mem.spread[2] > 0:
+        visit(-1.0, actions=(0, 2) if i % 3 == 0 and not wait else (0,), rows=[s])
+        if mem.spread[2] > 0:  # the first shift
             break
     shifts.append((mem.spread[2], mem.spread[3]))
+    for s in states if wait == "swap" else ():
+        visit(-1.0, actions=(2,), rows=[s])
+        if mem.spread[3] > 0:
+            break
     return L, before, shifts[0]
 
 
@@ -65,6 +70,37 @@ def test_a_swap_swaps_the_average_instead_of_restarting_it():
             assert av.age > 500
         else:
             assert av.age <= 64  # restarted from the raw values at the shift
+
+
+def test_a_swap_after_a_wait_takes_the_average_from_when_the_shift_began_to_wait():
+    for since in (False, True):
+        L, before, (shifts, swaps) = reversal({"since_change": since}, wait="swap")
+        assert (shifts, swaps) == (1, 0) and L.memory.spread[3] == 1  # waited, then swapped
+        av = L.average
+        for _ in range(40):
+            L.learn(np.array([-0.5, 0.0]), 1, -1.0, np.array([-0.5, 0.0]), False)
+        m = min(av.m, before.shape[0])
+        q, b = av.Q[:m], before[:m]
+        if since:  # the snapshot, relabelled; the average's age from then
+            assert np.abs(q - b[:, ::-1]).sum() < 0.5 * np.abs(q - b).sum()
+            assert av.age > 500 and av.snap is None
+        else:
+            assert av.age <= 64
+
+
+def test_the_waiting_snapshot_is_saved_and_restored():
+    L, _, _ = reversal({"since_change": True}, wait="first")
+    for _ in range(40):  # the average's next step sees the waiting shift
+        L.learn(np.array([-0.5, 0.0]), 1, -1.0, np.array([-0.5, 0.0]), False)
+    state = L.get_state()
+    assert L.average.snap is not None and "average_snap" in state
+    _, L2 = car_learner({**BASE, "since_change": True})
+    L2.set_state(state)
+    np.testing.assert_array_equal(L2.average.snap, L.average.snap)
+    assert L2.average.snap_age == L.average.snap_age
+    state["average_snap"] = state["average_snap"][:, :2]
+    with pytest.raises(ValueError, match="snap"):
+        L2.set_state(state)
 
 
 def test_since_change_repeats_bit_for_bit_and_off_is_the_default():

@@ -395,7 +395,8 @@ class TransitionMemory:
                 or effects.shape != self.effects.shape
                 or remap_t.shape != self.remap_t.shape
                 or qsnap.shape != (n_cases, self.n_actions)
-                or not (np.all(np.isfinite(effects)) and np.all(np.isfinite(qsnap)))
+                or not np.all(np.isfinite(effects))
+                or np.any(np.isinf(qsnap))  # NaN: a case stored after the snapshot
             ):
                 raise ValueError("saved planning memory effects/remap_t/qsnap are malformed")
         self.case_capacity = 0

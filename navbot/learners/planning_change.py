@@ -48,7 +48,9 @@ partner's agreement judge only the surprises since the change began (the newest 
 run), by their median (a dense run can still hold a few unrelated ones). A swap at the
 first shift then also swaps the greedy policy's averaged values (``value_average``) in
 place of restarting them: the swapped average is the policy from before the change,
-relabelled (``remap_t[N, 1:]`` name the pair and the change count).
+relabelled (``remap_t[N, 1:]`` name the pair and the change count). A shift that waits
+for its partner has the average keep a snapshot, and the later swap takes it, relabelled
+(as the values take ``qsnap``); cases stored while it waits swap their own values.
 """
 
 from __future__ import annotations
@@ -322,9 +324,17 @@ def _remap(ca, mem, pp, j, mu, now, t0):
         # j' shifted just before and does what j did: the actions swapped their effects,
         # so they swap the values they had then (the snapshot taken at j''s shift)
         for c in range(nc):
+            if pp.since_change and np.isnan(mem.qsnap[c, j]):  # a case newer than the
+                v = Q[c, j]  # snapshot: its own values, swapped
+                Q[c, j] = Q[c, best]
+                Q[c, best] = v
+                continue
             Q[c, j] = mem.qsnap[c, best]
             Q[c, best] = mem.qsnap[c, j]
         rt[best, 1] = -1
+        if pp.since_change:  # a swap from the snapshot (N * N + pair), for the average
+            rt[N, 1] = N * N + j * N + best
+            rt[N, 2] = np.int64(mem.spread[2] + mem.spread[3]) + 2
         _drop_old(mem, pp, N, j, best, t0, rt[best, 2])
         mem.spread[3] += 1.0
         return True
@@ -352,6 +362,11 @@ def _remap(ca, mem, pp, j, mu, now, t0):
     rt[j, 0] = now
     rt[j, 1] = best
     rt[j, 2] = t0
+    if pp.since_change:
+        mem.qsnap[nc:, j] = np.nan  # cases stored while j waits have no snapshot
+        mem.qsnap[nc:, best] = np.nan
+        rt[N, 1] = -2 - (j * N + best)  # a shift that waits for its partner (the average
+        rt[N, 2] = np.int64(mem.spread[2] + mem.spread[3]) + 1  # keeps a snapshot too)
     return False
 
 

@@ -53,6 +53,8 @@ class ValueAverage:
         self.horizon = float(horizon)
         self.fraction = float(fraction)
         self.swap = bool(swap)  # a swap the planner names swaps the average's columns
+        self.snap: np.ndarray | None = None  # the average when a shift began to wait
+        self.snap_age = 0
         self.age = 0  # learning steps since the average (re)started
         self.Q = np.zeros((0, cases.n_actions))
         self.S = np.zeros((0, cases.dim))
@@ -75,29 +77,49 @@ class ValueAverage:
         n = cases.n
         self._fit(cases)
         if changes != self.changes:
-            pair = self._swapped(memory, changes)
-            self.changes = changes
-            if pair is None:
-                self.m = self.age = 0  # a detected change in the world: restart from Q
-            else:  # two actions swapped their effects (and values): so does the average
-                q = self.Q[: self.m]
-                q[:, list(pair)] = q[:, list(pair[::-1])]
+            self._change(memory, changes)
         self._fresh(cases, n)
         self.age += EVERY
         h = max(1.0, min(self.horizon, self.fraction * self.age))
         q = self.Q[: self.m]
         q += (1.0 - (1.0 - 1.0 / h) ** EVERY) * (cases.Q[: self.m] - q)
 
-    def _swapped(self, memory, changes: float):
-        """The pair of actions whose swap is the only change since the last step (the
-        planner names it with ``since_change``: ``remap_t[N, 1:]``), or None."""
+    def _change(self, memory, changes: float) -> None:
+        """A detected change: restart from Q, unless the planner named it (``swap``)."""
+        kind, pair = self._named(memory, changes)
+        self.changes = changes
+        cols, swapped = list(pair), list(pair[::-1])
+        if kind == "swap":  # two actions swapped their effects and values: so does the average
+            self.Q[: self.m, cols] = self.Q[: self.m, swapped]
+            return
+        if kind == "snapshot" and self.snap is not None:  # the swap took the values of the
+            m = self.snap.shape[0]  # shift that waited: the average takes its snapshot
+            self.Q[:m] = self.snap
+            self.Q[:m, cols] = self.snap[:, swapped]
+            self.m, self.age = m, self.snap_age
+            self.snap = None
+            return
+        if kind == "wait":  # a shift waits for its partner: keep the average for its swap
+            self.snap, self.snap_age = self.Q[: self.m].copy(), self.age
+        self.m = self.age = 0  # a detected change in the world: restart from Q
+
+    def _named(self, memory, changes: float) -> tuple[str, tuple[int, int]]:
+        """What the planner named of the change(s) since the last step (``since_change``:
+        ``remap_t[N, 1:]``, when it is the only one): "swap" (at the first shift), "wait"
+        (a shift waiting for its partner), "snapshot" (the partner's swap), else ""."""
         if not self.swap:
-            return None
-        rt = memory.remap_t[-1]
-        if changes - self.changes != 2.0 or rt[2] != changes or rt[1] < 0:
-            return None
+            return "", (0, 0)
+        code, count = (int(v) for v in memory.remap_t[-1, 1:])
         N = memory.n_actions
-        return int(rt[1]) // N, int(rt[1]) % N
+        if count != changes:
+            return "", (0, 0)
+        if code <= -2 and changes - self.changes == 1.0:
+            return "wait", divmod(-2 - code, N)
+        if 0 <= code < N * N and changes - self.changes == 2.0:
+            return "swap", divmod(code, N)
+        if N * N <= code < 2 * N * N and changes - self.changes == 2.0:
+            return "snapshot", divmod(code - N * N, N)
+        return "", (0, 0)
 
     def _fit(self, cases) -> None:
         cap = cases.capacity
@@ -155,7 +177,11 @@ class ValueAverage:
             "s": self.S[:m].copy(),
             "meta": np.array(meta, dtype=np.int64),
             "changes": np.array([self.changes]),
-        }
+        } | (
+            {}
+            if self.snap is None
+            else {"snap": self.snap.copy(), "snap_age": np.array([self.snap_age])}
+        )
 
     def set_state(self, state: dict, cases) -> None:
         """Restore a saved average (``state`` without one: restart from the raw values)."""
@@ -188,3 +214,12 @@ class ValueAverage:
         self.m, self.countdown, self.evicted, self.age = m, int(meta[1]), int(meta[2]), int(meta[3])
         self.changes = changes
         self._bundle = None
+        self.snap, self.snap_age = None, 0
+        if "snap" in state:  # a shift waiting for its partner (since_change)
+            snap = np.asarray(state["snap"], dtype=np.float64)
+            age = np.asarray(state.get("snap_age", [-1]), dtype=np.int64).reshape(-1)
+            if snap.ndim != 2 or snap.shape[1] != cases.n_actions or snap.shape[0] > cases.n:
+                raise ValueError(f"saved value average snap has shape {snap.shape}")
+            if not np.all(np.isfinite(snap)) or age.size != 1 or age[0] < 0:
+                raise ValueError("saved value average snap is malformed (non-finite or no age)")
+            self.snap, self.snap_age = snap, int(age[0])
