@@ -238,10 +238,10 @@ class CaseBasedConfig:
     """planning: when two shifted actions now do what the other did (swapped controls),
     they swap their values"""
     since_change: bool = False
-    """planning: a shift, its remap and a swap judge only an action's surprises since the
-    change began (its newest dense run), not older unrelated ones still in the decaying
-    statistics; a swap at the first shift also swaps the value average's columns in place
-    of restarting it (navbot.learners.planning_change)"""
+    """planning: once an action shifts (decided as without it), the shift, its remap and a
+    swap's partner take the median of the surprises since the change began, not older
+    unrelated ones still in the decaying statistics; a swap also swaps the value average
+    (from its snapshot when the shift waited; navbot.learners.planning_change)"""
     value_average: float = setting(0.0, lo=0.0, hi=1e9)
     """time constant (learning steps) of a Polyak average of the case values that the greedy
     policy acts on (act/act_batch with explore=False, greedy_actions, q_values, explain);

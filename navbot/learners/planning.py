@@ -92,8 +92,8 @@ class PlanParams(NamedTuple):
     """entries remembered more than this many transitions ago are no longer replayed
     (retired: still compared, still counted for the effects); 0: never"""
     since_change: bool = False
-    """a shift, its remap and a swap's partner judge only the surprises since the change
-    began (``svec``), and a swap at the first shift names its pair for the value average"""
+    """a shift's size, its remap and a swap's partner judge only the surprises since the
+    change began (``svec``); a swap or a waiting shift names its pair for the average"""
 
 
 def with_replays(pp: PlanParams, replays: int) -> PlanParams:

@@ -43,9 +43,12 @@ transitions, so a few surprises from before the change (a wall's velocity reset:
 times an engine reversal's mismatch) bend their mean. Then the partner of a reversal does
 not agree, the swap waits for its own shift, and may never come (seed 0's second flip
 with memory_age: 420 steps for 90 episodes). With ``since_change`` each surprise's mean
-mismatch is kept in a ring beside its clock (``svec``), and a shift, its remap and the
-partner's agreement judge only the surprises since the change began (the newest dense
-run), by their median (a dense run can still hold a few unrelated ones). A swap at the
+mismatch is kept in a ring beside its clock (``svec``). Whether an action shifts is decided
+as without it (under a drift, a decision on the median fired shifts where none fired
+before), except for the partner a shift waits for (its own statistics are the polluted
+ones). The shift itself, its remap and the partner's agreement take the median of the
+surprises since the change began (the newest dense run; it can still hold a few
+unrelated ones). A swap at the
 first shift then also swaps the greedy policy's averaged values (``value_average``) in
 place of restarting them: the swapped average is the policy from before the change,
 relabelled (``remap_t[N, 1:]`` name the pair and the change count). A shift that waits
@@ -177,8 +180,9 @@ def _maybe_shift(ca, mem, pp, j):
     mu = np.empty(d)
     mean2 = 0.0
     var = 0.0
-    if pp.since_change:
-        _k, var = _since(mem, j, t0, mu)
+    now = mem.meta[0].clock
+    if pp.since_change and _awaited(mem, j, now):  # a swap's partner: since the change
+        var = _since(mem, j, t0, mu)[1]
         for i in range(d):
             mean2 += mu[i] * mu[i]
     else:
@@ -189,9 +193,10 @@ def _maybe_shift(ca, mem, pp, j):
     if var > 0.25 * mean2 or mean2 <= pp.surprise2 * mem.spread[0]:
         _decay_shift(st, 0.0)  # a local change: surprise drops its entries, no shift
         return
+    if pp.since_change:  # by how much: the median since the change
+        _since(mem, j, t0, mu)
     m = pp.memory
     N = ca.Q.shape[1]
-    now = mem.meta[0].clock
     if now - mem.remap_t[N, 0] > REMAP_WINDOW:  # a new change: the actions' old effects
         _old_effects(ca, mem, pp, t0)
         mem.remap_t[N, 0] = now
@@ -234,23 +239,32 @@ def _since(mem, j, t0, out):
     distances to it (a robust variance)."""
     ring = mem.sring[j]
     R = ring.size - 1
-    d = out.size
     k = 0
     while k < min(ring[R], R) and ring[(ring[R] - k - 1) % R] >= t0:
         k += 1
     out[:] = 0.0
     if k == 0:
         return 0, 0.0
-    v = np.empty((k, d))
+    v = np.empty((k, out.size))
     for q in range(k):
         v[q] = mem.svec[j, (ring[R] - q - 1) % R]
-    for i in range(d):
+    for i in range(out.size):
         out[i] = np.median(v[:, i])
     dd = np.zeros(k)
     for q in range(k):
-        for i in range(d):
+        for i in range(out.size):
             dd[q] += (v[q, i] - out[i]) ** 2
     return k, np.median(dd)
+
+
+@njit(cache=True)
+def _awaited(mem, j, now):
+    """Does another action's shift wait for j's (a swap), within REMAP_WINDOW?"""
+    rt = mem.remap_t
+    for k in range(rt.shape[0] - 1):
+        if k != j and rt[k, 1] == j and now - rt[k, 0] <= REMAP_WINDOW:
+            return True
+    return False
 
 
 @njit(cache=True)
