@@ -217,11 +217,7 @@ class CaseBasedLearner(CaseBasedInputs, Learner):
         if self.memory is not None and c.replay_budget > 0:
             self.budget = ReplayBudget(c.replay_budget, c.replay_min, c.replay, c.replay_settle)
         # the greedy policy's values: a Polyak average of Q (navbot.learners.value_average)
-        self.average = (
-            ValueAverage(self.cases, c.value_average, swap=c.since_change)
-            if c.value_average
-            else None
-        )
+        self.average = ValueAverage.of(self.cases, c)
         self._rows = list(self.grid)  # the grid actions' rows, without a view per call
         self._tb_key: tuple = (None, None, None, None)  # learn_act's bundle struct, built lazily
         self._tb = None

@@ -65,6 +65,13 @@ class ValueAverage:
         self._src = None  # the case base's bundle the greedy bundle was built beside
         self._bundle = None
 
+    @classmethod
+    def of(cls, cases, config) -> ValueAverage | None:
+        """The average a ``CaseBasedConfig`` asks for (None: ``value_average`` 0, off)."""
+        if not config.value_average:
+            return None
+        return cls(cases, config.value_average, swap=config.since_change)
+
     # -- the averaging step -----------------------------------------------------------
     def tick(self, cases, memory=None) -> None:
         """One learning step: every EVERY steps, average (``memory``: the planner's
