@@ -159,3 +159,39 @@ def test_a_goal_that_ends_mid_hold_returns_its_outcome_then_option_0_drives_on()
     assert np.array_equal(held.positions(), plain.positions())
     with pytest.raises(ValueError, match="option_hold must be an integer >= 1"):
         world(option_hold=0)
+
+
+@pytest.mark.parametrize("hold", [1, 3])
+def test_training_spends_its_minutes_of_game_time_whatever_the_hold(hold, monkeypatch):
+    # train_arena budgets decisions by decision_dt: a held step spans `hold` control steps
+    import navbot.experiments.arena_train as arena_train
+
+    made = []
+
+    class Recorded(Arena):
+        def __init__(self, *a, **kw):
+            super().__init__(*a, **kw)
+            made.append(self)
+
+    monkeypatch.setattr(arena_train, "Arena", Recorded)
+    cfg = {"layout": OPEN, "n_bots": 1, "route_hint": True, "hint_sight": 3.0,
+           "control": "options", "options": ["chase", "ease"], "option_hold": hold}  # fmt: skip
+    run = arena_train.ArenaRun(
+        world=cfg,
+        learner_config={"tau_s": 0.6},
+        minutes=0.05,
+        eval_every=0.05,
+        eval_goals=2,
+        eval_bots=1,
+        traces=False,
+    )
+    arena_train.train_arena(run, seed=0)
+    trained = made[0]  # the training world (evaluations build their own)
+    assert trained.frame * trained.dt == pytest.approx(0.05 * 60, abs=trained.decision_dt)
+
+
+def test_a_hold_needs_options_and_a_bound():
+    with pytest.raises(ValueError, match="option_hold 2 needs control = 'options'"):
+        Arena({"layout": OPEN, "option_hold": 2})
+    with pytest.raises(ValueError, match="option_hold must be <= 100"):
+        world(option_hold=101)

@@ -24,7 +24,8 @@ def world(shield, layout=WALL, spawn=(2.0, 3.0), goal=(10.0, 2.0), v=(3.0, 0.0),
 
 def contact_margin(w, pos, vel):
     """The shield's margin and velocity at the braking the grip under ``pos`` allows."""
-    return _contact_margin(w, pos, vel, w.terrain.braking(w.terrain.surface_at(pos)[0], 12.0))
+    b = w.terrain.braking(w.terrain.surface_at(pos)[0], w.config.max_accel)
+    return _contact_margin(w, pos, vel, b)
 
 
 def contacts(w, option, steps=60):

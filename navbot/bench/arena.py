@@ -58,12 +58,12 @@ def add_arguments(p) -> None:
 
 def _run(world, seconds: float, policy) -> tuple[float, float]:
     """(simulated s per wall s, simulated s per CPU s of this process)."""
-    steps = max(int(round(seconds / world.control_dt)), 1)
+    steps = max(int(round(seconds / world.decision_dt)), 1)
     t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(steps):
         policy()
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-    sim = steps * world.control_dt
+    sim = steps * world.decision_dt
     return sim / wall, sim / max(cpu, 1e-9)
 
 

@@ -154,7 +154,7 @@ def evaluate(
     cap = int(
         (len(pairs) / len(world.bots) + 2)
         * (world.config.timeout_factor * longest + 1)
-        / world.control_dt
+        / world.decision_dt
     )
     for _ in range(cap):
         if all(b.idle for b in world.bots):

@@ -20,6 +20,7 @@ EXTRA_CHANNELS = {
     "position": 2,
     "goal": 2,
 }
+MAX_HOLD = 100  # option_hold's bound: one held step is this many control steps at most
 
 
 @dataclass
@@ -95,8 +96,9 @@ class ArenaConfig:
     """options: the ones the learner chooses among (names of ``options.OPTIONS``), the
     first the default an unseen state takes (default: the first six, without arrive)"""
     option_cost: float = 0.0
-    """options: reward subtracted for each decision that picks an option other than 0 (a
-    deliberation cost: deviate from chasing only where the learned gain pays for it)"""
+    """options: reward subtracted for each control step whose option is not option 0 (a
+    deliberation cost: deviate from chasing only where the learned gain pays for it; with
+    ``option_hold`` k, k times per held decision)"""
     option_hold: int = 1
     """options: each chosen option is held for this many control steps (the learner decides
     once per hold; the option's rule and the shield still act every control step)"""
@@ -172,6 +174,15 @@ class ArenaConfig:
             )
         if self.ray_spread_deg > 360:
             raise ValueError(f"arena ray_spread_deg must be <= 360, got {self.ray_spread_deg}")
+        if self.option_hold > 1 and self.control != "options":
+            raise ValueError(
+                f"arena option_hold {self.option_hold} needs control = 'options' (it holds a "
+                f"chosen option), got control {self.control!r}"
+            )
+        if self.option_hold > MAX_HOLD:
+            raise ValueError(
+                f"arena option_hold must be <= {MAX_HOLD} control steps, got {self.option_hold}"
+            )
 
     def _check_numbers(self) -> None:
         """The integer, positive, non-negative and finite fields."""
