@@ -106,3 +106,19 @@ def test_refit_keeps_the_function_through_a_change_of_the_weights():
         _run({**PLAN, "learn_weights": True, "refit": True}),
     )
     assert np.array_equal(c.cases.Q[: c.cases.n], d.cases.Q[: d.cases.n])
+
+
+def test_thinning_keeps_the_rows_the_waiting_refine_and_the_replay_budget_hold():
+    # refine_q and the budget's snapshot are rows per case: a thinning keeps the kept ones
+    cfg = {**PLAN, "thin": "keep", "refine_at": 300, "refine": 0.7, "refine_stand": 0.01,
+           "replay_budget": 100, "replay_min": 1}  # fmt: skip
+    L = _run(cfg, steps=900)
+    assert not [h for h in L.density.history if h["removed"] > 0]
+    n = L.cases.n
+    L._refine_q, L._refine_at = L.cases.Q[:n].copy(), 10**9  # a refine still waiting
+    kept_rows = L.cases.Q[:n].copy()
+    walk4(cfg, 300, seed=1, learner=L)  # the guard widens at 1000 steps and thins
+    assert [h for h in L.density.history if h["removed"] > 0], "no thinning happened"
+    assert len(L._refine_q) <= L.cases.n and L.budget.snap.shape[0] <= L.cases.n
+    # each kept row is a row of the waiting values (from before the thinning)
+    assert all(np.any(np.all(kept_rows == row, axis=1)) for row in L._refine_q)

@@ -120,3 +120,17 @@ def test_a_restored_agreement_continues_bit_for_bit():
         B.set_state({**st, "agree_actions": st["agree_actions"][:-1]})
     with pytest.raises(ValueError, match="alpha_agree"):
         CaseBasedConfig(**{**AGREE, "alpha_agree": 100})
+
+
+def test_the_recent_replays_come_back_with_the_budget_and_restore_alike():
+    # the cap on the recent replays is the config's, not the one an earlier low budget cut
+    cfg = {**PLAN, "replay_recent": 6}
+    w, L = car_learner(cfg)
+    drive(w, L, 3000, seed=3)
+    assert L.budget.replays < 6 and L.plan_params.recent == L.budget.replays
+    w1, R = car_learner(cfg)
+    R.set_state(L.get_state())
+    assert R.plan_params == L.plan_params
+    L.budget.replays = 12
+    L._set_replays()
+    assert L.plan_params.recent == 6 and L.plan_params.replay == 12

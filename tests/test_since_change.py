@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 from drivers import car_learner
 
+from navbot.learners.case_based import CaseBasedConfig
 from navbot.learners.planning_change import SURPRISE_GAP
 
 BASE = {"preset": "planning", "replay": 8, "surprise": 3.0, "value_average": 1000.0}
@@ -106,8 +107,9 @@ def test_the_waiting_snapshot_is_saved_and_restored():
 def test_since_change_repeats_bit_for_bit_and_off_is_the_default():
     runs = [reversal(c)[0].cases.Q.copy() for c in ({"since_change": True},) * 2]
     np.testing.assert_array_equal(runs[0], runs[1])
-    a, b = reversal({})[0], reversal({"since_change": False})[0]
-    np.testing.assert_array_equal(a.cases.Q, b.cases.Q)
+    assert CaseBasedConfig().since_change is False
+    a, b = reversal({})[0], reversal({"since_change": True})[0]
+    assert not np.array_equal(a.cases.Q, b.cases.Q)  # on: a different run
 
 
 @pytest.mark.parametrize("bad", [2, "yes"])

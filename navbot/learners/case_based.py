@@ -384,7 +384,8 @@ class CaseBasedLearner(CaseBasedInputs, Learner):
 
     def _set_replays(self) -> None:
         """The replay budget's count into the tick's parameters (and its bundle)."""
-        self.plan_params = with_replays(self.plan_params, self.budget.replays)
+        b, c = self.budget, self.config
+        self.plan_params = with_replays(self.plan_params, b.replays, c.replay_recent)
         self._tb_key = (None, None, None, None)
 
     def _set_alpha(self) -> bool:

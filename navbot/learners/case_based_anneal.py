@@ -31,9 +31,9 @@ cases present at both checks). ``refine_fit``: at the refine the case values are
 so the finer geometry interpolates the function before it at the case centres (as
 ``refit`` does at a widening): without it the greedy policy jumps with the kernel, and
 Gymnasium's MountainCar-v0 lost its first solves to that jump. Like the young step, a
-refine never happens in a world with a shaped reward or a reward above what Q = q_default
-assumes (the arena, CartPole): it is measured only where the values fall from an
-optimistic start (Mountain-Car, Acrobot).
+refine never happens once a shaped reward (shaped_gamma switched) or a reward above what
+Q = q_default assumes has been seen (the arena, CartPole): it is measured only where the
+values fall from an optimistic start (Mountain-Car, Acrobot).
 """
 
 from __future__ import annotations

@@ -218,6 +218,10 @@ def thin_cases(L, tau: float, delta: float, sigma: float, weights: np.ndarray, m
         st["average_q"] = g_new[:m_new]
         st["average_s"] = st["average_s"][kept[:m_new]]
         st["average_meta"] = am
+    # rows matched to the cases by position: keep the kept cases' rows, in their order
+    for key in ("refine_q", "budget_snap", "average_snap"):
+        if key in st and len(st[key]):
+            st[key] = st[key][kept[kept < len(st[key])]]
     L.set_state(st)
     if snapshot is not None:
         refit_values(L, snapshot)

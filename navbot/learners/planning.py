@@ -96,10 +96,11 @@ class PlanParams(NamedTuple):
     change began (``svec``); a swap or a waiting shift names its pair for the average"""
 
 
-def with_replays(pp: PlanParams, replays: int) -> PlanParams:
-    """``pp`` with a tick budget of ``replays`` (the recent ones capped by it): the hook of
-    a budget that changes between ticks (navbot.learners.replay_budget)."""
-    return pp._replace(replay=int(replays), recent=min(pp.recent, int(replays)))
+def with_replays(pp: PlanParams, replays: int, recent: int) -> PlanParams:
+    """``pp`` with a tick budget of ``replays``, the configured ``recent`` ones capped by it
+    (not the current cap, which an earlier low budget cut): the hook of a budget that
+    changes between ticks (navbot.learners.replay_budget)."""
+    return pp._replace(replay=int(replays), recent=min(int(recent), int(replays)))
 
 
 #: the memory's counters: filled entries, recent-ring cursor, stored, replays, dropped, clock

@@ -338,8 +338,8 @@ def _remap(ca, mem, pp, j, mu, now, t0):
         # j' shifted just before and does what j did: the actions swapped their effects,
         # so they swap the values they had then (the snapshot taken at j''s shift)
         for c in range(nc):
-            if pp.since_change and np.isnan(mem.qsnap[c, j]):  # a case newer than the
-                v = Q[c, j]  # snapshot: its own values, swapped
+            if np.isnan(mem.qsnap[c, j]) or np.isnan(mem.qsnap[c, best]):  # a case newer
+                v = Q[c, j]  # than the snapshot (since_change): its own values, swapped
                 Q[c, j] = Q[c, best]
                 Q[c, best] = v
                 continue

@@ -7,7 +7,8 @@ policy does (session 5's prototype), so this rule looks at the policy as a whole
 ``CaseBasedConfig.alpha_agree`` (a window ``W`` in learning steps; 0: off):
 
 - the learner keeps ``SAMPLE`` of the states it learned from in each window (one every
-  ``W / SAMPLE`` steps) and, at the window's end, their greedy actions (raw values);
+  ``W / SAMPLE`` steps) and, at the window's end, their greedy actions (from the averaged
+  values with value_average, which the evaluation's greedy policy reads; else the raw);
 - at the next window's end it asks again: the share of those states whose greedy action
   changed is the window's flip rate; ``level`` smooths it over windows (half each);
 - the step is ``alpha * max(alpha_floor, min(1, level / alpha_flips))``: the full step
