@@ -56,9 +56,9 @@ def restore_learner_state(L, state) -> None:
             "saved learner " + ("has" if has_memory else "has no") + " planning memory, "
             f"this one has replay = {L.config.replay}"
         )
-    L.cases.set_state({k[6:]: v for k, v in state.items() if k.startswith("cases_")})
+    L.cases.set_state(_part(state, "cases_"))
     if L.memory is not None:
-        mem = {k[7:]: v for k, v in state.items() if k.startswith("memory_")}
+        mem = _part(state, "memory_")
         try:
             L.memory.set_state(mem, L.cases.n, L.cases.capacity)
         except KeyError as exc:
@@ -88,13 +88,18 @@ def restore_learner_state(L, state) -> None:
     L._set_alpha()  # alpha_start: the step size at the restored step count and rewards
     L.rng = rng_from_state_array(state["rng"])
     if L.average is not None:  # saved without one: restart from the raw values
-        avg = {k[8:]: v for k, v in state.items() if k.startswith("average_")}
+        avg = _part(state, "average_")
         L.average.set_state(avg, L.cases)
     if L.config.survival_gamma:  # decided once SURVIVAL_AFTER updates were learned
         L._survival_at = -1 if L.cases.counters()["updates"] >= SURVIVAL_AFTER else SURVIVAL_AFTER
     if L.density is not None:
         every = L.density.adapt_every
         L._next_adapt = (L.cases.counters()["updates"] // every + 1) * every
+
+
+def _part(state, prefix: str) -> dict:
+    """The arrays of one part of a saved learner (``prefix`` + name), by name."""
+    return {k[len(prefix) :]: v for k, v in state.items() if k.startswith(prefix)}
 
 
 def _restore_refine(L, state) -> None:
@@ -130,10 +135,10 @@ def _restore_rules(L, state) -> None:
             raise ValueError(f"saved density_frozen must be [0] or [1], got {frozen.tolist()}")
         L.density.frozen = bool(frozen[0])
     if L.agree is not None:
-        agree = {k[6:]: v for k, v in state.items() if k.startswith("agree_")}
+        agree = _part(state, "agree_")
         L.agree.set_state(agree, L.n_actions)
     if L.budget is not None:
-        budget = {k[7:]: v for k, v in state.items() if k.startswith("budget_")}
+        budget = _part(state, "budget_")
         L.budget.set_state(budget, L.cases)
         L._set_replays()
 
