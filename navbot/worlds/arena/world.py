@@ -95,8 +95,9 @@ class Arena(LayoutChanges):
         self.ray_angles = ray_angles(c.n_rays, c.ray_spread_deg)
         self.dt = 1.0 / c.physics_hz
         self.control_dt = c.control_every * self.dt
-        # simulated seconds one ``step`` of option indices spans (a held option's k steps)
-        self.decision_dt = self.control_dt * (c.option_hold if c.control == "options" else 1)
+        # simulated seconds one ``step`` spans (a held option's k control steps; the config
+        # refuses a hold without control = "options")
+        self.decision_dt = self.control_dt * c.option_hold
         self.goal_provider: Callable | None = None
         self.seed = int(seed)
         self.reset(seed)
@@ -459,7 +460,7 @@ class Arena(LayoutChanges):
         (``options.held_steps``).
         """
         c = self.config
-        if c.option_hold > 1 and c.control == "options" and np.ndim(actions) == 1:
+        if c.option_hold > 1 and np.ndim(actions) == 1:
             out = held_steps(self, actions, c.option_hold)
         else:
             out = self._control_step(actions)
