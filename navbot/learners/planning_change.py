@@ -181,7 +181,8 @@ def _maybe_shift(ca, mem, pp, j):
     mean2 = 0.0
     var = 0.0
     now = mem.meta[0].clock
-    if pp.since_change and _awaited(mem, j, now):  # a swap's partner: since the change
+    awaited = pp.since_change and _awaited(mem, j, now)
+    if awaited:  # a swap's partner: since the change (mu is then the median already)
         var = _since(mem, j, t0, mu)[1]
         for i in range(d):
             mean2 += mu[i] * mu[i]
@@ -193,7 +194,7 @@ def _maybe_shift(ca, mem, pp, j):
     if var > 0.25 * mean2 or mean2 <= pp.surprise2 * mem.spread[0]:
         _decay_shift(st, 0.0)  # a local change: surprise drops its entries, no shift
         return
-    if pp.since_change:  # by how much: the median since the change
+    if pp.since_change and not awaited:  # by how much: the median since the change
         _since(mem, j, t0, mu)
     m = pp.memory
     N = ca.Q.shape[1]
